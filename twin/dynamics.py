@@ -1,0 +1,412 @@
+"""Dynamic models of the robot: the paper's (Eqs 10-32) and, beside it, the machine's.
+
+Both models share one interface, vectorised over any leading batch shape:
+
+- ``forward(q, xv, u) -> xv'``: platform acceleration [m/s^2, m/s^2, rad/s^2], shape (..., 3),
+  from the pose q (..., 5), the velocity xv (..., 3) and wheel torques u (..., 4) [N m],
+  order r1, l1, r2, l2;
+- ``inverse(q, xv, a) -> u``: the wheel torques that produce the acceleration a; four torques
+  drive three degrees of freedom, and the redundancy is resolved by Eq 29 (equal forces along
+  the platform's X axis at the two steering axes).
+
+:class:`PaperModel` is the paper's model, Eq 28 and Eq 32 with E* of Eq 30. It is computed in
+closed form, caster by caster (each caster acts at its steering axis as an effective mass
+``mu_X`` along Xi and ``mu_Y`` along Yi), which is algebraically the same as the matrix
+products of Eq 28 and Eq 32; the literal matrices are kept below (``G1``, ``G2``, ``H1``,
+``H2``...) as the reference the fast path is tested against.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+
+from twin import kinematics
+from twin.kinematics import A_inv, B_star, assemble, backend, caster_frame_velocities, components
+from twin.params import RobotParams
+
+__all__ = [
+    "C",
+    "D",
+    "Dinv",
+    "E",
+    "E_star",
+    "F",
+    "G1",
+    "G2",
+    "H1",
+    "H2",
+    "MODELS",
+    "Model",
+    "PaperModel",
+    "make_model",
+]
+
+
+class Model:
+    """Common shape handling for the dynamic models.
+
+    A subclass implements two kernels on per-component values (Python floats for one robot,
+    arrays of the batch shape for a fleet), given the caster-frame velocities ``f`` from
+    :func:`twin.kinematics.caster_frame_velocities`:
+
+    - ``accelerations_from_frame(xp, f, wz, ur1, ul1, ur2, ul2) -> (ax, ay, az)``
+    - ``torques_from_frame(xp, f, wz, ax, ay, az) -> (ur1, ul1, ur2, ul2)``
+    """
+
+    name = "model"
+
+    def __init__(self, params: RobotParams | Sequence[RobotParams] = RobotParams()) -> None:
+        if isinstance(params, RobotParams):
+            self.params: RobotParams | tuple[RobotParams, ...] = params
+            self.p: Any = params
+        else:
+            self.params = tuple(params)
+            if not all(isinstance(p, RobotParams) for p in self.params):
+                raise TypeError("params must be a RobotParams or a sequence of RobotParams")
+            self.p = kinematics.stack_params(self.params)
+        self._prepare(self.p)
+
+    def _prepare(self, p: Any) -> None:
+        """Precompute the constant coefficients of the kernels."""
+
+    def accelerations_from_frame(self, xp: ModuleType, f: tuple, wz: Any, ur1, ul1, ur2, ul2) -> tuple:
+        raise NotImplementedError
+
+    def torques_from_frame(self, xp: ModuleType, f: tuple, wz: Any, ax, ay, az) -> tuple:
+        raise NotImplementedError
+
+    def rates(self, xp: ModuleType, state: Sequence[Any], u: Sequence[Any]) -> tuple:
+        """Time derivative of the plant state, per component.
+
+        ``state`` = (x, y, phi, phi1, phi2, x', y', phi', theta_r1, theta_l1, theta_r2,
+        theta_l2), theta being the wheels' integrated angles. Returns the 12 derivatives.
+        """
+        _, _, phi, phi1, phi2, vx, vy, wz = state[:8]
+        f = caster_frame_velocities(xp, self.p, phi, phi1, phi2, vx, vy, wz)
+        ax, ay, az = self.accelerations_from_frame(xp, f, wz, *u)
+        wheels = kinematics.wheel_rates_from_frame(self.p, f[4], f[5], f[8], f[9])
+        return (vx, vy, wz, f[5] / self.p.s1, f[9] / self.p.s2, ax, ay, az, *wheels)
+
+    def _inputs(self, q: np.ndarray, xv: np.ndarray, other: np.ndarray, name: str):
+        q = np.asarray(q, dtype=float)
+        xv = np.asarray(xv, dtype=float)
+        other = np.asarray(other, dtype=float)
+        if q.shape[-1:] != (5,) or xv.shape[-1:] != (3,):
+            raise ValueError(f"q must have shape (..., 5) and xv (..., 3); got {q.shape} and {xv.shape}")
+        size = 4 if name == "u" else 3
+        if other.shape[-1:] != (size,):
+            raise ValueError(f"{name} must have shape (..., {size}); got {other.shape}")
+        xp, single = backend(q, xv, other)
+        batch = np.broadcast_shapes(q.shape[:-1], xv.shape[:-1], other.shape[:-1])
+        _, _, phi, phi1, phi2 = components(q, single)
+        vx, vy, wz = components(xv, single)
+        f = caster_frame_velocities(xp, self.p, phi, phi1, phi2, vx, vy, wz)
+        return xp, single, batch, f, wz, components(other, single)
+
+    def forward(self, q: np.ndarray, xv: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Platform acceleration xv' (..., 3) for wheel torques u (..., 4) (direct model)."""
+        xp, single, batch, f, wz, u = self._inputs(q, xv, u, "u")
+        return assemble(self.accelerations_from_frame(xp, f, wz, *u), single, batch)
+
+    def inverse(self, q: np.ndarray, xv: np.ndarray, xv_dd: np.ndarray) -> np.ndarray:
+        """Wheel torques u (..., 4) that give the platform acceleration xv_dd (inverse model)."""
+        xp, single, batch, f, wz, a = self._inputs(q, xv, xv_dd, "xv_dd")
+        return assemble(self.torques_from_frame(xp, f, wz, *a), single, batch)
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.params!r})"
+
+
+def solve_symmetric3(m00, m01, m02, m11, m12, m22, b0, b1, b2) -> tuple:
+    """Solve a symmetric 3x3 system by cofactors, per component (floats or arrays)."""
+    c00 = m11 * m22 - m12 * m12
+    c01 = m02 * m12 - m01 * m22
+    c02 = m01 * m12 - m02 * m11
+    c11 = m00 * m22 - m02 * m02
+    c12 = m01 * m02 - m00 * m12
+    c22 = m00 * m11 - m01 * m01
+    inv_det = 1.0 / (m00 * c00 + m01 * c01 + m02 * c02)
+    return (
+        (c00 * b0 + c01 * b1 + c02 * b2) * inv_det,
+        (c01 * b0 + c11 * b1 + c12 * b2) * inv_det,
+        (c02 * b0 + c12 * b1 + c22 * b2) * inv_det,
+    )
+
+
+class PaperModel(Model):
+    """The paper's dynamic model: direct Eq 28, inverse Eq 32 with E* of Eq 30.
+
+    Per caster i the model reduces to effective masses at the steering axis (from Eqs 16,
+    19 and 26): ``mu_X = m_i + 2 Iw_i / r_i^2`` along Xi and
+    ``mu_Y = (I_i + m_i sg_i^2 + 2 Iw_i d_i^2 / r_i^2) / s_i^2`` along Yi, acting on the
+    time derivatives of the caster-frame velocity components (Eq 25), and driving forces
+    ``k_i (u_ri + u_li) / r_i`` along Xi and ``k_i d_i (u_ri - u_li) / (r_i s_i)`` along Yi.
+    """
+
+    name = "paper"
+
+    def _prepare(self, p: Any) -> None:
+        self.muX1 = p.m1 + 2 * p.Iw1 / p.r1**2
+        self.muX2 = p.m2 + 2 * p.Iw2 / p.r2**2
+        self.muY1 = (p.I1 + p.m1 * p.sg1**2 + 2 * p.Iw1 * p.d1**2 / p.r1**2) / p.s1**2
+        self.muY2 = (p.I2 + p.m2 * p.sg2**2 + 2 * p.Iw2 * p.d2**2 / p.r2**2) / p.s2**2
+        self.tX1 = p.k1 / p.r1
+        self.tX2 = p.k2 / p.r2
+        self.tY1 = p.k1 * p.d1 / (p.r1 * p.s1)
+        self.tY2 = p.k2 * p.d2 / (p.r2 * p.s2)
+
+    def _frame_rates(self, f: tuple, wz: Any) -> tuple:
+        """The velocity-product part of each caster-frame acceleration (Eq 25, F' and B*' terms).
+
+        Returns (g1, h1, g2, h2, AX1, AY1, AX2, AY2): g_i, h_i are the components of the
+        platform's X axis along Xi and Yi; AX_i, AY_i what the caster-frame acceleration is
+        when the platform's acceleration is zero.
+        """
+        p = self.p
+        cp, sp, c1, n1, vX1, vY1, c2, n2, vX2, vY2 = f
+        g1, h1 = c1 * cp + n1 * sp, c1 * sp - n1 * cp
+        g2, h2 = c2 * cp + n2 * sp, c2 * sp - n2 * cp
+        w2 = wz * wz
+        om1, om2 = vY1 / p.s1, vY2 / p.s2
+        return (
+            g1, h1, g2, h2,
+            om1 * vY1 - p.L1 * w2 * g1, -om1 * vX1 - p.L1 * w2 * h1,
+            om2 * vY2 + p.L2 * w2 * g2, -om2 * vX2 + p.L2 * w2 * h2,
+        )
+
+    def accelerations_from_frame(self, xp, f, wz, ur1, ul1, ur2, ul2):
+        p = self.p
+        c1, n1, c2, n2 = f[2], f[3], f[6], f[7]
+        g1, h1, g2, h2, AX1, AY1, AX2, AY2 = self._frame_rates(f, wz)
+        muX1, muY1, muX2, muY2 = self.muX1, self.muY1, self.muX2, self.muY2
+        # Caster-frame forces on the platform at zero platform acceleration (Eqs 19, 21).
+        FX1 = self.tX1 * (ur1 + ul1) - muX1 * AX1
+        FY1 = self.tY1 * (ur1 - ul1) - muY1 * AY1
+        FX2 = self.tX2 * (ur2 + ul2) - muX2 * AX2
+        FY2 = self.tY2 * (ur2 - ul2) - muY2 * AY2
+        # Right-hand side E f (Eq 20), the moment from the platform's Y axis at each arm.
+        b0 = c1 * FX1 - n1 * FY1 + c2 * FX2 - n2 * FY2
+        b1 = n1 * FX1 + c1 * FY1 + n2 * FX2 + c2 * FY2
+        b2 = p.L1 * (g1 * FY1 - h1 * FX1) - p.L2 * (g2 * FY2 - h2 * FX2)
+        # Mass matrix M + E Dinv (R^-1 Iw A^-1 + C F) B* (the bracket of Eq 28), symmetric.
+        q1x, q1y = -muX1 * h1, muY1 * g1  # W_1 Y expressed in caster-1 components
+        q2x, q2y = -muX2 * h2, muY2 * g2
+        dX = muX1 - muY1
+        eX = muX2 - muY2
+        m00 = p.m + muY1 + dX * c1 * c1 + muY2 + eX * c2 * c2
+        m01 = dX * c1 * n1 + eX * c2 * n2
+        m11 = p.m + muX1 + muX2 - dX * c1 * c1 - eX * c2 * c2
+        m02 = p.L1 * (c1 * q1x - n1 * q1y) - p.L2 * (c2 * q2x - n2 * q2y)
+        m12 = p.L1 * (n1 * q1x + c1 * q1y) - p.L2 * (n2 * q2x + c2 * q2y)
+        m22 = p.I + p.L1 * p.L1 * (muX1 * h1 * h1 + muY1 * g1 * g1) + p.L2 * p.L2 * (
+            muX2 * h2 * h2 + muY2 * g2 * g2
+        )
+        return solve_symmetric3(m00, m01, m02, m11, m12, m22, b0, b1, b2)
+
+    def torques_from_frame(self, xp, f, wz, ax, ay, az):
+        p = self.p
+        cp, sp, c1, n1, c2, n2 = f[0], f[1], f[2], f[3], f[6], f[7]
+        g1, h1, g2, h2, AX1, AY1, AX2, AY2 = self._frame_rates(f, wz)
+        # Caster-frame accelerations of the steering axes (Eq 25).
+        AX1 = AX1 + c1 * ax + n1 * ay - p.L1 * h1 * az
+        AY1 = AY1 - n1 * ax + c1 * ay + p.L1 * g1 * az
+        AX2 = AX2 + c2 * ax + n2 * ay + p.L2 * h2 * az
+        AY2 = AY2 - n2 * ax + c2 * ay - p.L2 * g2 * az
+        # Steering-axis forces f = E* M xv' (Eq 30).
+        L = p.L1 + p.L2
+        half = 0.5 * (p.L1 - p.L2)
+        Fx, Fy, Tz = p.m * ax, p.m * ay, p.I * az
+        acc, asc, ass = half * cp * cp, half * sp * cp, half * sp * sp
+        f1x = ((p.L2 + acc) * Fx + asc * Fy - sp * Tz) / L
+        f1y = (asc * Fx + (p.L2 + ass) * Fy + cp * Tz) / L
+        f2x = ((p.L1 - acc) * Fx - asc * Fy + sp * Tz) / L
+        f2y = (-asc * Fx + (p.L1 - ass) * Fy - cp * Tz) / L
+        # Driving forces needed in each caster frame (Eq 31), then torques (Eq 26 / 32).
+        sum1 = (c1 * f1x + n1 * f1y + self.muX1 * AX1) / self.tX1
+        dif1 = (c1 * f1y - n1 * f1x + self.muY1 * AY1) / self.tY1
+        sum2 = (c2 * f2x + n2 * f2y + self.muX2 * AX2) / self.tX2
+        dif2 = (c2 * f2y - n2 * f2x + self.muY2 * AY2) / self.tY2
+        return (0.5 * (sum1 + dif1), 0.5 * (sum1 - dif1), 0.5 * (sum2 + dif2), 0.5 * (sum2 - dif2))
+
+
+# The paper's matrices, literally (batched over the leading shape of the angles). These are
+# the reference that PaperModel's closed form is tested against, and a reader's way in.
+
+
+def _stack(rows: list[list[Any]], shape: tuple[int, ...]) -> np.ndarray:
+    return np.stack([np.stack([np.broadcast_to(e, shape) for e in row], -1) for row in rows], -2)
+
+
+def _blockdiag(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    shape = np.broadcast_shapes(a.shape[:-2], b.shape[:-2])
+    out = np.zeros(shape + (a.shape[-2] + b.shape[-2], a.shape[-1] + b.shape[-1]))
+    out[..., : a.shape[-2], : a.shape[-1]] = a
+    out[..., a.shape[-2] :, a.shape[-1] :] = b
+    return out
+
+
+def _angles(q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    q = np.asarray(q, dtype=float)
+    return q[..., 2], q[..., 3], q[..., 4]
+
+
+def _rotation(phi: np.ndarray) -> np.ndarray:
+    c, n = np.cos(phi), np.sin(phi)
+    return _stack([[c, -n], [n, c]], np.shape(phi))  # T_i, Eq 17
+
+
+def E(params: Any, phi: np.ndarray) -> np.ndarray:
+    """E of Eq 20, shape (..., 3, 4) (= B*^T)."""
+    return np.swapaxes(B_star(params, phi), -1, -2)
+
+
+def E_star(params: Any, phi: np.ndarray) -> np.ndarray:
+    """E* of Eq 30, shape (..., 4, 3): a right inverse of E satisfying Eq 29."""
+    L = params.L1 + params.L2
+    c, n = np.cos(phi), np.sin(phi)
+    h = 0.5 * (params.L1 - params.L2)
+    ass, asc, acc = h * n * n, h * n * c, h * c * c
+    return _stack(
+        [[params.L2 + acc, asc, -n], [asc, params.L2 + ass, c], [params.L1 - acc, -asc, n], [-asc, params.L1 - ass, -c]],
+        np.shape(phi),
+    ) / L
+
+
+def C(params: Any) -> np.ndarray:
+    """C = blockdiag(C_1, C_2) of Eqs 16 and 21, shape (4, 4)."""
+    blocks = []
+    for m_i, I_i, sg, d in ((params.m1, params.I1, params.sg1, params.d1), (params.m2, params.I2, params.sg2, params.d2)):
+        j = (I_i + m_i * sg**2) / d
+        blocks.append(0.5 * np.array([[m_i, j], [m_i, -j]]))
+    return _blockdiag(*blocks)
+
+
+def _D_i(d: float, s: float) -> np.ndarray:
+    return 0.5 * np.array([[1.0, s / d], [1.0, -s / d]])  # Eq 16
+
+
+def D(params: Any, phi1: np.ndarray, phi2: np.ndarray) -> np.ndarray:
+    """D = blockdiag(D_1 T_1^T, D_2 T_2^T) of Eq 31, shape (..., 4, 4)."""
+    t1 = np.swapaxes(_rotation(phi1), -1, -2)
+    t2 = np.swapaxes(_rotation(phi2), -1, -2)
+    return _blockdiag(_D_i(params.d1, params.s1) @ t1, _D_i(params.d2, params.s2) @ t2)
+
+
+def Dinv(params: Any, phi1: np.ndarray, phi2: np.ndarray) -> np.ndarray:
+    """Dinv = blockdiag(T_1 D_1^-1, T_2 D_2^-1) of Eq 21, shape (..., 4, 4)."""
+    d1 = np.array([[1.0, 1.0], [params.d1 / params.s1, -params.d1 / params.s1]])  # Eq 19
+    d2 = np.array([[1.0, 1.0], [params.d2 / params.s2, -params.d2 / params.s2]])
+    return _blockdiag(_rotation(phi1) @ d1, _rotation(phi2) @ d2)
+
+
+def F(params: Any, phi1: np.ndarray, phi2: np.ndarray) -> np.ndarray:
+    """F = blockdiag(F_1, F_2) of Eq 22, shape (..., 4, 4)."""
+    blocks = []
+    for phi, s in ((phi1, params.s1), (phi2, params.s2)):
+        c, n = np.cos(phi), np.sin(phi)
+        blocks.append(_stack([[c, n], [-n / s, c / s]], np.shape(phi)))
+    return _blockdiag(*blocks)
+
+
+def _F_dot(params: Any, phi1, phi2, rate1, rate2) -> np.ndarray:
+    blocks = []
+    for phi, s, rate in ((phi1, params.s1, rate1), (phi2, params.s2, rate2)):
+        c, n = np.cos(phi), np.sin(phi)
+        blocks.append(rate[..., None, None] * _stack([[-n, c], [-c / s, -n / s]], np.shape(phi)))
+    return _blockdiag(*blocks)
+
+
+def _A_inv_dot(params: Any, phi1, phi2, rate1, rate2) -> np.ndarray:
+    blocks = []
+    for phi, r, d, s, rate in ((phi1, params.r1, params.d1, params.s1, rate1), (phi2, params.r2, params.d2, params.s2, rate2)):
+        c, n = np.cos(phi), np.sin(phi)
+        rows = [[-n - d / s * c, c - d / s * n], [-n + d / s * c, c + d / s * n]]
+        blocks.append((rate / r)[..., None, None] * _stack(rows, np.shape(phi)))
+    return _blockdiag(*blocks)
+
+
+def _B_star_dot(params: Any, phi, rate) -> np.ndarray:
+    c, n = np.cos(phi), np.sin(phi)
+    z = np.zeros_like(c)
+    rows = [[z, z, -params.L1 * c], [z, z, -params.L1 * n], [z, z, params.L2 * c], [z, z, params.L2 * n]]
+    return np.asarray(rate)[..., None, None] * _stack(rows, np.shape(phi))
+
+
+def _diagonals(params: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    Iw = np.diag([params.Iw1, params.Iw1, params.Iw2, params.Iw2])  # Eq 26
+    R = np.diag([params.r1, params.r1, params.r2, params.r2])
+    K = np.diag([params.k1, params.k1, params.k2, params.k2])
+    M = np.diag([params.m, params.m, params.I])  # Eq 20
+    return Iw, R, K, M
+
+
+def G1(params: Any, q: np.ndarray) -> np.ndarray:
+    """G1 of Eq 28, shape (..., 3, 4)."""
+    phi, phi1, phi2 = _angles(q)
+    Iw, R, _, M = _diagonals(params)
+    ED = E(params, phi) @ Dinv(params, phi1, phi2)
+    N = (np.linalg.inv(R) @ Iw @ A_inv(params, phi1, phi2) + C(params) @ F(params, phi1, phi2)) @ B_star(params, phi)
+    return np.linalg.solve(M + ED @ N, ED)
+
+
+def _rates(params: Any, q: np.ndarray, xv: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    rate1, rate2 = kinematics.caster_rates(params, q, xv)
+    return rate1, rate2, np.asarray(xv, dtype=float)[..., 2]
+
+
+def G2(params: Any, q: np.ndarray, xv: np.ndarray) -> np.ndarray:
+    """G2 of Eq 28, shape (..., 4, 3); it depends on the velocity through phi', phi1', phi2'."""
+    phi, phi1, phi2 = _angles(q)
+    rate1, rate2, rate = _rates(params, q, xv)
+    Iw, R, _, _ = _diagonals(params)
+    Rinv_Iw = np.linalg.inv(R) @ Iw
+    first = (Rinv_Iw @ _A_inv_dot(params, phi1, phi2, rate1, rate2) + C(params) @ _F_dot(params, phi1, phi2, rate1, rate2)) @ B_star(params, phi)
+    second = (Rinv_Iw @ A_inv(params, phi1, phi2) + C(params) @ F(params, phi1, phi2)) @ _B_star_dot(params, phi, rate)
+    return first + second
+
+
+def H1(params: Any, q: np.ndarray, xv: np.ndarray) -> np.ndarray:
+    """H1 of Eq 32, shape (..., 4, 3) (= R G2)."""
+    phi, phi1, phi2 = _angles(q)
+    rate1, rate2, rate = _rates(params, q, xv)
+    Iw, R, _, _ = _diagonals(params)
+    first = (Iw @ _A_inv_dot(params, phi1, phi2, rate1, rate2) + R @ C(params) @ _F_dot(params, phi1, phi2, rate1, rate2)) @ B_star(params, phi)
+    second = (Iw @ A_inv(params, phi1, phi2) + R @ C(params) @ F(params, phi1, phi2)) @ _B_star_dot(params, phi, rate)
+    return first + second
+
+
+def H2(params: Any, q: np.ndarray) -> np.ndarray:
+    """H2 of Eq 32, shape (..., 4, 3)."""
+    phi, phi1, phi2 = _angles(q)
+    Iw, R, _, M = _diagonals(params)
+    N = (Iw @ A_inv(params, phi1, phi2) + R @ C(params) @ F(params, phi1, phi2)) @ B_star(params, phi)
+    return R @ D(params, phi1, phi2) @ E_star(params, phi) @ M + N
+
+
+def reference_forward(params: Any, q: np.ndarray, xv: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Eq 28 by its matrices: xv' = G1 (R^-1 K u - G2 xv), shape (..., 3)."""
+    _, R, K, _ = _diagonals(params)
+    rhs = np.linalg.inv(R) @ K @ np.asarray(u, dtype=float)[..., None] - G2(params, q, xv) @ np.asarray(xv, dtype=float)[..., None]
+    return (G1(params, q) @ rhs)[..., 0]
+
+
+def reference_inverse(params: Any, q: np.ndarray, xv: np.ndarray, xv_dd: np.ndarray) -> np.ndarray:
+    """Eq 32 by its matrices: u = K^-1 (H1 xv + H2 xv''), shape (..., 4)."""
+    _, _, K, _ = _diagonals(params)
+    xv = np.asarray(xv, dtype=float)[..., None]
+    a = np.asarray(xv_dd, dtype=float)[..., None]
+    return (np.linalg.inv(K) @ (H1(params, q, xv[..., 0]) @ xv + H2(params, q) @ a))[..., 0]
+
+
+MODELS: dict[str, type[Model]] = {"paper": PaperModel}
+
+
+def make_model(name: str, params: RobotParams | Sequence[RobotParams] = RobotParams()) -> Model:
+    """The dynamic model called ``name`` (a key of :data:`MODELS`) with these parameters."""
+    if name not in MODELS:
+        raise ValueError(f"unknown model {name!r}; known: {', '.join(MODELS)}")
+    return MODELS[name](params)

@@ -1,0 +1,140 @@
+"""Physical parameters of the robot (Table 1 of Yamada et al., 2001).
+
+Index 1 is the front caster assembly (steering axis at +L1 along the platform's X axis),
+index 2 the rear one (steering axis at -L2). All values are SI: metres, kilograms,
+kilogram square metres; the driving gain factors k1, k2 are dimensionless.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import tomli_w
+
+__all__ = ["ParameterError", "RobotParams"]
+
+
+class ParameterError(ValueError):
+    """A parameter value or name that the model cannot accept. ``field`` names it."""
+
+    def __init__(self, field: str, message: str) -> None:
+        super().__init__(f"{field}: {message}")
+        self.field = field
+
+
+_DESCRIPTIONS = {
+    "d1": "half the distance between the wheels of caster 1 [m]",
+    "d2": "half the distance between the wheels of caster 2 [m]",
+    "r1": "wheel radius of caster 1 [m]",
+    "r2": "wheel radius of caster 2 [m]",
+    "s1": "offset from steering axis 1 to its axle [m]",
+    "s2": "offset from steering axis 2 to its axle [m]",
+    "sg1": "offset from the axle of caster 1 to its centre of gravity [m]",
+    "sg2": "offset from the axle of caster 2 to its centre of gravity [m]",
+    "Iw1": "spin inertia of one wheel of caster 1 [kg m^2]",
+    "Iw2": "spin inertia of one wheel of caster 2 [kg m^2]",
+    "m1": "mass of caster assembly 1, wheels included [kg]",
+    "m2": "mass of caster assembly 2, wheels included [kg]",
+    "I1": "inertia of caster assembly 1 about its centre of gravity [kg m^2]",
+    "I2": "inertia of caster assembly 2 about its centre of gravity [kg m^2]",
+    "L1": "distance from the platform's centre of gravity to steering axis 1 [m]",
+    "L2": "distance from the platform's centre of gravity to steering axis 2 [m]",
+    "m": "mass of the platform [kg]",
+    "I": "inertia of the platform about its centre of gravity [kg m^2]",
+    "k1": "driving gain factor of caster 1 [-]",
+    "k2": "driving gain factor of caster 2 [-]",
+}
+
+
+@dataclass(frozen=True)
+class RobotParams:
+    """Table 1's measured parameters; every field must be finite and positive.
+
+    The defaults are the prototype's values. ``k1`` and ``k2`` multiply the commanded wheel
+    torques (Eq 26); the paper's simulation (Section 6.1) sets both to 1.
+    """
+
+    d1: float = 0.13
+    d2: float = 0.13
+    r1: float = 0.05
+    r2: float = 0.05
+    s1: float = 0.075
+    s2: float = 0.075
+    sg1: float = 0.0595
+    sg2: float = 0.0595
+    Iw1: float = 0.00407
+    Iw2: float = 0.00407
+    m1: float = 6.51
+    m2: float = 6.51
+    I1: float = 0.103
+    I2: float = 0.101
+    L1: float = 0.39
+    L2: float = 0.41
+    m: float = 22.0
+    I: float = 3.65  # noqa: E741 - Table 1's name for the platform's inertia
+    k1: float = 2.6
+    k2: float = 2.6
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ParameterError(f.name, f"must be a number, got {value!r}")
+            if not math.isfinite(value):
+                raise ParameterError(f.name, f"must be finite, got {value!r}")
+            if value <= 0.0:
+                raise ParameterError(f.name, f"must be positive, got {value!r}")
+            object.__setattr__(self, f.name, float(value))
+
+    @staticmethod
+    def names() -> tuple[str, ...]:
+        """The field names, in Table 1's order."""
+        return tuple(f.name for f in fields(RobotParams))
+
+    @staticmethod
+    def describe(name: str) -> str:
+        """A one-line description of field ``name``, with its unit."""
+        if name not in _DESCRIPTIONS:
+            raise ParameterError(name, "unknown parameter")
+        return _DESCRIPTIONS[name]
+
+    @classmethod
+    def from_dict(cls, values: Mapping[str, Any], base: RobotParams | None = None) -> RobotParams:
+        """Parameters from a mapping of field names; missing fields keep ``base`` (Table 1)."""
+        known = set(cls.names())
+        for key in values:
+            if key not in known:
+                raise ParameterError(str(key), f"unknown parameter (known: {', '.join(cls.names())})")
+        return dataclasses.replace(base or cls(), **dict(values))
+
+    def replace(self, **changes: float) -> RobotParams:
+        """A copy with some fields changed, validated like a new instance."""
+        return RobotParams.from_dict(changes, base=self)
+
+    def to_dict(self) -> dict[str, float]:
+        """Every field by name."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> RobotParams:
+        """Read parameters from a TOML file: a flat table, or a ``[robot]`` table."""
+        path = Path(path)
+        try:
+            data = tomllib.loads(path.read_text())
+        except FileNotFoundError:
+            raise FileNotFoundError(f"parameter file not found: {path}") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise ValueError(f"{path}: not valid TOML: {exc}") from None
+        if set(data) == {"robot"} and isinstance(data["robot"], dict):
+            data = data["robot"]
+        return cls.from_dict(data)
+
+    def to_toml(self, path: str | Path) -> None:
+        """Write every field to a TOML file under a ``[robot]`` table."""
+        Path(path).write_text(tomli_w.dumps({"robot": self.to_dict()}))

@@ -1,0 +1,422 @@
+"""Sampled-data simulation: a plant and a controller on one clock.
+
+At each sampling instant t_k = k T the controller reads the plant's state and the desired
+values and computes u_k; the plant then integrates over [t_k, t_k + T) with u_k held (a
+zero-order hold), by fixed-step RK4 with ``substeps`` steps per period. Time is k T with k
+an integer, so it never drifts.
+
+The plant state is q (5), xv (3) and the wheels' integrated angles theta (4) [rad]. One
+robot has q of shape (5,); a fleet of N robots (N, 5), stepped as one batch.
+
+Scenarios (:data:`SCENARIOS`) carry the paper's Section 6 conditions; :func:`build` turns a
+scenario into a :class:`Simulation`, and :func:`run` steps it and records a :class:`Run`.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from twin import dynamics, trajectory
+from twin.control import Gains, ResolvedAccelerationController
+from twin.dynamics import Model
+from twin.kinematics import components
+from twin.params import RobotParams
+
+__all__ = [
+    "CSV_COLUMNS",
+    "SCENARIOS",
+    "Run",
+    "Sample",
+    "Scenario",
+    "ScenarioError",
+    "Simulation",
+    "build",
+    "run",
+    "scenario",
+]
+
+DESIRED_BLOCK = 256  # sampling instants of desired values evaluated at once
+
+
+class Sample(NamedTuple):
+    """The twin at one sampling instant: state, the torque held from now, desired values.
+
+    Shapes for one robot (a fleet adds a leading N): q (5), xv (3), theta (4) wheel angles,
+    w (4) wheel rates, u (4), xd, xvd, xad, e (3).
+    """
+
+    k: int
+    t: float
+    q: np.ndarray
+    xv: np.ndarray
+    theta: np.ndarray
+    w: np.ndarray
+    u: np.ndarray
+    xd: np.ndarray
+    xvd: np.ndarray
+    xad: np.ndarray
+    e: np.ndarray
+
+
+def _rk4(f: Callable[[Any], Any], y: Any, h: float, n: int, single: bool) -> Any:
+    """n classic RK4 steps of size h; y a list of floats (one robot) or a (12, N) array."""
+    for _ in range(n):
+        if single:
+            k1 = f(y)
+            k2 = f([a + 0.5 * h * b for a, b in zip(y, k1)])
+            k3 = f([a + 0.5 * h * b for a, b in zip(y, k2)])
+            k4 = f([a + h * b for a, b in zip(y, k3)])
+            y = [a + h / 6.0 * (b + 2.0 * (c + d) + e) for a, b, c, d, e in zip(y, k1, k2, k3, k4)]
+        else:
+            k1 = np.array(f(y))
+            k2 = np.array(f(y + (0.5 * h) * k1))
+            k3 = np.array(f(y + (0.5 * h) * k2))
+            k4 = np.array(f(y + h * k3))
+            y = y + (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
+    return y
+
+
+class Simulation:
+    """A plant model and a resolved acceleration controller stepped on one sampled clock.
+
+    Parameters
+    ----------
+    plant : the model that moves (:class:`~twin.dynamics.PaperModel` or ``ExactModel``).
+    controller : the controller, with its own model and gains.
+    trajectory : one trajectory for every robot, or one per robot.
+    q0 : initial pose, (5,) for one robot or (N, 5) for a fleet.
+    xv0 : initial velocity, same leading shape (default at rest).
+    period : sampling period T [s].
+    substeps : RK4 steps per period.
+    """
+
+    def __init__(
+        self,
+        plant: Model,
+        controller: ResolvedAccelerationController,
+        trajectory: trajectory.Trajectory | Sequence[trajectory.Trajectory],
+        q0: np.ndarray,
+        xv0: np.ndarray | None = None,
+        period: float = 0.02,
+        substeps: int = 4,
+    ) -> None:
+        if not (isinstance(period, (int, float)) and math.isfinite(period) and period > 0):
+            raise ValueError(f"period must be a positive number of seconds, got {period!r}")
+        if not (isinstance(substeps, int) and substeps >= 1):
+            raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
+        q0 = np.asarray(q0, dtype=float)
+        if q0.ndim not in (1, 2) or q0.shape[-1] != 5:
+            raise ValueError(f"q0 must have shape (5,) or (N, 5), got {q0.shape}")
+        self.single = q0.ndim == 1
+        self.n_robots = 1 if self.single else q0.shape[0]
+        self.plant = plant
+        self.controller = controller
+        self.period = float(period)
+        self.substeps = substeps
+        self.k = 0
+        self._cached: Sample | None = None
+        self._desired: dict[int, tuple[int, np.ndarray]] = {}
+        self.reset(q0, xv0)
+        self.set_trajectory(trajectory)
+
+    # -- state ---------------------------------------------------------------------------
+
+    @property
+    def t(self) -> float:
+        """Simulated time [s] of the current sampling instant."""
+        return self.k * self.period
+
+    @property
+    def state(self) -> np.ndarray:
+        """The plant state [q, xv, theta], shape (12,) or (N, 12); a copy."""
+        y = self._columns()
+        return y[:, 0] if self.single else y.T.copy()
+
+    def reset(self, q0: np.ndarray | None = None, xv0: np.ndarray | None = None, robots: Any = None) -> None:
+        """Put robots (all, or the indices ``robots``) at pose q0, velocity xv0, wheels at 0.
+
+        Time does not change; use :meth:`restart` to go back to t = 0.
+        """
+        q0 = np.zeros(5) if q0 is None else np.asarray(q0, dtype=float)
+        xv0 = np.zeros(3) if xv0 is None else np.asarray(xv0, dtype=float)
+        if not (np.all(np.isfinite(q0)) and np.all(np.isfinite(xv0))):
+            raise ValueError("q0 and xv0 must be finite")
+        y = self._columns() if hasattr(self, "_y") else np.zeros((12, self.n_robots))
+        idx = np.arange(self.n_robots) if robots is None else np.atleast_1d(robots).astype(int)
+        try:
+            y[:5, idx] = np.broadcast_to(q0, (len(idx), 5)).T
+            y[5:8, idx] = np.broadcast_to(xv0, (len(idx), 3)).T
+        except ValueError:
+            raise ValueError(f"q0 must have shape (5,) or ({len(idx)}, 5), xv0 (3,) or ({len(idx)}, 3)") from None
+        y[8:, idx] = 0.0
+        self._y = y[:, 0].tolist() if self.single else y
+        self._cached = None
+
+    def restart(self, q0: np.ndarray | None = None, xv0: np.ndarray | None = None) -> None:
+        """Back to t = 0 with every robot at q0, xv0."""
+        self.k = 0
+        self.reset(q0, xv0)
+
+    def _columns(self) -> np.ndarray:
+        """The state as a (12, N) array (a copy)."""
+        return np.array(self._y, dtype=float).reshape(12, self.n_robots)
+
+    # -- trajectory ----------------------------------------------------------------------
+
+    def set_trajectory(self, traj: trajectory.Trajectory | Sequence[trajectory.Trajectory], robots: Any = None) -> None:
+        """Track ``traj`` from now on: one for all robots, one per robot, or one for ``robots``."""
+        if isinstance(traj, trajectory.Trajectory):
+            new = [traj] * self.n_robots if robots is None else None
+        else:
+            new = list(traj)
+            if len(new) != self.n_robots:
+                raise ValueError(f"need one trajectory per robot ({self.n_robots}), got {len(new)}")
+        if new is None:
+            new = list(self.trajectories)
+            for i in np.atleast_1d(robots):
+                new[int(i)] = traj
+        self.trajectories = new
+        groups: dict[int, list[int]] = {}
+        for i, tr in enumerate(new):
+            groups.setdefault(id(tr), []).append(i)
+        self._groups = [(new[idx[0]], np.array(idx)) for idx in groups.values()]
+        self._desired = {key: val for key, val in self._desired.items() if key in groups}
+        self._cached = None
+
+    def _desired_at(self, k: int) -> tuple[list, list, list]:
+        """Desired pose, velocity, acceleration at instant k, per component."""
+        blocks = []
+        for tr, _ in self._groups:
+            entry = self._desired.get(id(tr))
+            if entry is None or not (entry[0] <= k < entry[0] + DESIRED_BLOCK):
+                times = (k + np.arange(DESIRED_BLOCK)) * self.period
+                entry = (k, np.stack(tr.sample(times), axis=1))  # (BLOCK, 3 [pos, vel, acc], 3)
+                self._desired[id(tr)] = entry
+            blocks.append(entry[1][k - entry[0]])
+        if len(blocks) == 1:
+            block = blocks[0]
+            if self.single:
+                block = block.tolist()
+            return block[0], block[1], block[2]
+        out = np.empty((3, 3, self.n_robots))
+        for (_, idx), block in zip(self._groups, blocks):
+            out[:, :, idx] = block[:, :, None]
+        return out[0], out[1], out[2]
+
+    # -- control and stepping ------------------------------------------------------------
+
+    def set_gains(self, gains: Gains) -> None:
+        """New controller gains, in effect from the next step."""
+        self.controller.gains = gains
+        self._cached = None
+
+    def invalidate(self) -> None:
+        """Forget the cached control output (after changing the controller or plant)."""
+        self._cached = None
+
+    def _control(self) -> tuple[Any, Any, tuple, tuple]:
+        xp = math if self.single else np
+        xd, xvd, xad = self._desired_at(self.k)
+        kp, kv = self.controller.gain_components(self.single)
+        u, e = self.controller.compute(xp, self._y, xd, xvd, xad, kp, kv)
+        return u, e, (xd, xvd, xad), xp
+
+    def observe(self) -> Sample:
+        """The current instant: state, the torque the controller holds from now, desired values."""
+        if self._cached is not None and self._cached.k == self.k:
+            return self._cached
+        u, e, (xd, xvd, xad), xp = self._control()
+        self._u = u
+        y = self._y
+        rates = self.plant.rates(xp, y, u)
+        pack = (lambda v: np.array(v, dtype=float)) if self.single else (lambda v: np.stack(np.broadcast_arrays(*v), -1))
+        sample = Sample(
+            self.k, self.t, pack(y[:5]), pack(y[5:8]), pack(y[8:12]), pack(rates[8:12]), pack(u),
+            pack(xd), pack(xvd), pack(xad), pack(e),
+        )
+        self._cached = sample
+        return sample
+
+    def step(self, n: int = 1) -> Sample:
+        """Advance n sampling periods; returns the sample the last period started from."""
+        sample = self.observe()
+        for i in range(n):
+            if i:
+                sample = self.observe()
+            self.advance(self._u)
+        return sample
+
+    def advance(self, u: Sequence[Any]) -> None:
+        """Integrate one period with torques u held (per component), bypassing the controller."""
+        u = tuple(u)
+        self._y = _rk4(lambda y: self.plant.rates(np if not self.single else math, y, u), self._y,
+                       self.period / self.substeps, self.substeps, self.single)
+        self.k += 1
+        self._cached = None
+
+
+@dataclass
+class Run:
+    """A recorded run: every sampling instant, arrays with time first.
+
+    Shapes for one robot (K+1 instants): t (K+1,), q (K+1, 5), xv (K+1, 3), theta and w and
+    u (K+1, 4), xd xvd xad e (K+1, 3). A fleet adds the robot axis after time.
+    """
+
+    scenario: str
+    period: float
+    t: np.ndarray
+    q: np.ndarray
+    xv: np.ndarray
+    theta: np.ndarray
+    w: np.ndarray
+    u: np.ndarray
+    xd: np.ndarray
+    xvd: np.ndarray
+    xad: np.ndarray
+    e: np.ndarray
+
+    def summary(self) -> dict[str, Any]:
+        """Max and final |error| per axis [m, m, rad] and max |torque| per wheel [N m]."""
+        return {
+            "max_abs_error": np.abs(self.e).max(axis=0).tolist(),
+            "final_error": self.e[-1].tolist(),
+            "max_abs_torque": np.abs(self.u).max(axis=0).tolist(),
+        }
+
+    def write_csv(self, path: str | Path) -> None:
+        """One row per sampling instant, columns :data:`CSV_COLUMNS` (one robot only)."""
+        if self.q.ndim != 2:
+            raise ValueError("CSV output holds one robot; this run has a fleet")
+        data = np.column_stack([self.t, self.q, self.xv, self.u, self.e, self.xd])
+        with open(path, "w", newline="") as fh:
+            writer = csv.writer(fh)
+            writer.writerow(CSV_COLUMNS)
+            writer.writerows([[repr(float(v)) for v in row] for row in data])
+
+    @classmethod
+    def read_csv(cls, path: str | Path, period: float = 0.02) -> Run:
+        """Read back what :meth:`write_csv` wrote (desired rates and wheel data are not kept)."""
+        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+        n = len(data)
+        nan3, nan4 = np.full((n, 3), np.nan), np.full((n, 4), np.nan)
+        return cls(Path(path).stem, period, data[:, 0], data[:, 1:6], data[:, 6:9], nan4, nan4, data[:, 9:13],
+                   data[:, 16:19], nan3, nan3, data[:, 13:16])
+
+
+CSV_COLUMNS = (
+    "t", "x", "y", "phi", "phi1", "phi2", "xdot", "ydot", "phidot",
+    "ur1", "ul1", "ur2", "ul2", "ex", "ey", "ephi", "xd", "yd", "phid",
+)
+
+
+def run(sim: Simulation, duration: float, progress: Callable[[int], None] | None = None) -> Run:
+    """Step ``sim`` for ``duration`` seconds and record every instant, both ends included.
+
+    ``progress``, if given, is called with the number of periods done every few hundred.
+    """
+    if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration >= 0):
+        raise ValueError(f"duration must be a non-negative number of seconds, got {duration!r}")
+    steps = int(round(duration / sim.period))
+    samples = []
+    for k in range(steps + 1):
+        samples.append(sim.observe())
+        if k < steps:
+            sim.step()
+        if progress is not None and (k % 250 == 0 or k == steps):
+            progress(k)
+    cols = list(zip(*samples))
+    return Run("", sim.period, np.array(cols[1]), *(np.array(c) for c in cols[2:]))
+
+
+class ScenarioError(ValueError):
+    """An unknown scenario name."""
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """The conditions of a run: what to track, the robot, the controller, where it starts."""
+
+    name: str
+    trajectory: trajectory.Trajectory
+    plant_params: RobotParams = field(default_factory=RobotParams)
+    controller_params: RobotParams = field(default_factory=RobotParams)
+    kp: tuple[float, float, float] = (1.69, 1.69, 1.69)
+    kv: tuple[float, float, float] = (2.6, 2.6, 2.6)
+    q0: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0)
+    xv0: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    duration: float = 60.0
+    period: float = 0.02
+    description: str = ""
+
+
+def _paper_scenarios() -> dict[str, Scenario]:
+    unit_gain = RobotParams(k1=1.0, k2=1.0)
+    half_pi = math.pi / 2
+    return {
+        "table2": Scenario(
+            "table2", trajectory.Table2(), unit_gain, unit_gain, (1.0, 1.0, 1.0), (2.0, 2.0, 2.0),
+            (0.0, 0.0, half_pi, half_pi, half_pi), duration=30.0,
+            description="Section 6.1 simulation: Table 2's straight line, k1 = k2 = 1, Kv = 2, Kp = 1",
+        ),
+        "table3": Scenario(
+            "table3", trajectory.Table3(), RobotParams(), RobotParams(), (1.69, 1.69, 1.69), (2.6, 2.6, 2.6),
+            duration=60.0,
+            description="Section 6.2 experiment: Table 3's quarter circles, Table 1, Kv = 2.6, Kp = 1.69",
+        ),
+    }
+
+
+SCENARIOS: dict[str, Scenario] = _paper_scenarios()
+
+
+def scenario(name: str) -> Scenario:
+    """The scenario ``name``: ``table2``, ``table3``, or any trajectory of :mod:`twin.trajectory`
+    run from rest at its start pose with Table 1's robot and Section 6.2's gains."""
+    if name in SCENARIOS:
+        return SCENARIOS[name]
+    if name in trajectory.TRAJECTORIES:
+        traj = trajectory.make(name)
+        x, y, phi = traj.start_pose().tolist()
+        return Scenario(name, traj, q0=(x, y, phi, phi, phi), duration=float(traj.nominal_duration),
+                        description=f"{name} with default parameters, Table 1 robot, Section 6.2 gains")
+    known = ", ".join([*SCENARIOS, *(n for n in trajectory.TRAJECTORIES if n not in SCENARIOS)])
+    raise ScenarioError(f"unknown scenario {name!r}; known: {known}")
+
+
+def build(
+    spec: Scenario | str,
+    *,
+    plant: str = "paper",
+    controller: str = "paper",
+    plant_params: RobotParams | None = None,
+    controller_params: RobotParams | None = None,
+    kp: Any = None,
+    kv: Any = None,
+    substeps: int = 4,
+    n_robots: int | None = None,
+) -> Simulation:
+    """A :class:`Simulation` of a scenario, with optional overrides.
+
+    ``plant`` and ``controller`` name the models (see :data:`twin.dynamics.MODELS`);
+    ``n_robots`` makes a fleet of identical robots starting at the scenario's pose.
+    """
+    sc = scenario(spec) if isinstance(spec, str) else spec
+    sc = replace(sc, kp=sc.kp if kp is None else kp, kv=sc.kv if kv is None else kv)
+    plant_model = dynamics.make_model(plant, plant_params or sc.plant_params)
+    ctrl_model = dynamics.make_model(controller, controller_params or sc.controller_params)
+    q0 = np.asarray(sc.q0, dtype=float)
+    xv0 = np.asarray(sc.xv0, dtype=float)
+    if n_robots is not None:
+        q0 = np.tile(q0, (n_robots, 1))
+        xv0 = np.tile(xv0, (n_robots, 1))
+    gains = Gains(sc.kp, sc.kv)
+    return Simulation(plant_model, ResolvedAccelerationController(ctrl_model, gains), sc.trajectory, q0, xv0,
+                      period=sc.period, substeps=substeps)

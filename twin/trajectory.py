@@ -1,0 +1,460 @@
+"""Desired trajectories: position, velocity and acceleration of the platform, analytic.
+
+Every trajectory maps time t [s] (a float or an array of any shape) to a :class:`Desired`
+triple whose arrays have shape t.shape + (3,): [x_d, y_d, phi_d] in the world frame
+(m, m, rad) and their first and second time derivatives. Nothing is differentiated
+numerically.
+
+- :class:`Table2` and :class:`Table3` are the paper's Section 6 trajectories, as its tables
+  give them (desired velocities; positions are their integrals from the start pose).
+- :class:`Circle`, :class:`FigureEight`, :class:`Spin`, :class:`Line` and
+  :class:`Waypoints` are a small library; all start at rest or ramp their speed in smoothly,
+  with continuous acceleration.
+
+:func:`make` builds any of them by name from keyword parameters, with validation; a
+trajectory's parameters are its dataclass fields (:func:`parameters` lists them).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any, ClassVar, NamedTuple
+
+import numpy as np
+
+__all__ = [
+    "TRAJECTORIES",
+    "Anchored",
+    "Circle",
+    "Desired",
+    "FigureEight",
+    "Line",
+    "Spin",
+    "Table2",
+    "Table3",
+    "Trajectory",
+    "TrajectoryError",
+    "Waypoints",
+    "make",
+    "parameters",
+]
+
+
+class TrajectoryError(ValueError):
+    """An unknown trajectory, an unknown parameter, or a parameter value out of range."""
+
+
+class Desired(NamedTuple):
+    """Desired position, velocity and acceleration, each of shape t.shape + (3,)."""
+
+    position: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+
+
+def _param(default: Any, help: str, unit: str = "", above: float | None = None, at_least: float | None = None) -> Any:
+    """A parameter field; ``above`` / ``at_least`` bound it (JSON schema's exclusiveMinimum / minimum)."""
+    return field(
+        default=default, metadata={"help": help, "unit": unit, "exclusiveMinimum": above, "minimum": at_least}
+    )
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Base class: a frozen dataclass whose fields are the trajectory's parameters."""
+
+    name: ClassVar[str] = ""
+    nominal_duration: ClassVar[float] = 60.0
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if isinstance(f.default, float) or f.type in ("float", float):
+                if isinstance(value, bool) or not isinstance(value, (int, float)):
+                    raise TrajectoryError(f"{self.name}.{f.name}: must be a number, got {value!r}")
+                if not math.isfinite(value):
+                    raise TrajectoryError(f"{self.name}.{f.name}: must be finite, got {value!r}")
+                above, at_least = f.metadata.get("exclusiveMinimum"), f.metadata.get("minimum")
+                if above is not None and value <= above:
+                    raise TrajectoryError(f"{self.name}.{f.name}: must be greater than {above}, got {value!r}")
+                if at_least is not None and value < at_least:
+                    raise TrajectoryError(f"{self.name}.{f.name}: must be at least {at_least}, got {value!r}")
+                object.__setattr__(self, f.name, float(value))
+
+    def sample(self, t: float | np.ndarray) -> Desired:
+        """Desired values at time(s) t [s]."""
+        t = np.asarray(t, dtype=float)
+        pos, vel, acc = self._evaluate(t)
+        shape = t.shape + (3,)
+        return Desired(
+            np.broadcast_to(pos, shape).copy(), np.broadcast_to(vel, shape).copy(), np.broadcast_to(acc, shape).copy()
+        )
+
+    def _evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        raise NotImplementedError
+
+    def start_pose(self) -> np.ndarray:
+        """The desired pose at t = 0, shape (3,): where a robot should start to track it."""
+        return self.sample(0.0).position
+
+    def to_dict(self) -> dict[str, Any]:
+        """``{"name": ..., **parameters}``: what :func:`make` takes back."""
+        return {"name": self.name, **dataclasses.asdict(self)}
+
+
+def _stack(*columns: Any) -> np.ndarray:
+    return np.stack(np.broadcast_arrays(*columns), axis=-1)
+
+
+@dataclass(frozen=True)
+class Table2(Trajectory):
+    """Section 6.1's straight line (Table 2).
+
+    x_d' = y_d' = 0.008 t m/s for t < 10 s, then 0.08 m/s; phi_d' = -pi/60 rad/s. Starting
+    at x_d = y_d = 0 and phi_d = ``phi0``. Past 30 s the last row of the table continues.
+    """
+
+    name: ClassVar[str] = "table2"
+    nominal_duration: ClassVar[float] = 30.0
+    phi0: float = _param(math.pi / 2, "initial desired posture", "rad")
+
+    def _evaluate(self, t):
+        early = t < 10.0
+        s = np.where(early, 0.004 * t**2, 0.4 + 0.08 * (t - 10.0))
+        v = np.where(early, 0.008 * t, 0.08)
+        a = np.where(early, 0.008, 0.0)
+        rate = -math.pi / 60
+        zero = np.zeros_like(t)
+        return _stack(s, s, self.phi0 + rate * t), _stack(v, v, zero + rate), _stack(a, a, zero)
+
+
+@dataclass(frozen=True)
+class Table3(Trajectory):
+    """Section 6.2's four quarter circles (Table 3), starting at the origin with phi_d = 0.
+
+    Each 15 s piece gives x_d', y_d' as (pi/60) times a cosine or sine of pi t / 30 and a
+    constant phi_d'; the velocity jumps at 0, 15, 30 and 45 s while the path (radius 0.5 m)
+    stays continuous. Past 60 s the last piece continues.
+    """
+
+    name: ClassVar[str] = "table3"
+    nominal_duration: ClassVar[float] = 60.0
+
+    # Per piece: (alpha, beta) with x_d' = (pi/60)(alpha cos + beta sin)(pi t/30), likewise
+    # y_d', and phi_d' [rad/s]. Rows of Table 3.
+    _X: ClassVar = ((1.0, 0.0), (0.0, -1.0), (0.0, 1.0), (1.0, 0.0))
+    _Y: ClassVar = ((0.0, 1.0), (-1.0, 0.0), (1.0, 0.0), (0.0, 1.0))
+    _PHI: ClassVar = (0.0, math.pi / 60, 0.0, -math.pi / 60)
+    _STARTS: ClassVar = (0.0, 15.0, 30.0, 45.0)
+    _W: ClassVar = math.pi / 30
+    _V: ClassVar = math.pi / 60
+
+    @classmethod
+    def _harmonic(cls, coeffs, t):
+        a, b = coeffs
+        c, s = np.cos(cls._W * t), np.sin(cls._W * t)
+        pos = cls._V / cls._W * (a * s - b * c)  # antiderivative of the velocity
+        return pos, cls._V * (a * c + b * s), cls._V * cls._W * (b * c - a * s)
+
+    @classmethod
+    def _offsets(cls):
+        """Integration constants making each piece start where the last one ended."""
+        x = [0.0 - cls._harmonic(cls._X[0], 0.0)[0]]
+        y = [0.0 - cls._harmonic(cls._Y[0], 0.0)[0]]
+        phi = [0.0]
+        for k in range(1, 4):
+            tk = cls._STARTS[k]
+            x.append(x[-1] + cls._harmonic(cls._X[k - 1], tk)[0] - cls._harmonic(cls._X[k], tk)[0])
+            y.append(y[-1] + cls._harmonic(cls._Y[k - 1], tk)[0] - cls._harmonic(cls._Y[k], tk)[0])
+            phi.append(phi[-1] + cls._PHI[k - 1] * (tk - cls._STARTS[k - 1]))
+        return x, y, phi
+
+    def _evaluate(self, t):
+        piece = np.clip(np.searchsorted(self._STARTS, t, side="right") - 1, 0, 3)
+        x0, y0, phi0 = (np.asarray(v)[piece] for v in self._offsets())
+        alpha_x, beta_x = (np.asarray(v)[piece] for v in zip(*self._X))
+        alpha_y, beta_y = (np.asarray(v)[piece] for v in zip(*self._Y))
+        xp, xv, xa = self._harmonic((alpha_x, beta_x), t)
+        yp, yv, ya = self._harmonic((alpha_y, beta_y), t)
+        rate = np.asarray(self._PHI)[piece]
+        start = np.asarray(self._STARTS)[piece]
+        return (
+            _stack(x0 + xp, y0 + yp, phi0 + rate * (t - start)),
+            _stack(xv, yv, rate),
+            _stack(xa, ya, np.zeros_like(t)),
+        )
+
+
+def _smooth_ramp(t: np.ndarray, rate: float, ramp: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A phase theta(t) whose rate rises from 0 to ``rate`` over ``ramp`` seconds.
+
+    The rate follows the smoothstep 3u^2 - 2u^3 (u = t/ramp), so the phase's second
+    derivative is continuous. Returns theta, theta', theta''. Before t = 0 the phase is 0.
+    """
+    t = np.maximum(t, 0.0)
+    if ramp <= 0.0:
+        return rate * t, np.full_like(t, rate), np.zeros_like(t)
+    u = np.minimum(t / ramp, 1.0)
+    during = t < ramp
+    theta = np.where(during, rate * ramp * (u**3 - 0.5 * u**4), rate * (0.5 * ramp + (t - ramp)))
+    theta_d = rate * (3 * u**2 - 2 * u**3)
+    theta_dd = np.where(during, rate * (6 * u - 6 * u**2) / ramp, 0.0)
+    return theta, theta_d, theta_dd
+
+
+@dataclass(frozen=True)
+class _PhaseTrajectory(Trajectory):
+    """A path P(theta) traversed with a smoothly ramped phase rate."""
+
+    def _rate(self) -> float:
+        raise NotImplementedError
+
+    def _ramp(self) -> float:
+        return self.ramp  # type: ignore[attr-defined]
+
+    def _path(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        raise NotImplementedError
+
+    def _evaluate(self, t):
+        theta, theta_d, theta_dd = _smooth_ramp(t, self._rate(), self._ramp())
+        p, dp, ddp = self._path(theta)
+        return p, dp * theta_d[..., None], ddp * (theta_d**2)[..., None] + dp * theta_dd[..., None]
+
+
+@dataclass(frozen=True)
+class Circle(_PhaseTrajectory):
+    """A circle through the start point, counter-clockwise, centre ``radius`` to the left.
+
+    ``heading`` "fixed" keeps phi_d = ``phi0``; "tangent" turns the platform with the path.
+    """
+
+    name: ClassVar[str] = "circle"
+    radius: float = _param(0.5, "radius", "m", 0.0)
+    period: float = _param(30.0, "time for one lap", "s", 0.0)
+    x0: float = _param(0.0, "start x", "m")
+    y0: float = _param(0.0, "start y", "m")
+    phi0: float = _param(0.0, "initial posture", "rad")
+    ramp: float = _param(3.0, "time to reach full speed", "s", at_least=0.0)
+    heading: str = field(default="fixed", metadata={"help": "fixed or tangent", "choices": ("fixed", "tangent")})
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.heading not in ("fixed", "tangent"):
+            raise TrajectoryError(f"circle.heading: must be 'fixed' or 'tangent', got {self.heading!r}")
+
+    def _rate(self) -> float:
+        return 2 * math.pi / self.period
+
+    def _path(self, theta):
+        r, c, s = self.radius, np.cos(theta), np.sin(theta)
+        turn = 1.0 if self.heading == "tangent" else 0.0
+        zero = np.zeros_like(theta)
+        return (
+            _stack(self.x0 + r * s, self.y0 + r * (1 - c), self.phi0 + turn * theta),
+            _stack(r * c, r * s, zero + turn),
+            _stack(-r * s, r * c, zero),
+        )
+
+
+@dataclass(frozen=True)
+class FigureEight(_PhaseTrajectory):
+    """A figure eight (lemniscate of Gerono) through the start point, posture fixed."""
+
+    name: ClassVar[str] = "figure8"
+    width: float = _param(1.0, "half-length along x", "m", 0.0)
+    height: float = _param(0.5, "half-width along y", "m", 0.0)
+    period: float = _param(40.0, "time for one full eight", "s", 0.0)
+    x0: float = _param(0.0, "centre x", "m")
+    y0: float = _param(0.0, "centre y", "m")
+    phi0: float = _param(0.0, "posture", "rad")
+    ramp: float = _param(3.0, "time to reach full speed", "s", at_least=0.0)
+
+    def _rate(self) -> float:
+        return 2 * math.pi / self.period
+
+    def _path(self, theta):
+        a, b = self.width, self.height
+        s, c = np.sin(theta), np.cos(theta)
+        s2, c2 = np.sin(2 * theta), np.cos(2 * theta)
+        zero = np.zeros_like(theta)
+        return (
+            _stack(self.x0 + a * s, self.y0 + 0.5 * b * s2, zero + self.phi0),
+            _stack(a * c, b * c2, zero),
+            _stack(-a * s, -2 * b * s2, zero),
+        )
+
+
+@dataclass(frozen=True)
+class Spin(_PhaseTrajectory):
+    """Turning in place at ``x0``, ``y0`` at ``rate`` rad/s (negative turns clockwise)."""
+
+    name: ClassVar[str] = "spin"
+    rate: float = _param(0.3, "yaw rate", "rad/s")
+    x0: float = _param(0.0, "x", "m")
+    y0: float = _param(0.0, "y", "m")
+    phi0: float = _param(0.0, "initial posture", "rad")
+    ramp: float = _param(3.0, "time to reach full rate", "s", at_least=0.0)
+
+    def _rate(self) -> float:
+        return self.rate
+
+    def _path(self, theta):
+        zero = np.zeros_like(theta)
+        return _stack(zero + self.x0, zero + self.y0, self.phi0 + theta), _stack(zero, zero, zero + 1.0), _stack(zero, zero, zero)
+
+
+def _blended_polyline(points: np.ndarray, speed: float, yaw_rate: float, blend: float):
+    """Breakpoints and velocity jumps of a polyline traversed at constant rates.
+
+    Segment k runs from points[k] to points[k+1] in a time set by ``speed`` [m/s] and
+    ``yaw_rate`` [rad/s] (whichever is slower), at least ``blend``. Returns (t0 (K+1,),
+    jumps (K+1, 3)): the velocity changes at each corner, start and end included.
+    """
+    deltas = np.diff(points, axis=0)
+    durations = np.maximum.reduce(
+        [np.hypot(deltas[:, 0], deltas[:, 1]) / speed, np.abs(deltas[:, 2]) / yaw_rate, np.full(len(deltas), blend)]
+    )
+    velocities = deltas / durations[:, None]
+    corners = np.concatenate([[0.0], np.cumsum(durations)]) + 0.5 * blend
+    jumps = np.diff(np.vstack([np.zeros(3), velocities, np.zeros(3)]), axis=0)
+    return corners, jumps
+
+
+@dataclass(frozen=True)
+class Waypoints(Trajectory):
+    """Piecewise-linear through poses [x, y, phi], each corner blended with continuous acceleration.
+
+    Every velocity change (start, corners, stop) is spread over ``blend`` seconds by a
+    smoothstep, symmetric about the corner time, so the trajectory starts and ends at rest,
+    cuts each corner by a little, and ends exactly at the last pose.
+    """
+
+    name: ClassVar[str] = "waypoints"
+    points: tuple = field(
+        default=((0.0, 0.0, 0.0), (1.0, 0.0, 0.0), (1.0, 1.0, math.pi / 2), (0.0, 1.0, math.pi / 2), (0.0, 0.0, 0.0)),
+        metadata={"help": "poses [x m, y m, phi rad], at least two"},
+    )
+    speed: float = _param(0.1, "travel speed", "m/s", 0.0)
+    yaw_rate: float = _param(0.2, "turning rate", "rad/s", 0.0)
+    blend: float = _param(2.0, "corner blend time", "s", 0.0)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        try:
+            pts = np.asarray(self.points, dtype=float)
+        except (TypeError, ValueError):
+            raise TrajectoryError(f"waypoints.points: must be a list of [x, y, phi], got {self.points!r}") from None
+        if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) < 2:
+            raise TrajectoryError(f"waypoints.points: need at least two [x, y, phi] poses, got shape {pts.shape}")
+        if not np.all(np.isfinite(pts)):
+            raise TrajectoryError("waypoints.points: every coordinate must be finite")
+        object.__setattr__(self, "points", tuple(tuple(float(v) for v in p) for p in pts))
+
+    @property
+    def nominal_duration(self) -> float:  # type: ignore[override]
+        corners, _ = _blended_polyline(np.asarray(self.points), self.speed, self.yaw_rate, self.blend)
+        return float(corners[-1] + 0.5 * self.blend)
+
+    def _evaluate(self, t):
+        pts = np.asarray(self.points)
+        corners, jumps = _blended_polyline(pts, self.speed, self.yaw_rate, self.blend)
+        b = self.blend
+        u = np.clip((t[..., None] - corners) / b + 0.5, 0.0, 1.0)  # (..., K+1)
+        after = (t[..., None] - corners) / b + 0.5 > 1.0
+        step = 3 * u**2 - 2 * u**3
+        integral = np.where(after, b * (0.5 + ((t[..., None] - corners) / b + 0.5 - 1.0)), b * (u**3 - 0.5 * u**4))
+        slope = np.where((u > 0) & (u < 1), (6 * u - 6 * u**2) / b, 0.0)
+        return pts[0] + integral @ jumps, step @ jumps, slope @ jumps
+
+
+@dataclass(frozen=True)
+class Line(Waypoints):
+    """A straight run of ``length`` metres along ``direction``, from rest to rest."""
+
+    name: ClassVar[str] = "line"
+    points: tuple = field(default=((0.0, 0.0, 0.0), (1.0, 0.0, 0.0)), metadata={"help": "derived", "derived": True})
+    length: float = _param(1.0, "distance", "m", 0.0)
+    direction: float = _param(0.0, "direction of travel from Xw", "rad")
+    x0: float = _param(0.0, "start x", "m")
+    y0: float = _param(0.0, "start y", "m")
+    phi0: float = _param(0.0, "posture", "rad")
+
+    def __post_init__(self) -> None:
+        end = (
+            self.x0 + self.length * math.cos(self.direction),
+            self.y0 + self.length * math.sin(self.direction),
+            self.phi0,
+        )
+        object.__setattr__(self, "points", ((self.x0, self.y0, self.phi0), end))
+        super().__post_init__()
+
+    def to_dict(self) -> dict[str, Any]:
+        d = super().to_dict()
+        d.pop("points")
+        return d
+
+
+@dataclass(frozen=True)
+class Anchored(Trajectory):
+    """Another trajectory started at time ``t0`` from pose ``origin`` [x, y, phi].
+
+    The base trajectory's own start pose is moved to ``origin`` (translated and rotated
+    about it); before ``t0`` the desired pose holds at its start, at rest.
+    """
+
+    name: ClassVar[str] = "anchored"
+    base: Trajectory = field(default_factory=Table3)
+    t0: float = 0.0
+    origin: tuple = (0.0, 0.0, 0.0)
+
+    def _evaluate(self, t):
+        tau = np.maximum(t - self.t0, 0.0)
+        waiting = (t < self.t0)[..., None]
+        pos, vel, acc = self.base.sample(tau)
+        start = self.base.start_pose()
+        yaw = self.origin[2] - start[2]
+        c, s = math.cos(yaw), math.sin(yaw)
+        rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        pos = (pos - start) @ rot.T + np.asarray(self.origin)
+        return pos, np.where(waiting, 0.0, vel @ rot.T), np.where(waiting, 0.0, acc @ rot.T)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {**self.base.to_dict(), "t0": self.t0, "origin": list(self.origin)}
+
+
+TRAJECTORIES: dict[str, type[Trajectory]] = {
+    cls.name: cls for cls in (Table2, Table3, Circle, FigureEight, Line, Spin, Waypoints)
+}
+
+
+def parameters(name: str) -> dict[str, dict[str, Any]]:
+    """The parameters of trajectory ``name``: {field: {"default", "help", "unit", ...}}."""
+    cls = _lookup(name)
+    out = {}
+    for f in dataclasses.fields(cls):
+        if f.metadata.get("derived"):
+            continue
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc]
+        out[f.name] = {"default": default, **{k: v for k, v in f.metadata.items() if v is not None}}
+    return out
+
+
+def _lookup(name: str) -> type[Trajectory]:
+    if not isinstance(name, str) or name not in TRAJECTORIES:
+        raise TrajectoryError(f"unknown trajectory {name!r}; known: {', '.join(TRAJECTORIES)}")
+    return TRAJECTORIES[name]
+
+
+def make(name: str, **params: Any) -> Trajectory:
+    """Build trajectory ``name`` with the given parameters (the rest keep their defaults)."""
+    cls = _lookup(name)
+    known = parameters(name)
+    for key in params:
+        if key not in known:
+            raise TrajectoryError(f"{name}: unknown parameter {key!r}; known: {', '.join(known) or 'none'}")
+    try:
+        return cls(**params)
+    except TypeError as exc:
+        raise TrajectoryError(f"{name}: {exc}") from None
