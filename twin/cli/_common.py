@@ -1,0 +1,66 @@
+"""Argument helpers shared by the commands."""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+from collections.abc import Iterator
+from pathlib import Path
+
+from tqdm import tqdm
+
+from twin import dynamics
+from twin.cli import CommandError
+from twin.params import RobotParams
+
+
+def add_model_options(parser: argparse.ArgumentParser) -> None:
+    """--plant, --controller, --params, --controller-params, --substeps."""
+    models = sorted(dynamics.MODELS)
+    parser.add_argument("--plant", default="paper", choices=models, help="model that moves (default: paper)")
+    parser.add_argument("--controller", default="paper", choices=models, help="controller's model (default: paper)")
+    parser.add_argument("--params", type=Path, metavar="TOML", help="plant parameters (default: the scenario's)")
+    parser.add_argument("--controller-params", type=Path, metavar="TOML",
+                        help="controller parameters (default: the scenario's)")
+    parser.add_argument("--substeps", type=int, default=4, help="RK4 steps per sampling period (default: 4)")
+
+
+def add_gain_options(parser: argparse.ArgumentParser) -> None:
+    """--kp and --kv: one value for every axis or three (x, y, phi)."""
+    parser.add_argument("--kp", type=float, nargs="+", metavar="K", help="Kp [1/s^2]: one value or three (x y phi)")
+    parser.add_argument("--kv", type=float, nargs="+", metavar="K", help="Kv [1/s]: one value or three (x y phi)")
+
+
+def gains(values: list[float] | None, name: str) -> tuple[float, float, float] | None:
+    if values is None:
+        return None
+    if len(values) == 1:
+        values = values * 3
+    if len(values) != 3:
+        raise CommandError(f"--{name} takes one value or three (x y phi), got {len(values)}")
+    return tuple(values)  # type: ignore[return-value]
+
+
+def load_params(path: Path | None) -> RobotParams | None:
+    if path is None:
+        return None
+    try:
+        return RobotParams.from_toml(path)
+    except (OSError, ValueError) as exc:
+        raise CommandError(str(exc)) from None
+
+
+@contextlib.contextmanager
+def progress(total: int, desc: str) -> Iterator[tqdm]:
+    """A progress bar that shows itself only if the work takes more than a second."""
+    with tqdm(total=total, desc=desc, unit="step", delay=1.0, leave=False, dynamic_ncols=True) as bar:
+        yield bar
+
+
+def run_with_progress(sim, duration: float, desc: str):
+    """:func:`twin.sim.run` with a progress bar."""
+    from twin.sim import run
+
+    steps = int(round(duration / sim.period))
+    with progress(steps, desc) as bar:
+        return run(sim, duration, progress=lambda k: bar.update(k - bar.n))

@@ -1,0 +1,116 @@
+"""``omnitwin simulate`` and ``omnitwin reproduce``: headless runs, CSVs and figures."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+import numpy as np
+
+from twin import sim
+from twin.cli import CommandError
+from twin.cli._common import add_gain_options, add_model_options, gains, load_params, run_with_progress
+from twin.control import GainError
+from twin.params import ParameterError
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("simulate", help="run a scenario headless and summarise it",
+                       description="Run a scenario (table2, table3, or a trajectory name) and print its errors.")
+    p.add_argument("scenario", help="table2, table3, or a trajectory: " + ", ".join(sim.trajectory.TRAJECTORIES))
+    p.add_argument("--duration", type=float, help="seconds to simulate (default: the scenario's)")
+    add_gain_options(p)
+    add_model_options(p)
+    p.add_argument("--out", type=Path, metavar="CSV", help="write every sampling instant to this CSV")
+    p.add_argument("--plot", type=Path, metavar="PNG", help="write a figure of the run")
+    p.set_defaults(func=simulate)
+
+    r = sub.add_parser("reproduce", help="reproduce the paper's Section 6 runs as CSVs and figures")
+    r.add_argument("--out", type=Path, default=Path("out/reproduce"), help="output folder (default: out/reproduce)")
+    add_model_options(r)
+    r.set_defaults(func=reproduce)
+
+
+def _build(args: argparse.Namespace, name: str) -> tuple[sim.Simulation, sim.Scenario]:
+    try:
+        scenario = sim.scenario(name)
+        simulation = sim.build(
+            scenario, plant=args.plant, controller=args.controller,
+            plant_params=load_params(args.params), controller_params=load_params(args.controller_params),
+            kp=gains(getattr(args, "kp", None), "kp"), kv=gains(getattr(args, "kv", None), "kv"),
+            substeps=args.substeps,
+        )
+    except (sim.ScenarioError, GainError, ParameterError, ValueError) as exc:
+        raise CommandError(str(exc)) from None
+    return simulation, scenario
+
+
+def format_summary(name: str, run: sim.Run, plant: str, controller: str) -> str:
+    s = run.summary()
+    rows = [
+        f"{name}: {run.t[-1]:.2f} s at T = {run.period * 1e3:g} ms, plant {plant}, controller {controller}",
+        f"{'':14}{'x [m]':>14}{'y [m]':>14}{'phi [rad]':>14}",
+        f"{'max |e|':14}" + "".join(f"{v:14.6g}" for v in s["max_abs_error"]),
+        f"{'final e':14}" + "".join(f"{v:14.6g}" for v in s["final_error"]),
+        f"{'':14}{'u_r1':>14}{'u_l1':>14}{'u_r2':>14}{'u_l2':>14}",
+        f"{'max |u| [N m]':14}" + "".join(f"{v:14.6g}" for v in s["max_abs_torque"]),
+    ]
+    return "\n".join(rows)
+
+
+def _write(path: Path | None, writer, what: str) -> None:
+    if path is None:
+        return
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        writer(path)
+    except OSError as exc:
+        raise CommandError(f"cannot write {what} {path}: {exc}") from None
+    print(f"wrote {path}")
+
+
+def simulate(args: argparse.Namespace) -> int:
+    from twin import plotting
+
+    simulation, scenario = _build(args, args.scenario)
+    duration = scenario.duration if args.duration is None else args.duration
+    if not (math.isfinite(duration) and duration >= 0):
+        raise CommandError(f"--duration must be a non-negative number of seconds, got {duration}")
+    run = run_with_progress(simulation, duration, args.scenario)
+    run.scenario = args.scenario
+    print(format_summary(args.scenario, run, args.plant, args.controller))
+    _write(args.out, run.write_csv, "CSV")
+    _write(args.plot, lambda p: plotting.plot_motion(run, simulation.plant.params, p, title=scenario.description), "figure")
+    return 0
+
+
+def reproduce(args: argparse.Namespace) -> int:
+    from twin import plotting
+
+    out: Path = args.out
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise CommandError(f"cannot create {out}: {exc}") from None
+    args.kp = args.kv = None
+    figures = {"table2": ("fig10_table2_motion.png", "fig11_table2_errors.png"),
+               "table3": ("fig12_table3_motion.png", "fig13_table3_errors.png")}
+    for name, (motion, errors) in figures.items():
+        simulation, scenario = _build(args, name)
+        run = run_with_progress(simulation, scenario.duration, name)
+        run.scenario = name
+        print(format_summary(name, run, args.plant, args.controller))
+        params = simulation.plant.params
+        _write(out / f"{name}.csv", run.write_csv, "CSV")
+        _write(out / motion, lambda p: plotting.plot_motion(run, params, p, title=scenario.description), "figure")
+        reference = None
+        if name == "table2":
+            reference = {"Eq 36: -(pi/60) t exp(-t)": -(math.pi / 60) * run.t * np.exp(-run.t)}
+        _write(out / errors, lambda p: plotting.plot_errors(run, p, title=scenario.description, reference=reference),
+               "figure")
+        if name == "table3":
+            _write(out / "fig14_table3_topviews.png",
+                   lambda p: plotting.plot_topviews(run, params, (0.5, 15, 30, 45, 59.5), p,
+                                                    title="casters around 0, 15, 30, 45 and 60 s"), "figure")
+    return 0
