@@ -29,17 +29,17 @@ from twin.kinematics import A_inv, B_star, assemble, backend, caster_frame_veloc
 from twin.params import RobotParams
 
 __all__ = [
+    "G1",
+    "G2",
+    "H1",
+    "H2",
+    "MODELS",
     "C",
     "D",
     "Dinv",
     "E",
     "E_star",
     "F",
-    "G1",
-    "G2",
-    "H1",
-    "H2",
-    "MODELS",
     "Model",
     "PaperModel",
     "make_model",
@@ -243,7 +243,7 @@ def _stack(rows: list[list[Any]], shape: tuple[int, ...]) -> np.ndarray:
 
 def _blockdiag(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     shape = np.broadcast_shapes(a.shape[:-2], b.shape[:-2])
-    out = np.zeros(shape + (a.shape[-2] + b.shape[-2], a.shape[-1] + b.shape[-1]))
+    out = np.zeros((*shape, a.shape[-2] + b.shape[-2], a.shape[-1] + b.shape[-1]))
     out[..., : a.shape[-2], : a.shape[-1]] = a
     out[..., a.shape[-2] :, a.shape[-1] :] = b
     return out
@@ -271,7 +271,12 @@ def E_star(params: Any, phi: np.ndarray) -> np.ndarray:
     h = 0.5 * (params.L1 - params.L2)
     ass, asc, acc = h * n * n, h * n * c, h * c * c
     return _stack(
-        [[params.L2 + acc, asc, -n], [asc, params.L2 + ass, c], [params.L1 - acc, -asc, n], [-asc, params.L1 - ass, -c]],
+        [
+            [params.L2 + acc, asc, -n],
+            [asc, params.L2 + ass, c],
+            [params.L1 - acc, -asc, n],
+            [-asc, params.L1 - ass, -c],
+        ],
         np.shape(phi),
     ) / L
 
@@ -279,7 +284,8 @@ def E_star(params: Any, phi: np.ndarray) -> np.ndarray:
 def C(params: Any) -> np.ndarray:
     """C = blockdiag(C_1, C_2) of Eqs 16 and 21, shape (4, 4)."""
     blocks = []
-    for m_i, I_i, sg, d in ((params.m1, params.I1, params.sg1, params.d1), (params.m2, params.I2, params.sg2, params.d2)):
+    casters = ((params.m1, params.I1, params.sg1, params.d1), (params.m2, params.I2, params.sg2, params.d2))
+    for m_i, I_i, sg, d in casters:
         j = (I_i + m_i * sg**2) / d
         blocks.append(0.5 * np.array([[m_i, j], [m_i, -j]]))
     return _blockdiag(*blocks)
@@ -322,7 +328,8 @@ def _F_dot(params: Any, phi1, phi2, rate1, rate2) -> np.ndarray:
 
 def _A_inv_dot(params: Any, phi1, phi2, rate1, rate2) -> np.ndarray:
     blocks = []
-    for phi, r, d, s, rate in ((phi1, params.r1, params.d1, params.s1, rate1), (phi2, params.r2, params.d2, params.s2, rate2)):
+    casters = ((phi1, params.r1, params.d1, params.s1, rate1), (phi2, params.r2, params.d2, params.s2, rate2))
+    for phi, r, d, s, rate in casters:
         c, n = np.cos(phi), np.sin(phi)
         rows = [[-n - d / s * c, c - d / s * n], [-n + d / s * c, c + d / s * n]]
         blocks.append((rate / r)[..., None, None] * _stack(rows, np.shape(phi)))
@@ -364,7 +371,9 @@ def G2(params: Any, q: np.ndarray, xv: np.ndarray) -> np.ndarray:
     rate1, rate2, rate = _rates(params, q, xv)
     Iw, R, _, _ = _diagonals(params)
     Rinv_Iw = np.linalg.inv(R) @ Iw
-    first = (Rinv_Iw @ _A_inv_dot(params, phi1, phi2, rate1, rate2) + C(params) @ _F_dot(params, phi1, phi2, rate1, rate2)) @ B_star(params, phi)
+    A_inv_dot = _A_inv_dot(params, phi1, phi2, rate1, rate2)
+    F_dot = _F_dot(params, phi1, phi2, rate1, rate2)
+    first = (Rinv_Iw @ A_inv_dot + C(params) @ F_dot) @ B_star(params, phi)
     second = (Rinv_Iw @ A_inv(params, phi1, phi2) + C(params) @ F(params, phi1, phi2)) @ _B_star_dot(params, phi, rate)
     return first + second
 
@@ -374,7 +383,9 @@ def H1(params: Any, q: np.ndarray, xv: np.ndarray) -> np.ndarray:
     phi, phi1, phi2 = _angles(q)
     rate1, rate2, rate = _rates(params, q, xv)
     Iw, R, _, _ = _diagonals(params)
-    first = (Iw @ _A_inv_dot(params, phi1, phi2, rate1, rate2) + R @ C(params) @ _F_dot(params, phi1, phi2, rate1, rate2)) @ B_star(params, phi)
+    A_inv_dot = _A_inv_dot(params, phi1, phi2, rate1, rate2)
+    F_dot = _F_dot(params, phi1, phi2, rate1, rate2)
+    first = (Iw @ A_inv_dot + R @ C(params) @ F_dot) @ B_star(params, phi)
     second = (Iw @ A_inv(params, phi1, phi2) + R @ C(params) @ F(params, phi1, phi2)) @ _B_star_dot(params, phi, rate)
     return first + second
 
@@ -390,7 +401,8 @@ def H2(params: Any, q: np.ndarray) -> np.ndarray:
 def reference_forward(params: Any, q: np.ndarray, xv: np.ndarray, u: np.ndarray) -> np.ndarray:
     """Eq 28 by its matrices: xv' = G1 (R^-1 K u - G2 xv), shape (..., 3)."""
     _, R, K, _ = _diagonals(params)
-    rhs = np.linalg.inv(R) @ K @ np.asarray(u, dtype=float)[..., None] - G2(params, q, xv) @ np.asarray(xv, dtype=float)[..., None]
+    u = np.asarray(u, dtype=float)[..., None]
+    rhs = np.linalg.inv(R) @ K @ u - G2(params, q, xv) @ np.asarray(xv, dtype=float)[..., None]
     return (G1(params, q) @ rhs)[..., 0]
 
 

@@ -121,7 +121,7 @@ def wheel_speeds(params: Any, q: np.ndarray, xv: np.ndarray) -> np.ndarray:
 
 def caster_rates(params: Any, q: np.ndarray, xv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Absolute caster rates (phi1', phi2') from Eq 4 with Eq 8, each of the batch shape [rad/s]."""
-    xp, single, batch, (_, _, phi, phi1, phi2), (vx, vy, wz) = _unpack(params, q, xv)
+    xp, _single, batch, (_, _, phi, phi1, phi2), (vx, vy, wz) = _unpack(params, q, xv)
     f = caster_frame_velocities(xp, params, phi, phi1, phi2, vx, vy, wz)
     rate1 = np.broadcast_to(np.asarray(f[5] / params.s1, dtype=float), batch)
     rate2 = np.broadcast_to(np.asarray(f[9] / params.s2, dtype=float), batch)
@@ -191,7 +191,7 @@ def A_i_inv(params: Any, phi_i: np.ndarray, i: int) -> np.ndarray:
 
 def A_inv(params: Any, phi1: np.ndarray, phi2: np.ndarray) -> np.ndarray:
     """blockdiag(A_1^-1, A_2^-1), shape (..., 4, 4) (Eq 9)."""
-    out = np.zeros(np.broadcast_shapes(np.shape(phi1), np.shape(phi2)) + (4, 4))
+    out = np.zeros((*np.broadcast_shapes(np.shape(phi1), np.shape(phi2)), 4, 4))
     out[..., :2, :2] = A_i_inv(params, phi1, 1)
     out[..., 2:, 2:] = A_i_inv(params, phi2, 2)
     return out

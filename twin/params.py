@@ -77,7 +77,7 @@ class RobotParams:
     L1: float = 0.39
     L2: float = 0.41
     m: float = 22.0
-    I: float = 3.65  # noqa: E741 - Table 1's name for the platform's inertia
+    I: float = 3.65
     k1: float = 2.6
     k2: float = 2.6
 

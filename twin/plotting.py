@@ -13,11 +13,11 @@ from typing import Any
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from twin.params import RobotParams  # noqa: E402
-from twin.sim import Run  # noqa: E402
+from twin.params import RobotParams
+from twin.sim import Run
 
 __all__ = ["PLATFORM_LENGTH", "PLATFORM_WIDTH", "draw_robot", "plot_errors", "plot_motion", "plot_topviews"]
 
@@ -31,7 +31,8 @@ def draw_robot(ax: Any, params: RobotParams, q: Sequence[float], color: str = "C
     c, s = np.cos(phi), np.sin(phi)
     X, Y = np.array([c, s]), np.array([-s, c])
     p = np.array([x, y])
-    corners = [p + a * PLATFORM_LENGTH / 2 * X + b * PLATFORM_WIDTH / 2 * Y for a, b in ((1, 1), (-1, 1), (-1, -1), (1, -1), (1, 1))]
+    signs = ((1, 1), (-1, 1), (-1, -1), (1, -1), (1, 1))
+    corners = [p + a * PLATFORM_LENGTH / 2 * X + b * PLATFORM_WIDTH / 2 * Y for a, b in signs]
     ax.plot(*np.array(corners).T, color=color, alpha=alpha, lw=1.0)
     for axis_offset, phi_i, r, d, s_i in ((params.L1, phi1, params.r1, params.d1, params.s1),
                                           (-params.L2, phi2, params.r2, params.d2, params.s2)):
@@ -99,7 +100,7 @@ def plot_errors(run: Run, path: str | Path, title: str = "", reference: dict[str
     plt.close(fig)
 
 
-def plot_topviews(run: Run, params: RobotParams, times: Sequence[float], path: str | Path, window: float = 1.5,
+def plot_topviews(run: Run, params: RobotParams, path: str | Path, times: Sequence[float], window: float = 2.0,
                   title: str = "") -> None:
     """Close-ups of the robot around given times, drawn every 0.5 s over +-1 s (Fig 14)."""
     fig, axes = plt.subplots(1, len(times), figsize=(3.2 * len(times), 3.6))
@@ -109,7 +110,8 @@ def plot_topviews(run: Run, params: RobotParams, times: Sequence[float], path: s
             draw_robot(ax, params, run.q[k], color=f"C{j}", alpha=0.8)
         centre = run.q[ks[len(ks) // 2], :2]
         ax.plot(run.xd[:, 0], run.xd[:, 1], "k--", lw=0.6)
-        ax.set(xlim=(centre[0] - window / 2, centre[0] + window / 2), ylim=(centre[1] - window / 2, centre[1] + window / 2),
+        half = window / 2
+        ax.set(xlim=(centre[0] - half, centre[0] + half), ylim=(centre[1] - half, centre[1] + half),
                aspect="equal", title=f"around {t:.0f} s")
         ax.tick_params(labelsize=7)
     if title:

@@ -26,7 +26,6 @@ import numpy as np
 from twin import dynamics, trajectory
 from twin.control import Gains, ResolvedAccelerationController
 from twin.dynamics import Model
-from twin.kinematics import components
 from twin.params import RobotParams
 
 __all__ = [
@@ -81,6 +80,14 @@ def _rk4(f: Callable[[Any], Any], y: Any, h: float, n: int, single: bool) -> Any
             k4 = np.array(f(y + h * k3))
             y = y + (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
     return y
+
+
+def _pack_single(values: Sequence[float]) -> np.ndarray:
+    return np.array(values, dtype=float)
+
+
+def _pack_batch(values: Sequence[Any]) -> np.ndarray:
+    return np.stack(np.broadcast_arrays(*values), -1)
 
 
 class Simulation:
@@ -236,7 +243,7 @@ class Simulation:
         self._u = u
         y = self._y
         rates = self.plant.rates(xp, y, u)
-        pack = (lambda v: np.array(v, dtype=float)) if self.single else (lambda v: np.stack(np.broadcast_arrays(*v), -1))
+        pack = _pack_single if self.single else _pack_batch
         sample = Sample(
             self.k, self.t, pack(y[:5]), pack(y[5:8]), pack(y[8:12]), pack(rates[8:12]), pack(u),
             pack(xd), pack(xvd), pack(xad), pack(e),
@@ -324,7 +331,7 @@ def run(sim: Simulation, duration: float, progress: Callable[[int], None] | None
     """
     if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration >= 0):
         raise ValueError(f"duration must be a non-negative number of seconds, got {duration!r}")
-    steps = int(round(duration / sim.period))
+    steps = round(duration / sim.period)
     samples = []
     for k in range(steps + 1):
         samples.append(sim.observe())

@@ -87,7 +87,7 @@ class Trajectory:
         """Desired values at time(s) t [s]."""
         t = np.asarray(t, dtype=float)
         pos, vel, acc = self._evaluate(t)
-        shape = t.shape + (3,)
+        shape = (*t.shape, 3)
         return Desired(
             np.broadcast_to(pos, shape).copy(), np.broadcast_to(vel, shape).copy(), np.broadcast_to(acc, shape).copy()
         )
@@ -302,7 +302,8 @@ class Spin(_PhaseTrajectory):
 
     def _path(self, theta):
         zero = np.zeros_like(theta)
-        return _stack(zero + self.x0, zero + self.y0, self.phi0 + theta), _stack(zero, zero, zero + 1.0), _stack(zero, zero, zero)
+        pose = _stack(zero + self.x0, zero + self.y0, self.phi0 + theta)
+        return pose, _stack(zero, zero, zero + 1.0), _stack(zero, zero, zero)
 
 
 def _blended_polyline(points: np.ndarray, speed: float, yaw_rate: float, blend: float):

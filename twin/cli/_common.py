@@ -61,6 +61,6 @@ def run_with_progress(sim, duration: float, desc: str):
     """:func:`twin.sim.run` with a progress bar."""
     from twin.sim import run
 
-    steps = int(round(duration / sim.period))
+    steps = round(duration / sim.period)
     with progress(steps, desc) as bar:
         return run(sim, duration, progress=lambda k: bar.update(k - bar.n))

@@ -59,12 +59,13 @@ def format_summary(name: str, run: sim.Run, plant: str, controller: str) -> str:
     return "\n".join(rows)
 
 
-def _write(path: Path | None, writer, what: str) -> None:
+def _write(path: Path | None, what: str, writer, *args, **kwargs) -> None:
+    """Call ``writer(*args, path, **kwargs)``, turning a file-system error into a CommandError."""
     if path is None:
         return
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        writer(path)
+        writer(*args, path, **kwargs)
     except OSError as exc:
         raise CommandError(f"cannot write {what} {path}: {exc}") from None
     print(f"wrote {path}")
@@ -80,8 +81,8 @@ def simulate(args: argparse.Namespace) -> int:
     run = run_with_progress(simulation, duration, args.scenario)
     run.scenario = args.scenario
     print(format_summary(args.scenario, run, args.plant, args.controller))
-    _write(args.out, run.write_csv, "CSV")
-    _write(args.plot, lambda p: plotting.plot_motion(run, simulation.plant.params, p, title=scenario.description), "figure")
+    _write(args.out, "CSV", run.write_csv)
+    _write(args.plot, "figure", plotting.plot_motion, run, simulation.plant.params, title=scenario.description)
     return 0
 
 
@@ -102,15 +103,13 @@ def reproduce(args: argparse.Namespace) -> int:
         run.scenario = name
         print(format_summary(name, run, args.plant, args.controller))
         params = simulation.plant.params
-        _write(out / f"{name}.csv", run.write_csv, "CSV")
-        _write(out / motion, lambda p: plotting.plot_motion(run, params, p, title=scenario.description), "figure")
+        _write(out / f"{name}.csv", "CSV", run.write_csv)
+        _write(out / motion, "figure", plotting.plot_motion, run, params, title=scenario.description)
         reference = None
         if name == "table2":
             reference = {"Eq 36: -(pi/60) t exp(-t)": -(math.pi / 60) * run.t * np.exp(-run.t)}
-        _write(out / errors, lambda p: plotting.plot_errors(run, p, title=scenario.description, reference=reference),
-               "figure")
+        _write(out / errors, "figure", plotting.plot_errors, run, title=scenario.description, reference=reference)
         if name == "table3":
-            _write(out / "fig14_table3_topviews.png",
-                   lambda p: plotting.plot_topviews(run, params, (0.5, 15, 30, 45, 59.5), p,
-                                                    title="casters around 0, 15, 30, 45 and 60 s"), "figure")
+            _write(out / "fig14_table3_topviews.png", "figure", plotting.plot_topviews, run, params,
+                   times=(0.5, 15, 30, 45, 59.5), title="casters around 0, 15, 30, 45 and 60 s")
     return 0
