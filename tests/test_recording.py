@@ -1,0 +1,202 @@
+"""MCAP recordings: written by ``simulate --record`` and the server's recorder, read back
+with the mcap library's own reader and with :func:`twin.recording.open_recording`."""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+from twin import recording, sim
+from twin.cli import main
+from twin.recording import Recorder, RecordingError, RecordingWriter, open_recording
+
+
+@pytest.fixture(scope="module")
+def table2_recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("rec") / "table2.mcap"
+    assert main(["simulate", "table2", "--duration", "5", "--record", str(path)]) == 0
+    return path
+
+
+def test_simulate_record_holds_every_step_in_order(table2_recording: Path) -> None:
+    with open(table2_recording, "rb") as fh:
+        reader = make_reader(fh)
+        summary = reader.get_summary()
+        messages = [(ch.topic, msg.sequence, msg.log_time, json.loads(msg.data))
+                    for _, ch, msg in reader.iter_messages(log_time_order=False)]
+    assert summary is not None and summary.statistics.message_count == 251  # 5 s at 20 ms, both ends
+    assert {topic for topic, *_ in messages} == {"omnitwin/robot0/state"}
+    seqs = [data["seq"] for *_, data in messages]
+    assert seqs == list(range(251)), "every step, none lost or reordered"
+    assert [s for _, s, _, _ in messages] == seqs  # the MCAP sequence is the state's seq
+    assert [t for _, _, t, _ in messages] == [round(k * 0.02 * 1e9) for k in range(251)]
+
+    run = sim.run(sim.build("table2"), 5.0)
+    q = np.array([data["q"] for *_, data in messages])
+    e = np.array([data["e"] for *_, data in messages])
+    np.testing.assert_array_equal(q, run.q)
+    np.testing.assert_array_equal(e, run.e)
+
+
+def test_channels_are_json_with_json_schemas_as_foxglove_reads_them(table2_recording: Path) -> None:
+    with open(table2_recording, "rb") as fh:
+        summary = make_reader(fh).get_summary()
+    assert summary is not None
+    for channel in summary.channels.values():
+        assert channel.message_encoding == "json"
+        schema = summary.schemas[channel.schema_id]
+        assert schema.encoding == "jsonschema"
+        assert json.loads(schema.data)["type"] == "object"
+
+
+def test_open_recording_reports_metadata_and_keys(table2_recording: Path) -> None:
+    rec = open_recording(table2_recording)
+    assert rec.keys == ["omnitwin/robot0/state"]
+    assert rec.robots == ["robot0"]
+    assert rec.message_count == 251 and not rec.truncated
+    assert rec.metadata["clock"] == "sim"
+    assert rec.metadata["scenario"] == "table2"
+    assert float(rec.metadata["period"]) == 0.02
+    states = list(rec.states("robot0"))
+    assert [s.data["seq"] for s in states] == list(range(251))
+    assert list(rec.states("nobody")) == []
+
+
+def test_truncated_file_gives_a_clear_error_and_recovers_its_complete_part(
+        table2_recording: Path, tmp_path: Path) -> None:
+    data = table2_recording.read_bytes()
+    for cut in (len(data) - 10, len(data) // 2, 40):
+        bad = tmp_path / f"cut{cut}.mcap"
+        bad.write_bytes(data[:cut])
+        with pytest.raises(RecordingError, match=r"is truncated.*recover=True"):
+            open_recording(bad)
+
+    # a writer killed mid-run: small chunks flushed, no summary, no footer
+    path = tmp_path / "killed.mcap"
+    writer = RecordingWriter(path, clock="sim", chunk_size=2048)
+    for k in range(500):
+        writer.write("omnitwin/r/state", {"seq": k, "t": k * 0.02}, k, k)
+    writer._file.flush()  # what reached the disk before the kill
+    partial = path.read_bytes()
+    writer.close()
+    (tmp_path / "partial.mcap").write_bytes(partial)
+    with pytest.raises(RecordingError, match="truncated"):
+        open_recording(tmp_path / "partial.mcap")
+    rec = open_recording(tmp_path / "partial.mcap", recover=True)
+    assert rec.truncated
+    seqs = [r.data["seq"] for r in rec.states()]
+    assert 0 < len(seqs) < 500 and len(seqs) == rec.message_count
+    assert seqs == list(range(len(seqs))), "the complete part, in order"
+
+
+@pytest.mark.parametrize("content, message", [
+    (b"", "not an MCAP file: it is empty"),
+    (b"t,x,y\n0,0,0\n" * 20, "not an MCAP file"),
+    (b"\x89PNG\r\n\x1a\n" + bytes(100), "not an MCAP file"),
+])
+def test_non_mcap_file_gives_a_clear_error(tmp_path: Path, content: bytes, message: str) -> None:
+    path = tmp_path / "run.mcap"
+    path.write_bytes(content)
+    with pytest.raises(RecordingError, match=message):
+        open_recording(path)
+
+
+def test_missing_file_and_folder_give_clear_errors(tmp_path: Path) -> None:
+    with pytest.raises(RecordingError, match="no such recording"):
+        open_recording(tmp_path / "nothing.mcap")
+    with pytest.raises(RecordingError, match="is a folder"):
+        open_recording(tmp_path)
+
+
+def test_cli_record_to_unwritable_place_is_a_clean_error(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    assert main(["simulate", "line", "--duration", "0.1", "--record", str(blocker / "run.mcap")]) == 2
+    assert "cannot write recording" in capsys.readouterr().err
+
+
+def test_writer_keeps_published_bytes_and_refuses_nan(tmp_path: Path) -> None:
+    path = tmp_path / "bytes.mcap"
+    payload = b'{"seq": 7, "t": 0.14, "note": "as published"}'
+    with RecordingWriter(path) as writer:
+        writer.write("omnitwin/a/state", payload, 1, 7)
+        writer.write_command("a", "gains", {"kp": [1, 1, 1]}, {"ok": False, "error": "kv missing"}, 2, t=0.14)
+        writer.write("omnitwin/a/hw/dac", {"seq": 0, "v": [0.0, 0.0, 0.0, 0.0]}, 3)
+        with pytest.raises(ValueError):
+            writer.write("omnitwin/a/state", {"seq": 8, "t": float("nan")}, 4, 8)
+    with open(path, "rb") as fh:
+        raw = [msg.data for _, _, msg in make_reader(fh).iter_messages(log_time_order=False)]
+    assert raw[0] == payload
+    rec = open_recording(path)
+    assert rec.keys == ["omnitwin/a/state", "omnitwin/a/cmd/gains", "omnitwin/a/hw/dac"]
+    kinds = [r.kind for r in rec.records()]
+    assert kinds == ["state", "command", "hw/dac"]
+    command = next(rec.records(kinds=["command"])).data
+    assert command == {"verb": "gains", "request": {"kp": [1, 1, 1]}, "reply": {"ok": False, "error": "kv missing"},
+                       "t": 0.14}
+    assert rec.schemas["omnitwin/a/cmd/gains"]["required"] == ["verb", "request", "reply"]
+
+
+def test_key_helpers() -> None:
+    assert recording.key_kind("omnitwin/r1/state") == "state"
+    assert recording.key_kind("omnitwin/r1/cmd/pause") == "command"
+    assert recording.key_kind("omnitwin/r1/hw/counts") == "hw/counts"
+    assert recording.robot_of("omnitwin/r1/plant/torque") == "r1"
+    assert recording.robot_of("elsewhere") is None
+
+
+@pytest.mark.timeout(30)
+def test_recorder_never_blocks_its_producer_and_loses_nothing(tmp_path: Path) -> None:
+    """The observer call only queues: a producer feeding it at full speed from another thread
+    is never held up by the disk, and every snapshot is written in order."""
+    path = tmp_path / "fleet.mcap"
+    robots = ["a", "b", "c"]
+
+    def encode(snap: SimpleNamespace):
+        for i, rid in enumerate(robots):
+            yield f"omnitwin/{rid}/state", {"seq": snap.seq, "t": snap.t, "q": [float(i)] * 5}, snap.seq
+
+    recorder = Recorder(RecordingWriter(path, metadata={"robots": ",".join(robots)}), encode)
+    n = 3000
+    longest = 0.0
+
+    def produce() -> None:
+        nonlocal longest
+        for k in range(n):
+            t0 = time.perf_counter()
+            recorder.observe(SimpleNamespace(seq=k, t=k * 0.02))
+            if k == n // 2:
+                recorder.command("b", "pause", None, {"ok": True}, t=k * 0.02)
+            longest = max(longest, time.perf_counter() - t0)
+
+    producer = threading.Thread(target=produce)
+    producer.start()
+    producer.join()
+    recorder.close()
+    assert recorder.error is None and recorder.gaps == 0
+    assert longest < 0.05, f"an observer call took {longest * 1e3:.1f} ms"
+    rec = open_recording(path)
+    assert rec.message_count == 3 * n + 1
+    for rid in robots:
+        assert [r.data["seq"] for r in rec.states(rid)] == list(range(n))
+    times = [r.log_time for r in rec.records()]
+    assert times == sorted(times)
+    (command,) = rec.records(kinds=["command"])
+    assert command.key == "omnitwin/b/cmd/pause" and command.data["reply"] == {"ok": True}
+
+
+def test_recorder_counts_a_gap_in_sequence_numbers(tmp_path: Path) -> None:
+    recorder = Recorder(RecordingWriter(tmp_path / "gap.mcap"),
+                        lambda s: [("omnitwin/a/state", {"seq": s.seq}, s.seq)])
+    for k in (0, 1, 2, 4, 5):
+        recorder.observe(SimpleNamespace(seq=k, t=0.0))
+    recorder.close()
+    assert recorder.gaps == 1
+    assert [r.sequence for r in open_recording(tmp_path / "gap.mcap").records()] == [0, 1, 2, 4, 5]
