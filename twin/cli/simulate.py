@@ -24,6 +24,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_model_options(p)
     p.add_argument("--out", type=Path, metavar="CSV", help="write every sampling instant to this CSV")
     p.add_argument("--plot", type=Path, metavar="PNG", help="write a figure of the run")
+    p.add_argument("--record", type=Path, metavar="MCAP", help="write every sampling instant as an MCAP recording")
     p.set_defaults(func=simulate)
 
     r = sub.add_parser("reproduce", help="reproduce the paper's Section 6 runs as CSVs and figures")
@@ -72,7 +73,7 @@ def _write(path: Path | None, what: str, writer, *args, **kwargs) -> None:
 
 
 def simulate(args: argparse.Namespace) -> int:
-    from twin import plotting
+    from twin import plotting, recording
 
     simulation, scenario = _build(args, args.scenario)
     duration = scenario.duration if args.duration is None else args.duration
@@ -83,6 +84,8 @@ def simulate(args: argparse.Namespace) -> int:
     print(format_summary(args.scenario, run, args.plant, args.controller))
     _write(args.out, "CSV", run.write_csv)
     _write(args.plot, "figure", plotting.plot_motion, run, simulation.plant.params, title=scenario.description)
+    _write(args.record, "recording", recording.write_run, run,
+           metadata={"plant": args.plant, "controller": args.controller})
     return 0
 
 
