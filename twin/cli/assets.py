@@ -1,0 +1,31 @@
+"""``omnitwin assets``: write the robot's meshes as GLB files."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from twin import assets
+from twin.cli import CommandError
+from twin.cli._common import load_params
+from twin.params import RobotParams
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("assets", help="write the platform and caster meshes as GLB files",
+                       description="Build the platform, caster and wheel meshes from the robot's parameters "
+                                   "(Table 1 unless --params) and write one GLB file per part.")
+    p.add_argument("--out", type=Path, default=Path("assets"), help="output folder (default: assets)")
+    p.add_argument("--params", type=Path, metavar="TOML", help="robot parameters (default: Table 1)")
+    p.set_defaults(func=write_assets)
+
+
+def write_assets(args: argparse.Namespace) -> int:
+    params = load_params(args.params) or RobotParams()
+    try:
+        paths = assets.write(args.out, params)
+    except OSError as exc:
+        raise CommandError(f"cannot write to {args.out}: {exc}") from None
+    for path in paths:
+        print(f"{path}  {path.stat().st_size / 1024:.1f} KiB")
+    return 0
