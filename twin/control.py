@@ -100,14 +100,17 @@ class ResolvedAccelerationController:
         batch = np.broadcast_shapes(*(a.shape[:-1] for a in arrays))
         state = components(arrays[0], single) + components(arrays[1], single)
         desired = [components(a, single) for a in arrays[2:]]
-        u, _ = self.compute(xp, state, *desired, *self.gain_components(single))
+        u, _ = self.compute(xp, state, *desired, *self.gain_components())
         return assemble(u, single, batch)
 
-    def gain_components(self, single: bool) -> tuple[list, list]:
-        """Kp and Kv as per-axis components (floats for one robot, arrays for a batch)."""
-        return components(self.gains.kp, single and self.gains.kp.ndim == 1), components(
-            self.gains.kv, single and self.gains.kv.ndim == 1
-        )
+    def gain_components(self) -> tuple[list, list]:
+        """Kp and Kv per axis: floats when every robot shares them, else arrays over robots."""
+
+        def split(gain: np.ndarray) -> list:
+            rows = gain.reshape(-1, 3)
+            return rows[0].tolist() if len(rows) == 1 else list(rows.T)
+
+        return split(self.gains.kp), split(self.gains.kv)
 
     def compute(
         self, xp: ModuleType, state: Sequence[Any], xd: Sequence[Any], xvd: Sequence[Any], xad: Sequence[Any],

@@ -26,6 +26,7 @@ import numpy as np
 from twin import dynamics, trajectory
 from twin.control import Gains, ResolvedAccelerationController
 from twin.dynamics import Model
+from twin.kinematics import caster_frame_velocities, wheel_rates_from_frame
 from twin.params import RobotParams
 
 __all__ = [
@@ -82,14 +83,6 @@ def _rk4(f: Callable[[Any], Any], y: Any, h: float, n: int, single: bool) -> Any
     return y
 
 
-def _pack_single(values: Sequence[float]) -> np.ndarray:
-    return np.array(values, dtype=float)
-
-
-def _pack_batch(values: Sequence[Any]) -> np.ndarray:
-    return np.stack(np.broadcast_arrays(*values), -1)
-
-
 class Simulation:
     """A plant model and a resolved acceleration controller stepped on one sampled clock.
 
@@ -112,7 +105,7 @@ class Simulation:
         q0: np.ndarray,
         xv0: np.ndarray | None = None,
         period: float = 0.02,
-        substeps: int = 4,
+        substeps: int = 1,
     ) -> None:
         if not (isinstance(period, (int, float)) and math.isfinite(period) and period > 0):
             raise ValueError(f"period must be a positive number of seconds, got {period!r}")
@@ -121,14 +114,16 @@ class Simulation:
         q0 = np.asarray(q0, dtype=float)
         if q0.ndim not in (1, 2) or q0.shape[-1] != 5:
             raise ValueError(f"q0 must have shape (5,) or (N, 5), got {q0.shape}")
-        self.single = q0.ndim == 1
-        self.n_robots = 1 if self.single else q0.shape[0]
+        self.fleet = q0.ndim == 2  # outputs carry a robot axis
+        self.n_robots = q0.shape[0] if self.fleet else 1
+        self.single = self.n_robots == 1  # one robot runs on Python floats, a fleet on arrays
         self.plant = plant
         self.controller = controller
         self.period = float(period)
         self.substeps = substeps
         self.k = 0
-        self._cached: Sample | None = None
+        self._cached: tuple | None = None
+        self._gain_cache: tuple | None = None
         self._desired: dict[int, tuple[int, np.ndarray]] = {}
         self.reset(q0, xv0)
         self.set_trajectory(trajectory)
@@ -144,7 +139,7 @@ class Simulation:
     def state(self) -> np.ndarray:
         """The plant state [q, xv, theta], shape (12,) or (N, 12); a copy."""
         y = self._columns()
-        return y[:, 0] if self.single else y.T.copy()
+        return y.T.copy() if self.fleet else y[:, 0]
 
     def reset(self, q0: np.ndarray | None = None, xv0: np.ndarray | None = None, robots: Any = None) -> None:
         """Put robots (all, or the indices ``robots``) at pose q0, velocity xv0, wheels at 0.
@@ -209,9 +204,7 @@ class Simulation:
             blocks.append(entry[1][k - entry[0]])
         if len(blocks) == 1:
             block = blocks[0]
-            if self.single:
-                block = block.tolist()
-            return block[0], block[1], block[2]
+            return (block[0].tolist(), block[1].tolist(), block[2].tolist()) if self.single else block
         out = np.empty((3, 3, self.n_robots))
         for (_, idx), block in zip(self._groups, blocks):
             out[:, :, idx] = block[:, :, None]
@@ -228,45 +221,57 @@ class Simulation:
         """Forget the cached control output (after changing the controller or plant)."""
         self._cached = None
 
-    def _control(self) -> tuple[Any, Any, tuple, tuple]:
+    def _output(self) -> tuple:
+        """(k, u, e, xd, xvd, xad) at the current instant, per component; cached per k."""
+        if self._cached is None or self._cached[0] != self.k:
+            xp = math if self.single else np
+            xd, xvd, xad = self._desired_at(self.k)
+            gains = self.controller.gains
+            if self._gain_cache is None or self._gain_cache[0] is not gains:
+                self._gain_cache = (gains, self.controller.gain_components())
+            kp, kv = self._gain_cache[1]
+            u, e = self.controller.compute(xp, self._y, xd, xvd, xad, kp, kv)
+            self._cached = (self.k, u, e, xd, xvd, xad)
+        return self._cached
+
+    def row(self) -> list:
+        """The current instant as one flat list in :class:`Sample` order (after k), per component:
+        t, q (5), xv (3), theta (4), w (4), u (4), xd, xvd, xad, e (3 each)."""
+        _, u, e, xd, xvd, xad = self._output()
+        y = self._y
         xp = math if self.single else np
-        xd, xvd, xad = self._desired_at(self.k)
-        kp, kv = self.controller.gain_components(self.single)
-        u, e = self.controller.compute(xp, self._y, xd, xvd, xad, kp, kv)
-        return u, e, (xd, xvd, xad), xp
+        f = caster_frame_velocities(xp, self.plant.p, *y[2:8])
+        w = wheel_rates_from_frame(self.plant.p, f[4], f[5], f[8], f[9])
+        return [self.t, *y[:8], *y[8:12], *w, *u, *xd, *xvd, *xad, *e]
 
     def observe(self) -> Sample:
         """The current instant: state, the torque the controller holds from now, desired values."""
-        if self._cached is not None and self._cached.k == self.k:
-            return self._cached
-        u, e, (xd, xvd, xad), xp = self._control()
-        self._u = u
-        y = self._y
-        rates = self.plant.rates(xp, y, u)
-        pack = _pack_single if self.single else _pack_batch
-        sample = Sample(
-            self.k, self.t, pack(y[:5]), pack(y[5:8]), pack(y[8:12]), pack(rates[8:12]), pack(u),
-            pack(xd), pack(xvd), pack(xad), pack(e),
-        )
-        self._cached = sample
-        return sample
+        row = np.array(self.row()) if self.single else np.array(np.broadcast_arrays(*self.row()))
+        return _sample(self.k, row[:, None] if self.fleet and self.single else row)
 
-    def step(self, n: int = 1) -> Sample:
-        """Advance n sampling periods; returns the sample the last period started from."""
-        sample = self.observe()
-        for i in range(n):
-            if i:
-                sample = self.observe()
-            self.advance(self._u)
-        return sample
+    def step(self, n: int = 1) -> None:
+        """Advance n sampling periods, the controller's torque held over each."""
+        for _ in range(n):
+            self.advance(self._output()[1])
 
     def advance(self, u: Sequence[Any]) -> None:
         """Integrate one period with torques u held (per component), bypassing the controller."""
         u = tuple(u)
-        self._y = _rk4(lambda y: self.plant.rates(np if not self.single else math, y, u), self._y,
-                       self.period / self.substeps, self.substeps, self.single)
+        xp = math if self.single else np
+        self._y = _rk4(lambda y: self.plant.rates(xp, y, u), self._y, self.period / self.substeps, self.substeps,
+                       self.single)
         self.k += 1
         self._cached = None
+
+
+_SLICES = {"q": (1, 6), "xv": (6, 9), "theta": (9, 13), "w": (13, 17), "u": (17, 21), "xd": (21, 24),
+           "xvd": (24, 27), "xad": (27, 30), "e": (30, 33)}
+
+
+def _sample(k: int, row: np.ndarray) -> Sample:
+    """A Sample from a row of :meth:`Simulation.row` as an array, components first: (33,) or (33, N)."""
+    parts = {name: np.moveaxis(row[a:b], 0, -1) for name, (a, b) in _SLICES.items()}
+    return Sample(k, float(row.flat[0]), **parts)
 
 
 @dataclass
@@ -332,15 +337,19 @@ def run(sim: Simulation, duration: float, progress: Callable[[int], None] | None
     if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration >= 0):
         raise ValueError(f"duration must be a non-negative number of seconds, got {duration!r}")
     steps = round(duration / sim.period)
-    samples = []
+    rows = []
     for k in range(steps + 1):
-        samples.append(sim.observe())
+        rows.append(sim.row())
         if k < steps:
             sim.step()
         if progress is not None and (k % 250 == 0 or k == steps):
             progress(k)
-    cols = list(zip(*samples))
-    return Run("", sim.period, np.array(cols[1]), *(np.array(c) for c in cols[2:]))
+    data = np.array(rows) if sim.single else np.array([np.broadcast_arrays(*r) for r in rows])
+    if sim.fleet and sim.single:
+        data = data[:, :, None]
+    parts = {name: np.moveaxis(data[:, a:b], 1, -1) for name, (a, b) in _SLICES.items()}
+    t = data[:, 0, 0] if sim.fleet else data[:, 0]
+    return Run("", sim.period, t, **parts)
 
 
 class ScenarioError(ValueError):
@@ -407,7 +416,7 @@ def build(
     controller_params: RobotParams | None = None,
     kp: Any = None,
     kv: Any = None,
-    substeps: int = 4,
+    substeps: int = 1,
     n_robots: int | None = None,
 ) -> Simulation:
     """A :class:`Simulation` of a scenario, with optional overrides.

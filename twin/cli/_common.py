@@ -22,7 +22,7 @@ def add_model_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--params", type=Path, metavar="TOML", help="plant parameters (default: the scenario's)")
     parser.add_argument("--controller-params", type=Path, metavar="TOML",
                         help="controller parameters (default: the scenario's)")
-    parser.add_argument("--substeps", type=int, default=4, help="RK4 steps per sampling period (default: 4)")
+    parser.add_argument("--substeps", type=int, default=1, help="RK4 steps per sampling period (default: 1)")
 
 
 def add_gain_options(parser: argparse.ArgumentParser) -> None:

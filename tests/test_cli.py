@@ -1,0 +1,60 @@
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from twin import sim
+from twin.cli import main
+
+
+def test_simulate_writes_the_csv_and_figure(tmp_path, capsys):
+    out, plot = tmp_path / "run.csv", tmp_path / "run.png"
+    assert main(["simulate", "table2", "--duration", "2", "--out", str(out), "--plot", str(plot)]) == 0
+    text = capsys.readouterr().out
+    assert "max |e|" in text and "final e" in text and "max |u|" in text
+    lines = out.read_text().splitlines()
+    assert lines[0] == ",".join(sim.CSV_COLUMNS) and len(lines) == 1 + 101
+    assert plot.stat().st_size > 10_000
+    expected = sim.run(sim.build("table2"), 2.0)
+    assert np.allclose(sim.Run.read_csv(out).e, expected.e, rtol=0, atol=1e-15)
+
+
+def test_simulate_takes_gains_and_models(tmp_path, capsys):
+    assert main(["simulate", "circle", "--duration", "1", "--kp", "4", "--kv", "4", "4", "4"]) == 0
+    assert "circle" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["simulate", "table4"], "unknown scenario 'table4'"),
+    (["simulate", "table2", "--kp", "1", "2"], "--kp takes one value or three"),
+    (["simulate", "table2", "--kv", "-1"], "kv: must be positive"),
+    (["simulate", "table2", "--duration", "nan"], "--duration"),
+    (["simulate", "table2", "--params", "/nonexistent/robot.toml"], "parameter file not found"),
+])
+def test_bad_input_is_a_clear_error(argv, message, capsys):
+    assert main(argv) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_bad_parameter_file_names_the_field(tmp_path, capsys):
+    path = tmp_path / "robot.toml"
+    path.write_text("m = -3.0\n")
+    assert main(["simulate", "table2", "--params", str(path)]) == 2
+    assert "m: must be positive" in capsys.readouterr().err
+
+
+def test_reproduce_writes_the_section_6_figures(tmp_path):
+    assert main(["reproduce", "--out", str(tmp_path)]) == 0
+    for name in ("table2.csv", "table3.csv", "fig10_table2_motion.png", "fig11_table2_errors.png",
+                 "fig12_table3_motion.png", "fig13_table3_errors.png", "fig14_table3_topviews.png"):
+        assert (tmp_path / name).stat().st_size > 1000, name
+    assert len((tmp_path / "table3.csv").read_text().splitlines()) == 1 + 3001
+
+
+def test_python_dash_m_and_bench_run():
+    version = subprocess.run([sys.executable, "-m", "twin", "--version"], capture_output=True, text=True, check=True)
+    assert version.stdout.startswith("omnitwin ")
+    bench = subprocess.run([sys.executable, "-m", "twin", "bench", "--quick", "--only", "model"], capture_output=True,
+                           text=True, timeout=120, check=True)
+    assert "forward, one robot" in bench.stdout and "machine:" in bench.stdout
