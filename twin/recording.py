@@ -22,6 +22,7 @@ every snapshot and writes on its own thread, so the loop never waits on the disk
 from __future__ import annotations
 
 import json
+import math
 import os
 import queue
 import threading
@@ -48,6 +49,7 @@ __all__ = [
     "key_kind",
     "open_recording",
     "robot_of",
+    "run_from_recording",
     "write_run",
 ]
 
@@ -409,6 +411,36 @@ def write_run(run: Any, path: str | Path, robot_ids: list[str] | None = None,
             for r, rid in enumerate(ids):
                 writer.write(f"omnitwin/{rid}/state", _run_state(run, i, r if fleet else None), stamp, i)
         return writer.count
+
+
+def run_from_recording(rec: RecordingReader, robots: list[str] | None = None) -> Any:
+    """The recorded states as a :class:`twin.sim.Run` (a fleet if several robots), for
+    plotting or :func:`twin.export.export_run`. Instants where any robot's state is missing
+    are dropped; fields a state lacks are NaN."""
+    import numpy as np
+
+    from twin.sim import Run
+
+    ids = robots or rec.robots
+    if not ids:
+        raise RecordingError(f"{rec.path} holds no state messages")
+    sizes = {"q": 5, "xv": 3, "theta": 4, "w": 4, "u": 4, "xd": 3, "xvd": 3, "xad": 3, "e": 3}
+    by_seq: dict[int, dict[str, Any]] = {}
+    wanted = {f"omnitwin/{rid}/state": rid for rid in ids}
+    for record in rec.records(keys=wanted):
+        by_seq.setdefault(record.data.get("seq", record.sequence), {})[wanted[record.key]] = record.data
+    seqs = [k for k in sorted(by_seq) if len(by_seq[k]) == len(ids)]
+    if not seqs:
+        raise RecordingError(f"{rec.path}: no instant holds the states of all of {', '.join(ids)}")
+
+    def column(name: str) -> np.ndarray:
+        rows = [[by_seq[k][rid].get(name, [math.nan] * sizes[name]) for rid in ids] for k in seqs]
+        a = np.array(rows, dtype=float)
+        return a[:, 0] if len(ids) == 1 else a
+
+    t = np.array([by_seq[k][ids[0]]["t"] for k in seqs], dtype=float)
+    period = float(rec.metadata.get("period", np.median(np.diff(t)) if len(t) > 1 else 0.02))
+    return Run(rec.metadata.get("scenario", rec.path.stem), period, t, *(column(n) for n in sizes))
 
 
 # -- the server's recorder -------------------------------------------------------------------

@@ -1,0 +1,140 @@
+"""The serverless twin in a real headless Chromium: ``omnitwin export`` writes a run,
+``omnitwin web`` serves web/, the index lists the run, and viser's static client plays it
+with the robot in view."""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from twin.cli import main
+from twin.export import PLATFORM_COLOR
+
+pytestmark = pytest.mark.browser
+
+REPO = Path(__file__).resolve().parents[2]
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = [
+    "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+    "--disable-background-networking", "--disable-component-update", "--disable-sync",
+    "--enable-unsafe-swiftshader",
+]
+
+
+@pytest.fixture(scope="module")
+def web_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A copy of web/ with one exported run (10 s of table3)."""
+    root = tmp_path_factory.mktemp("web")
+    shutil.copy(REPO / "web" / "index.html", root / "index.html")
+    assert main(["export", "table3", "--duration", "10", "--out", str(root / "runs" / "table3.viser")]) == 0
+    return root
+
+
+@pytest.fixture(scope="module")
+def served(web_dir: Path) -> Iterator[str]:
+    """``omnitwin web`` on a free loopback port, as a user runs it; yields its URL."""
+    proc = subprocess.Popen([sys.executable, "-m", "twin", "web", "--dir", str(web_dir), "--port", "0"],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        assert proc.stdout is not None
+        line = proc.stdout.readline()
+        match = re.search(r"http://127\.0\.0\.1:(\d+)/", line)
+        assert match, f"omnitwin web printed {line!r}"
+        yield match.group(0)
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=10) == 0, "omnitwin web stops cleanly on SIGTERM"
+
+
+@pytest.fixture(scope="module")
+def browser(tmp_path_factory: pytest.TempPathFactory) -> Iterator[object]:
+    if not os.path.exists(CHROMIUM):
+        pytest.fail(f"{CHROMIUM} is missing: scripts/setup.sh installs Debian's chromium")
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        context = p.chromium.launch_persistent_context(
+            str(tmp_path_factory.mktemp("chromium-profile")), executable_path=CHROMIUM, headless=True,
+            args=CHROMIUM_ARGS, viewport={"width": 1000, "height": 700})
+        try:
+            yield context
+        finally:
+            context.close()
+
+
+def _platform_pixels(png: bytes) -> int:
+    """Pixels of the platform's orange (lit and shaded) in the canvas, away from the
+    top-left corner where the client shows its software-rendering notice."""
+    import io
+
+    from PIL import Image
+
+    a = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
+    r, g, b = a[..., 0], a[..., 1], a[..., 2]
+    orange = (r > 150) & (r - b > 90) & (r > g) & (g > b)
+    orange[:180, :340] = False
+    return int(orange.sum())
+
+
+@pytest.mark.timeout(120)
+def test_index_lists_the_run_and_the_static_client_shows_the_robot(
+        served: str, browser, web_dir: Path, tmp_path: Path) -> None:
+    assert PLATFORM_COLOR == (230, 120, 20)  # what _platform_pixels looks for
+    page = browser.new_page()
+    loaded: list[str] = []
+    page.on("console", lambda m: loaded.append(m.text) if "File loaded" in m.text else None)
+    page.goto(served)
+    link = page.locator('tr[data-run="table3"] a.open')
+    link.wait_for(timeout=20_000)
+    assert "Section 6.2" in page.locator('tr[data-run="table3"]').inner_text()
+    assert (web_dir / "client" / "index.html").exists(), "omnitwin web built the client"
+
+    link.click()
+    page.wait_for_url(re.compile(r"client/index\.html\?playbackPath="))
+    deadline = time.monotonic() + 60
+    pixels = 0
+    while time.monotonic() < deadline:
+        page.wait_for_timeout(2000)
+        if loaded:
+            shot = page.screenshot()
+            pixels = _platform_pixels(shot)
+            if pixels > 5000:
+                break
+    assert loaded, "the static client never loaded the .viser file"
+    artifacts = REPO / "artifacts"
+    artifacts.mkdir(exist_ok=True)
+    (artifacts / "web_export_table3.png").write_bytes(shot)
+    assert pixels > 5000, f"only {pixels} platform pixels in view (screenshot in artifacts/)"
+    page.close()
+
+
+@pytest.mark.timeout(60)
+def test_index_explains_an_empty_folder(browser, tmp_path: Path) -> None:
+    root = tmp_path / "web"
+    root.mkdir()
+    shutil.copy(REPO / "web" / "index.html", root / "index.html")
+    proc = subprocess.Popen([sys.executable, "-m", "twin", "web", "--dir", str(root), "--port", "0"],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        assert proc.stdout is not None
+        url = re.search(r"http://\S+/", proc.stdout.readline()).group(0)
+        page = browser.new_page()
+        page.goto(url)
+        status = page.locator("#status")
+        status.wait_for()
+        page.wait_for_function("document.getElementById('status').textContent.includes('No runs')")
+        assert "omnitwin export" in status.inner_text()
+        page.close()
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=10) == 0

@@ -1,0 +1,63 @@
+"""``omnitwin export``: a run as a viser scene recording for the static web viewer."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+from twin import sim
+from twin.cli import CommandError
+from twin.cli._common import add_gain_options, add_model_options, gains, load_params
+from twin.control import GainError
+from twin.params import ParameterError
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "export", help="write a run as a viser scene recording (.viser) for web/",
+        description="Run a scenario headless (or read an MCAP recording) and write a viser scene recording "
+                    "that viser's static client plays in the browser; web/runs/index.json is updated.")
+    p.add_argument("scenario", help="table2, table3, a trajectory name, or a recording RUN.mcap")
+    p.add_argument("--out", type=Path, metavar="VISER", help="output file (default: web/runs/SCENARIO.viser)")
+    p.add_argument("--duration", type=float, help="seconds to simulate (default: the scenario's)")
+    p.add_argument("--fps", type=float, default=25.0, help="animation frames per simulated second (default: 25)")
+    p.add_argument("--recover", action="store_true", help="read the complete part of a truncated recording")
+    add_gain_options(p)
+    add_model_options(p)
+    p.set_defaults(func=export)
+
+
+def export(args: argparse.Namespace) -> int:
+    from twin import export as web_export
+    from twin import recording
+    from twin.params import RobotParams
+
+    source = Path(args.scenario)
+    out: Path = args.out or Path("web/runs") / f"{source.stem}.viser"
+    if out.suffix != ".viser":
+        raise CommandError(f"--out must end in .viser, got {out}")
+    if not (math.isfinite(args.fps) and args.fps > 0):
+        raise CommandError(f"--fps must be a positive number, got {args.fps}")
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration >= 0):
+        raise CommandError(f"--duration must be a non-negative number of seconds, got {args.duration}")
+    try:
+        if source.suffix == ".mcap":
+            rec = recording.open_recording(source, recover=args.recover)
+            run = recording.run_from_recording(rec)
+            params = load_params(args.params) or RobotParams()
+            path = web_export.export_run(run, params, out, fps=args.fps, title=f"recording {source.name}")
+        else:
+            path = web_export.export_scenario(
+                args.scenario, out, duration=args.duration, fps=args.fps, plant=args.plant,
+                controller=args.controller, plant_params=load_params(args.params),
+                controller_params=load_params(args.controller_params), kp=gains(args.kp, "kp"),
+                kv=gains(args.kv, "kv"), substeps=args.substeps)
+    except recording.RecordingError as exc:
+        raise CommandError(str(exc)) from None
+    except (sim.ScenarioError, GainError, ParameterError, ValueError) as exc:
+        raise CommandError(str(exc)) from None
+    except OSError as exc:
+        raise CommandError(f"cannot write {out}: {exc}") from None
+    print(f"wrote {path} ({path.stat().st_size / 1e3:.0f} kB); open it with: omnitwin web --dir {path.parent.parent}")
+    return 0
