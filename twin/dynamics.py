@@ -532,17 +532,18 @@ class ExactModel(Model):
             FX = k.tX * (ur + ul) - QX
             FY = k.tY * (ur - ul) - QY
             # With P_i = [[c, n, zX], [-n, c, zY]]: b += P_i^T F_i, M += P_i^T diag(muX, muY) P_i.
-            b0 += c * FX - n * FY
-            b1 += n * FX + c * FY
-            b2 += zX * FX + zY * FY
+            # (No in-place +=: for a fleet, m00 starts as the parameter array p.m itself.)
+            b0 = b0 + c * FX - n * FY
+            b1 = b1 + n * FX + c * FY
+            b2 = b2 + zX * FX + zY * FY
             mx, my = k.muX, k.muY
             mxc, mxn, myc, myn = mx * c, mx * n, my * c, my * n
-            m00 += mxc * c + myn * n
-            m01 += (mxc - myc) * n
-            m02 += mxc * zX - myn * zY
-            m11 += mxn * n + myc * c
-            m12 += mxn * zX + myc * zY
-            m22 += mx * zX * zX + my * zY * zY
+            m00 = m00 + mxc * c + myn * n
+            m01 = m01 + (mxc - myc) * n
+            m02 = m02 + mxc * zX - myn * zY
+            m11 = m11 + mxn * n + myc * c
+            m12 = m12 + mxn * zX + myc * zY
+            m22 = m22 + mx * zX * zX + my * zY * zY
         return m00, m01, m02, m11, m12, m22, b0, b1, b2
 
     def accelerations_from_frame(self, xp, f, wz, ur1, ul1, ur2, ul2):

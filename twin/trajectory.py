@@ -34,6 +34,7 @@ __all__ = [
     "Spin",
     "Table2",
     "Table3",
+    "TimeScaled",
     "Trajectory",
     "TrajectoryError",
     "Waypoints",
@@ -459,3 +460,32 @@ def make(name: str, **params: Any) -> Trajectory:
         return cls(**params)
     except TypeError as exc:
         raise TrajectoryError(f"{name}: {exc}") from None
+
+
+@dataclass(frozen=True)
+class TimeScaled(Trajectory):
+    """Another trajectory run ``speed`` times as fast along the same path.
+
+    x_d(t) = base(speed t): desired velocities scale by ``speed`` and accelerations by
+    ``speed``^2; the nominal duration is the base's divided by ``speed``.
+    """
+
+    name: ClassVar[str] = "scaled"
+    base: Trajectory = field(default_factory=Table3)
+    speed: float = _param(1.0, "speed factor", "", 0.0)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not isinstance(self.base, Trajectory):
+            raise TrajectoryError(f"scaled.base: must be a Trajectory, got {self.base!r}")
+
+    @property
+    def nominal_duration(self) -> float:  # type: ignore[override]
+        return float(self.base.nominal_duration) / self.speed
+
+    def _evaluate(self, t):
+        pos, vel, acc = self.base.sample(self.speed * t)
+        return pos, self.speed * vel, self.speed**2 * acc
+
+    def to_dict(self) -> dict[str, Any]:
+        return {**self.base.to_dict(), "speed": self.speed}
