@@ -19,7 +19,15 @@ import numpy as np
 from twin.params import RobotParams
 from twin.sim import Run
 
-__all__ = ["PLATFORM_LENGTH", "PLATFORM_WIDTH", "draw_robot", "plot_errors", "plot_motion", "plot_topviews"]
+__all__ = [
+    "PLATFORM_LENGTH",
+    "PLATFORM_WIDTH",
+    "draw_robot",
+    "plot_comparison",
+    "plot_errors",
+    "plot_motion",
+    "plot_topviews",
+]
 
 PLATFORM_LENGTH = 1.1  # m, along the platform's X axis (Section 5.1)
 PLATFORM_WIDTH = 0.6  # m
@@ -114,6 +122,54 @@ def plot_topviews(run: Run, params: RobotParams, path: str | Path, times: Sequen
         ax.set(xlim=(centre[0] - half, centre[0] + half), ylim=(centre[1] - half, centre[1] + half),
                aspect="equal", title=f"around {t:.0f} s")
         ax.tick_params(labelsize=7)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_comparison(paper: Run, exact: Run, a_paper: np.ndarray, a_exact: np.ndarray, path: str | Path,
+                    title: str = "") -> None:
+    """One scenario on the paper's plant and on the exact plant, same controller.
+
+    Paths; tracking errors of both runs; the exact-plant run minus the paper-plant run (pose,
+    caster angles wrapped to (-pi, pi], torques); and the paper model's acceleration error
+    a_paper - a_exact (K+1, 3) along the exact run, for the torques applied there.
+    """
+    fig, axes = plt.subplots(2, 3, figsize=(16, 8.5))
+    (top, errors, pose), (casters, torques, model) = axes
+    top.plot(exact.xd[:, 0], exact.xd[:, 1], "k--", lw=1, label="desired")
+    top.plot(paper.q[:, 0], paper.q[:, 1], "C0", lw=1.2, label="paper plant")
+    top.plot(exact.q[:, 0], exact.q[:, 1], "C3", lw=1.2, label="exact plant")
+    top.set(xlabel="x [m]", ylabel="y [m]", title="paths", aspect="equal")
+    top.legend(fontsize=8)
+    for i, label in enumerate(("e_x [m]", "e_y [m]", "e_phi [rad]")):
+        errors.plot(paper.t, paper.e[:, i], f"C{i}", lw=1.0, label=f"{label} paper plant")
+        errors.plot(exact.t, exact.e[:, i], f"C{i}", ls="--", lw=1.0, label=f"{label} exact plant")
+    errors.set(xlabel="t [s]", title="tracking errors (solid: paper plant, dashed: exact)")
+    errors.legend(fontsize=7, ncol=2)
+    diff = exact.q - paper.q
+    diff[:, 2:] = np.pi - np.mod(np.pi - diff[:, 2:], 2 * np.pi)
+    for i, label in enumerate(("x [m]", "y [m]", "phi [rad]")):
+        pose.plot(exact.t, diff[:, i], f"C{i}", label=label)
+    pose.set(xlabel="t [s]", title="pose, exact plant - paper plant")
+    pose.legend(fontsize=8)
+    casters.plot(exact.t, diff[:, 3], label="phi1 [rad]")
+    casters.plot(exact.t, diff[:, 4], label="phi2 [rad]")
+    casters.set(xlabel="t [s]", title="caster angles, exact plant - paper plant")
+    casters.legend(fontsize=8)
+    for i, label in enumerate(("u_r1", "u_l1", "u_r2", "u_l2")):
+        torques.plot(exact.t, exact.u[:, i] - paper.u[:, i], f"C{i}", lw=1.0, label=label)
+    torques.set(xlabel="t [s]", ylabel="[N m]", title="torques, exact plant - paper plant")
+    torques.legend(fontsize=8)
+    err = np.asarray(a_paper) - np.asarray(a_exact)
+    for i, label in enumerate(("x [m/s^2]", "y [m/s^2]", "phi [rad/s^2]")):
+        model.plot(exact.t, err[:, i], f"C{i}", lw=1.0, label=label)
+    model.set(xlabel="t [s]", title="model error a_paper - a_exact (applied torques)")
+    model.legend(fontsize=8)
+    for ax in axes.flat:
+        ax.grid(alpha=0.3)
     if title:
         fig.suptitle(title)
     fig.tight_layout()
