@@ -1,0 +1,781 @@
+"""The real-time twin server: one clock, one command queue, a fleet stepped as one batch.
+
+:class:`TwinServer` steps a :class:`twin.sim.Simulation` of every robot it serves (one
+batch, q of shape (N, 5); a single robot uses the simulator's faster one-robot path) on one
+clock, publishes every tick over Zenoh, and takes commands from Zenoh queryables and from
+in-process callers (the browser GUI) through one path, :meth:`TwinServer.submit`.
+
+Threads and who owns what:
+
+- the **loop thread** owns the simulation and the only clock (``time.monotonic``). Tick j
+  is due at ``anchor + j * T / rate`` (absolute deadlines, so no drift); the anchor moves
+  only when the clock is paused, resumed or its rate changes. Each tick: drain the command
+  queue and apply the commands -> controller + plant step -> :class:`Snapshot` ->
+  observers. A tick that ends after the next deadline is an *overrun* (counted, published);
+  when the loop falls more than ``max_lag`` seconds behind, it gives up the missed slots
+  (counted as *skipped*) instead of racing to catch up. ``rate`` 0 runs as fast as possible.
+- **Zenoh callbacks** never touch the simulation: they decode and validate a command
+  (:mod:`twin.protocol`), queue it, and a small reply pool waits for the loop's answer
+  (with a timeout) and sends it. A rejected command changes nothing.
+- the **publisher thread** takes the snapshots the loop hands it (a bounded backlog: the
+  loop never waits for it; when it falls behind the oldest ticks are dropped and counted),
+  encodes every robot's state to JSON and puts it with congestion control DROP, so a slow
+  subscriber can never hold the loop back.
+
+Pause, resume, step and rate act on the single clock, hence on every robot of the server;
+their replies list the robots affected. Trajectory, gains, params and reset act on one robot.
+"""
+
+from __future__ import annotations
+
+import collections
+import concurrent.futures
+import functools
+import logging
+import math
+import platform
+import queue
+import threading
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from twin import __version__, dynamics, protocol, sim
+from twin import trajectory as trajectories
+from twin.control import Gains, ResolvedAccelerationController
+from twin.params import RobotParams
+from twin.session import DEFAULT_ENDPOINT, SessionError, open_session
+
+__all__ = ["ServerConfig", "ServerError", "Snapshot", "TwinServer"]
+
+log = logging.getLogger("twin.server")
+
+RUNNING, PAUSED, STEPPING = "running", "paused", "stepping"
+
+
+class ServerError(RuntimeError):
+    """The server cannot start (Zenoh endpoint in use, bad Zenoh config) or was misused."""
+
+
+@dataclass
+class ServerConfig:
+    """What :class:`TwinServer` serves and how.
+
+    Robots: ``robots`` robots with ids ``robot0``..., or the ids ``robot_ids``; all start at
+    the scenario's pose, or on a square grid ``spacing`` metres apart (each robot's
+    trajectory moved with it). Models, parameters and gains default to the scenario's.
+    Clock: ``period`` T [s] (default the scenario's, 20 ms), ``substeps`` RK4 steps per
+    period, ``rate`` real-time factor (0 = as fast as possible), ``paused`` to start paused,
+    ``duration`` to stop after that many simulated seconds, ``max_lag`` [s] of wall time the
+    loop may fall behind before it skips slots. Zenoh (``zenoh`` False serves in-process
+    only): ``listen`` and ``connect`` endpoints, ``zenoh_config`` a Zenoh JSON5 file;
+    ``command_timeout`` [s] a queryable waits for the loop; ``publish_backlog`` robot states
+    the publisher may hold before dropping ticks.
+    """
+
+    scenario: str = "table3"
+    robots: int = 1
+    robot_ids: Sequence[str] | None = None
+    spacing: float = 0.0
+    plant: str = "paper"
+    controller: str = "paper"
+    plant_params: RobotParams | None = None
+    controller_params: RobotParams | None = None
+    kp: Any = None
+    kv: Any = None
+    period: float | None = None
+    substeps: int = 4
+    rate: float = 1.0
+    paused: bool = False
+    duration: float | None = None
+    max_lag: float = 0.25
+    zenoh: bool = True
+    listen: Sequence[str] = (DEFAULT_ENDPOINT,)
+    connect: Sequence[str] = ()
+    zenoh_config: str | Path | None = None
+    command_timeout: float = 5.0
+    publish_backlog: int = 4096
+
+    def ids(self) -> list[str]:
+        """The robot ids served, validated."""
+        if self.robot_ids is not None:
+            ids = [protocol.check_robot_id(r) for r in self.robot_ids]
+        else:
+            if not (isinstance(self.robots, int) and self.robots >= 1):
+                raise ValueError(f"robots must be a positive integer, got {self.robots!r}")
+            ids = [f"robot{i}" for i in range(self.robots)]
+        if not ids or len(set(ids)) != len(ids):
+            raise ValueError(f"robot ids must be distinct and at least one, got {ids}")
+        return ids
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """The twin after one tick of the clock, handed to every observer (read-only).
+
+    ``sample`` is the batched :class:`twin.sim.Sample` at instant ``k`` with a leading robot
+    axis (q (N, 5), xv (N, 3), theta w u (N, 4), xd xvd xad e (N, 3)), in ``robot_ids``
+    order; its ``u`` is the torque held from this instant. ``seq`` counts ticks from 0 (one
+    per snapshot, paused ticks included), ``t = k * period`` [s], ``wall`` is ``time.time()``
+    [s], ``late`` how late the tick started after its deadline [s].
+    """
+
+    seq: int
+    k: int
+    t: float
+    wall: float
+    period: float
+    robot_ids: tuple[str, ...]
+    sample: sim.Sample
+    running: bool
+    clock: str
+    mode: str
+    rate: float
+    overruns: int
+    skipped: int
+    late: float
+
+
+def _versions() -> dict[str, str]:
+    def dist(name: str) -> str:
+        try:
+            return metadata.version(name)
+        except metadata.PackageNotFoundError:
+            return "unknown"
+
+    return {"omnitwin": __version__, "schema": str(protocol.SCHEMA_VERSION), "eclipse-zenoh": dist("eclipse-zenoh"),
+            "numpy": np.__version__, "python": platform.python_version()}
+
+
+def _readonly(a: Any, shape: tuple[int, ...]) -> np.ndarray:
+    out = np.array(np.broadcast_to(np.asarray(a, dtype=float), shape))
+    out.setflags(write=False)
+    return out
+
+
+class _Fleet:
+    """The simulation of every robot and each robot's settings; touched only by the loop."""
+
+    def __init__(self, config: ServerConfig, ids: list[str]) -> None:
+        sc = sim.scenario(config.scenario)
+        self.scenario = sc
+        self.ids = ids
+        n = len(ids)
+        self.single = n == 1  # the simulator's one-robot path: about 15x faster than a batch of one
+        period = sc.period if config.period is None else config.period
+        if not (isinstance(period, (int, float)) and math.isfinite(period) and period > 0):
+            raise ValueError(f"period must be a positive number of seconds, got {period!r}")
+        gains = Gains(sc.kp if config.kp is None else config.kp, sc.kv if config.kv is None else config.kv)
+        if gains.kp.ndim != 1 or gains.kv.ndim != 1:
+            raise ValueError("kp and kv must be one value or three (x, y, phi)")
+        self.kp = np.tile(gains.kp, (n, 1))
+        self.kv = np.tile(gains.kv, (n, 1))
+        self.plant_params = [config.plant_params or sc.plant_params] * n
+        self.controller_params = [config.controller_params or sc.controller_params] * n
+        self.plant_name, self.controller_name = config.plant, config.controller
+        cols = math.ceil(math.sqrt(n))
+        offsets = config.spacing * np.array([[i % cols, i // cols] for i in range(n)], dtype=float)
+        self.q0 = np.tile(np.asarray(sc.q0, dtype=float), (n, 1))
+        self.q0[:, :2] += offsets
+        self.xv0 = np.tile(np.asarray(sc.xv0, dtype=float), (n, 1))
+        start = sc.trajectory.start_pose()
+        trajs: list[trajectories.Trajectory] = []
+        self.trajectory_info: list[dict[str, Any]] = []
+        for off in offsets:
+            if np.any(off):
+                origin = (float(start[0] + off[0]), float(start[1] + off[1]), float(start[2]))
+                trajs.append(trajectories.Anchored(sc.trajectory, 0.0, origin))
+            else:
+                origin = tuple(float(v) for v in start)
+                trajs.append(sc.trajectory)
+            info = {**sc.trajectory.to_dict(), "frame": "world", "t0": 0.0, "origin": list(origin)}
+            self.trajectory_info.append(info)
+        controller = ResolvedAccelerationController(
+            dynamics.make_model(config.controller, self.controller_params[0]), self._gains(self.kp, self.kv)
+        )
+        self.sim = sim.Simulation(
+            dynamics.make_model(config.plant, self.plant_params[0]), controller,
+            trajs[0] if self.single else trajs, self.q0[0] if self.single else self.q0,
+            self.xv0[0] if self.single else self.xv0, period=period, substeps=config.substeps,
+        )
+        self._raw: sim.Sample | None = None
+        self._batched: sim.Sample | None = None
+
+    @property
+    def period(self) -> float:
+        return self.sim.period
+
+    def _robots(self, i: int) -> list[int] | None:
+        return None if self.single else [i]
+
+    def _gains(self, kp: np.ndarray, kv: np.ndarray) -> Gains:
+        return Gains(kp[0], kv[0]) if self.single else Gains(kp, kv)
+
+    def _model(self, name: str, params: list[RobotParams]) -> dynamics.Model:
+        return dynamics.make_model(name, params[0] if len(set(params)) == 1 else params)
+
+    def sample(self) -> sim.Sample:
+        """The current instant as a read-only batched sample (computed once per change)."""
+        raw = self.sim.observe()
+        if raw is not self._raw:
+            n = len(self.ids)
+            arrays = [_readonly(v, (n, np.shape(v)[-1])) for v in raw[2:]]
+            self._raw, self._batched = raw, sim.Sample(raw.k, raw.t, *arrays)
+        assert self._batched is not None
+        return self._batched
+
+    # -- per-robot commands: each validates everything before it changes anything ------------
+
+    def reset(self, i: int, cmd: protocol.Reset) -> dict[str, Any]:
+        q0 = self.q0[i] if cmd.q0 is None else np.array(cmd.q0)
+        xv0 = self.xv0[i] if cmd.xv0 is None else np.array(cmd.xv0)
+        self.sim.reset(q0, xv0, robots=self._robots(i))
+        return {"q": q0.tolist(), "xv": xv0.tolist()}
+
+    def set_trajectory(self, i: int, cmd: protocol.SetTrajectory) -> dict[str, Any]:
+        base = cmd.trajectory
+        if cmd.frame == "robot":
+            origin = tuple(float(v) for v in self.sample().q[i, :3])
+        else:
+            origin = tuple(float(v) for v in base.start_pose())
+        t0 = self.sim.t
+        self.sim.set_trajectory(trajectories.Anchored(base, t0, origin), robots=self._robots(i))
+        self.trajectory_info[i] = {**cmd.to_payload(), "t0": t0, "origin": list(origin)}
+        return {"trajectory": self.trajectory_info[i]}
+
+    def set_gains(self, i: int, cmd: protocol.SetGains) -> dict[str, Any]:
+        kp, kv = self.kp.copy(), self.kv.copy()
+        if cmd.kp is not None:
+            kp[i] = cmd.kp
+        if cmd.kv is not None:
+            kv[i] = cmd.kv
+        self.sim.set_gains(self._gains(kp, kv))
+        self.kp, self.kv = kp, kv
+        return {"gains": self.gains(i)}
+
+    def set_params(self, i: int, cmd: protocol.SetParams) -> dict[str, Any]:
+        plant_params, controller_params = list(self.plant_params), list(self.controller_params)
+        plant = controller = None
+        if cmd.plant is not None:
+            plant_params[i] = plant_params[i].replace(**cmd.plant)
+            plant = self._model(self.plant_name, plant_params)
+        if cmd.controller is not None:
+            controller_params[i] = controller_params[i].replace(**cmd.controller)
+            controller = self._model(self.controller_name, controller_params)
+        if plant is not None:
+            self.sim.plant = plant
+        if controller is not None:
+            self.sim.controller.model = controller
+        self.sim.invalidate()
+        self.plant_params, self.controller_params = plant_params, controller_params
+        return {"plant": plant_params[i].to_dict(), "controller": controller_params[i].to_dict()}
+
+    def gains(self, i: int) -> dict[str, list[float]]:
+        return {"kp": self.kp[i].tolist(), "kv": self.kv[i].tolist()}
+
+    def robot_info(self, i: int) -> dict[str, Any]:
+        """The static part of :meth:`TwinServer.info` for robot i."""
+        rid = self.ids[i]
+        return {
+            "plant": {"model": self.plant_name, "params": self.plant_params[i].to_dict()},
+            "controller": {"model": self.controller_name, "params": self.controller_params[i].to_dict()},
+            "gains": self.gains(i),
+            "trajectory": dict(self.trajectory_info[i]),
+            "initial": {"q0": self.q0[i].tolist(), "xv0": self.xv0[i].tolist()},
+            "keys": {"state": protocol.state_key(rid), "cmd": protocol.cmd_key(rid, "<verb>"),
+                     "info": protocol.info_key(rid), "alive": protocol.alive_key(rid)},
+        }
+
+
+Observer = Callable[[Snapshot], None]
+
+
+class TwinServer:
+    """The twin as a service: see the module docstring. Use as a context manager, or call
+    :meth:`start` and :meth:`stop`.
+
+    Construction builds the simulation (and raises ``ValueError`` for a bad configuration);
+    :meth:`start` opens the Zenoh session (``ServerError`` if the endpoint is in use) and
+    starts the loop. The first tick publishes the initial instant without stepping.
+    """
+
+    def __init__(self, config: ServerConfig | None = None) -> None:
+        self.config = config or ServerConfig()
+        if not (isinstance(self.config.rate, (int, float)) and 0 <= self.config.rate <= protocol.MAX_RATE):
+            raise ValueError(f"rate must be between 0 and {protocol.MAX_RATE:g}, got {self.config.rate!r}")
+        duration = self.config.duration
+        if duration is not None and not (math.isfinite(duration) and duration >= 0):
+            raise ValueError(f"duration must be a non-negative number of seconds, got {duration!r}")
+        self.robot_ids: list[str] = self.config.ids()
+        self._index = {rid: i for i, rid in enumerate(self.robot_ids)}
+        self._fleet = _Fleet(self.config, self.robot_ids)
+        self.period: float = self._fleet.period
+        self.mode = "ideal"
+        self._versions = _versions()
+        self._info = [self._fleet.robot_info(i) for i in range(len(self.robot_ids))]
+        self._end_k = None if duration is None else round(duration / self.period)
+        self._clock = PAUSED if self.config.paused else RUNNING
+        self._rate = float(self.config.rate)
+        self._step_target: int | None = None
+        self._step_future: concurrent.futures.Future | None = None
+        self._seq = 0
+        self._overruns = 0
+        self._skipped = 0
+        self._reanchor = False
+        self._finished = False
+        self._commands: queue.SimpleQueue = queue.SimpleQueue()
+        self._submit_lock = threading.Lock()
+        self._wake = threading.Event()
+        self._done = threading.Event()
+        self._stopping = False
+        self._started = False
+        self._observers: tuple[Observer, ...] = ()
+        self._observer_lock = threading.Lock()
+        self._latest: Snapshot | None = None
+        self._lateness: collections.deque[float] = collections.deque(maxlen=100_000)
+        self._work: collections.deque[float] = collections.deque(maxlen=100_000)
+        self._thread: threading.Thread | None = None
+        self._front: _ZenohFront | None = None
+        self._dropped = 0
+        self.error: BaseException | None = None
+
+    # -- lifecycle ---------------------------------------------------------------------------
+
+    def start(self) -> TwinServer:
+        """Open the Zenoh session (if configured) and start the loop thread."""
+        if self._started:
+            raise ServerError("this server was already started")
+        self._started = True
+        if self.config.zenoh:
+            self._front = _ZenohFront(self)
+            try:
+                self._front.open()
+            except SessionError as exc:
+                self._front = None
+                self._done.set()
+                raise ServerError(str(exc)) from None
+        self._thread = threading.Thread(target=self._run, name="twin-loop", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self, timeout: float = 5.0) -> None:
+        """Stop the loop, answer every pending command, close the Zenoh session. Idempotent."""
+        with self._submit_lock:
+            self._stopping = True
+        self._wake.set()
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout)
+            if self._thread.is_alive():
+                log.error("the loop thread did not stop within %.1f s", timeout)
+        self._fail_pending("server stopped")
+        if self._front is not None:
+            self._front.close()
+            self._dropped = self._front.dropped
+            self._front = None
+        self._done.set()
+
+    def __enter__(self) -> TwinServer:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def wait(self, timeout: float | None = None) -> bool:
+        """Block until the loop has ended (``duration`` reached, an error, or :meth:`stop`)."""
+        return self._done.wait(timeout)
+
+    @property
+    def running(self) -> bool:
+        """True while the loop thread runs."""
+        return self._thread is not None and self._thread.is_alive()
+
+    # -- the public command path ------------------------------------------------------------
+
+    def submit(self, robot_id: str, verb: str, payload: Mapping[str, Any] | bytes | None = None
+               ) -> concurrent.futures.Future[dict[str, Any]]:
+        """Queue a command for robot ``robot_id``; the future's result is the reply dict.
+
+        ``payload`` is a dict (from a GUI) or raw JSON bytes (from Zenoh). Validation happens
+        here, at once: a bad command resolves to ``{"ok": false, "error": ...}`` and is never
+        queued. A valid one is applied by the loop at the next step boundary; ``step``
+        resolves when its n periods are done. Done-callbacks run in the loop thread and must
+        return at once.
+        """
+        fut: concurrent.futures.Future[dict[str, Any]] = concurrent.futures.Future()
+        index = self._index.get(robot_id) if isinstance(robot_id, str) else None
+        if index is None:
+            fut.set_result(protocol.error_reply(f"unknown robot {robot_id!r}; this server serves "
+                                                f"{self._describe_ids()}"))
+            return fut
+        try:
+            cmd = protocol.decode_command(verb, payload)
+        except protocol.ProtocolError as exc:
+            fut.set_result(protocol.error_reply(str(exc)))
+            return fut
+        with self._submit_lock:
+            if self._stopping:
+                fut.set_result(protocol.error_reply("server stopped"))
+                return fut
+            self._commands.put((index, cmd, fut))
+        self._wake.set()
+        return fut
+
+    def info(self, robot_id: str) -> dict[str, Any]:
+        """Robot ``robot_id``'s full current configuration (what ``omnitwin/<id>/info`` replies)."""
+        i = self._index.get(robot_id)
+        if i is None:
+            raise KeyError(f"unknown robot {robot_id!r}; this server serves {self._describe_ids()}")
+        latest = self._latest
+        return {
+            "schema": protocol.SCHEMA_VERSION, "robot": robot_id, "fleet": list(self.robot_ids),
+            "versions": dict(self._versions), "scenario": self.config.scenario,
+            "period": self.period, "substeps": self._fleet.sim.substeps, "rate": self._rate,
+            "clock": self._clock, "mode": self.mode,
+            "k": 0 if latest is None else latest.k, "t": 0.0 if latest is None else latest.t,
+            "overruns": self._overruns, "verbs": list(protocol.VERBS), **self._info[i],
+        }
+
+    def add_observer(self, fn: Observer) -> None:
+        """Call ``fn(snapshot)`` from the loop thread after every tick. It must return at once
+        (store the snapshot, wake its own thread); one that raises is logged and removed."""
+        with self._observer_lock:
+            self._observers = (*self._observers, fn)
+
+    def remove_observer(self, fn: Observer) -> None:
+        """Stop calling ``fn``; no error if it is not an observer."""
+        with self._observer_lock:
+            self._observers = tuple(o for o in self._observers if o is not fn)
+
+    def latest(self) -> Snapshot | None:
+        """The last snapshot (None before the first tick)."""
+        return self._latest
+
+    def stats(self) -> dict[str, float]:
+        """Timing of the loop so far: lateness of tick starts and work per tick [s] (p50, p99,
+        max over the last 100 000 running ticks at a real-time rate), overruns, skipped slots,
+        ticks the publisher dropped."""
+        late, work = np.array(self._lateness), np.array(self._work)
+
+        def pct(a: np.ndarray, q: float) -> float:
+            return float(np.percentile(a, q)) if a.size else math.nan
+
+        return {
+            "ticks": float(self._seq), "overruns": float(self._overruns), "skipped": float(self._skipped),
+            "dropped": float(self._front.dropped if self._front else self._dropped),
+            "late_p50": pct(late, 50), "late_p99": pct(late, 99), "late_max": pct(late, 100),
+            "work_p50": pct(work, 50), "work_p99": pct(work, 99), "work_max": pct(work, 100),
+        }
+
+    def _describe_ids(self) -> str:
+        ids = self.robot_ids
+        return ", ".join(ids) if len(ids) <= 6 else f"{ids[0]} ... {ids[-1]} ({len(ids)} robots)"
+
+    # -- the loop ------------------------------------------------------------------------------
+
+    def _run(self) -> None:
+        try:
+            self._schedule()
+        except BaseException as exc:
+            self.error = exc
+            log.exception("the server loop failed; stopping")
+        finally:
+            self._fail_pending("server loop ended")
+            self._done.set()
+
+    def _wall_period(self) -> float:
+        """Wall seconds per tick; 0 when running as fast as possible. Paused ticks keep T."""
+        if self._rate > 0:
+            return self.period / self._rate
+        return self.period if self._clock == PAUSED else 0.0
+
+    def _schedule(self) -> None:
+        anchor, j = time.monotonic(), 0
+        while not self._stopping:
+            period = self._wall_period()
+            deadline = anchor + j * period
+            on_time = self._sleep_until(deadline) if period > 0 else True
+            if self._stopping:
+                break
+            started = time.monotonic()
+            late = started - deadline if period > 0 and on_time else 0.0
+            clock_before = self._clock
+            self._tick(late)
+            ended = time.monotonic()
+            if clock_before != PAUSED and period > 0:
+                self._lateness.append(late)
+                self._work.append(ended - started)
+            if self._finished:
+                break
+            if self._reanchor or not on_time:
+                anchor, j, self._reanchor = started, 1, False
+                continue
+            j += 1
+            behind = ended - (anchor + j * period)
+            if period > 0 and clock_before != PAUSED and behind > 0:
+                self._overruns += 1
+                if behind > self.config.max_lag:
+                    self._skipped += int(behind / period)
+                    anchor, j = ended, 0
+
+    def _sleep_until(self, deadline: float) -> bool:
+        """Sleep to ``deadline``; False if woken early (stop, or a command while paused)."""
+        while True:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                return True
+            if self._wake.wait(remaining):
+                self._wake.clear()
+                if self._stopping or (self._clock == PAUSED and not self._commands.empty()):
+                    return False
+
+    def _tick(self, late: float) -> None:
+        """One tick: drain commands -> controller + plant step -> snapshot -> observers."""
+        self._drain_commands()
+        if self._clock != PAUSED and self._seq > 0:
+            self._fleet.sim.step()
+            self._after_step()
+        snapshot = self._snapshot(late)
+        self._latest = snapshot
+        self._notify(snapshot)
+
+    def _after_step(self) -> None:
+        k = self._fleet.sim.k
+        if self._clock == STEPPING and self._step_target is not None and k >= self._step_target:
+            self._set_clock(PAUSED)
+        if self._end_k is not None and k >= self._end_k:
+            self._finished = True
+
+    def _snapshot(self, late: float) -> Snapshot:
+        sample = self._fleet.sample()
+        snap = Snapshot(
+            seq=self._seq, k=sample.k, t=sample.t, wall=time.time(), period=self.period,
+            robot_ids=tuple(self.robot_ids), sample=sample, running=self._clock != PAUSED, clock=self._clock,
+            mode=self.mode, rate=self._rate, overruns=self._overruns, skipped=self._skipped, late=late,
+        )
+        self._seq += 1
+        return snap
+
+    def _notify(self, snapshot: Snapshot) -> None:
+        for fn in self._observers:
+            try:
+                fn(snapshot)
+            except Exception:
+                log.exception("observer %r raised; it is removed", fn)
+                self.remove_observer(fn)
+
+    # -- commands, applied by the loop at a step boundary -----------------------------------
+
+    def _drain_commands(self) -> None:
+        while True:
+            try:
+                index, cmd, fut = self._commands.get_nowait()
+            except queue.Empty:
+                return
+            if not fut.set_running_or_notify_cancel():
+                continue
+            try:
+                reply = self._apply(index, cmd, fut)
+            except Exception as exc:  # a bug, not bad input (that was refused in submit)
+                log.exception("applying %s to %s failed", cmd.verb, self.robot_ids[index])
+                reply = protocol.error_reply(f"{cmd.verb}: internal error: {exc}")
+            if reply is not None:
+                fut.set_result(reply)
+            if cmd.verb not in protocol.CLOCK_VERBS:
+                self._info[index] = self._fleet.robot_info(index)
+
+    def _apply(self, index: int, cmd: protocol.Command, fut: concurrent.futures.Future) -> dict[str, Any] | None:
+        """Apply one command; the reply, or None when it comes later (a step)."""
+        if isinstance(cmd, protocol.Pause):
+            self._set_clock(PAUSED)
+        elif isinstance(cmd, protocol.Resume):
+            self._set_clock(RUNNING)
+        elif isinstance(cmd, protocol.SetRate):
+            self._rate = cmd.factor
+            self._reanchor = True
+        elif isinstance(cmd, protocol.Step):
+            if self._clock == STEPPING:
+                return protocol.error_reply(
+                    f"step: a step to k = {self._step_target} is in progress; wait for its reply or pause first")
+            self._set_clock(STEPPING)
+            self._step_target = self._fleet.sim.k + cmd.n
+            self._step_future = fut
+            return None
+        else:
+            robot = self.robot_ids[index]
+            apply = {protocol.Reset: self._fleet.reset, protocol.SetTrajectory: self._fleet.set_trajectory,
+                     protocol.SetGains: self._fleet.set_gains, protocol.SetParams: self._fleet.set_params}[type(cmd)]
+            fields = apply(index, cmd)  # type: ignore[operator]
+            return protocol.ok_reply(robot=robot, k=self._fleet.sim.k, t=self._fleet.sim.t, **fields)
+        return protocol.ok_reply(**self._clock_reply())
+
+    def _clock_reply(self) -> dict[str, Any]:
+        return {"clock": self._clock, "rate": self._rate, "k": self._fleet.sim.k, "t": self._fleet.sim.t,
+                "robots": list(self.robot_ids)}
+
+    def _set_clock(self, clock: str) -> None:
+        """Change the clock's state; leaving ``stepping`` answers the pending step."""
+        leaving_step = self._clock == STEPPING and clock != STEPPING
+        target = self._step_target
+        self._clock = clock
+        self._reanchor = True
+        if leaving_step:
+            done = target is not None and self._fleet.sim.k >= target
+            extra = {} if done else {"note": f"interrupted ({clock}) before k = {target}"}
+            self._finish_step(protocol.ok_reply(**self._clock_reply(), completed=done, **extra))
+
+    def _finish_step(self, reply: dict[str, Any]) -> None:
+        fut, self._step_future, self._step_target = self._step_future, None, None
+        if fut is not None and not fut.done():
+            fut.set_result(reply)
+
+    def _is_pending_step(self, fut: concurrent.futures.Future) -> bool:
+        return fut is self._step_future
+
+    def _fail_pending(self, message: str) -> None:
+        """Answer every command still queued or pending (after the loop has stopped)."""
+        with self._submit_lock:
+            self._stopping = True
+        if self._thread is not None and self._thread.is_alive() and self._thread is not threading.current_thread():
+            return  # the loop still owns them
+        self._finish_step(protocol.error_reply(f"step: {message} before the step completed"))
+        while True:
+            try:
+                _, cmd, fut = self._commands.get_nowait()
+            except queue.Empty:
+                break
+            if not fut.done():
+                fut.set_result(protocol.error_reply(f"{cmd.verb}: {message}"))
+
+
+class _ZenohFront:
+    """The server's Zenoh side: state publishers, command and info queryables, liveliness."""
+
+    def __init__(self, server: TwinServer) -> None:
+        self.server = server
+        self.config = server.config
+        n = len(server.robot_ids)
+        self._backlog: collections.deque[Snapshot] = collections.deque(
+            maxlen=max(2, self.config.publish_backlog // n))
+        self._ready = threading.Event()
+        self._closing = False
+        self.dropped = 0
+        self.session: Any = None
+        self._entities: list[Any] = []
+        self._publishers: list[Any] = []
+        self._replies = concurrent.futures.ThreadPoolExecutor(max_workers=4, thread_name_prefix="twin-reply")
+        self._thread = threading.Thread(target=self._publish_loop, name="twin-publish", daemon=True)
+
+    def open(self) -> None:
+        import zenoh
+
+        self.session = open_session(self.config.listen, self.config.connect, self.config.zenoh_config)
+        try:
+            for rid in self.server.robot_ids:
+                self._publishers.append(self.session.declare_publisher(
+                    protocol.state_key(rid), encoding=zenoh.Encoding.APPLICATION_JSON,
+                    congestion_control=zenoh.CongestionControl.DROP))
+                self._entities.append(self.session.declare_queryable(
+                    protocol.cmd_key(rid, "**"), functools.partial(self._on_command, rid)))
+                self._entities.append(self.session.declare_queryable(
+                    protocol.info_key(rid), functools.partial(self._on_info, rid)))
+                self._entities.append(self.session.liveliness().declare_token(protocol.alive_key(rid)))
+        except Exception:
+            self.session.close()
+            raise
+        self._thread.start()
+        self.server.add_observer(self._on_snapshot)
+
+    def close(self) -> None:
+        """Publish what is left (for at most a second), answer pending queries, close the session."""
+        self.server.remove_observer(self._on_snapshot)
+        self._closing = True
+        self._ready.set()
+        if self._thread.is_alive():
+            self._thread.join(2.0)
+        self._replies.shutdown(wait=True, cancel_futures=False)
+        for entity in (*self._entities, *self._publishers):
+            try:
+                entity.undeclare()
+            except Exception:  # already gone with a closed session
+                pass
+        self.session.close()
+
+    # -- state out ------------------------------------------------------------------------
+
+    def _on_snapshot(self, snapshot: Snapshot) -> None:
+        if len(self._backlog) == self._backlog.maxlen:
+            self.dropped += 1
+        self._backlog.append(snapshot)
+        self._ready.set()
+
+    def _publish_loop(self) -> None:
+        flush_until = math.inf
+        while True:
+            self._ready.wait()
+            self._ready.clear()
+            if self._closing:
+                flush_until = min(flush_until, time.monotonic() + 1.0)
+            while self._backlog and time.monotonic() < flush_until:
+                self._publish(self._backlog.popleft())
+            if self._closing:
+                return
+
+    def _publish(self, snap: Snapshot) -> None:
+        s = snap.sample
+        payloads = protocol.encode_states(
+            snap.robot_ids,
+            {"q": s.q, "xv": s.xv, "theta": s.theta, "w": s.w, "u": s.u, "xd": s.xd, "xvd": s.xvd, "xad": s.xad,
+             "e": s.e},
+            seq=snap.seq, k=snap.k, t=snap.t, wall=snap.wall, period=snap.period, running=snap.running,
+            clock=snap.clock, mode=snap.mode, rate=snap.rate, overruns=snap.overruns, late=snap.late,
+            dropped=self.dropped,
+        )
+        for publisher, payload in zip(self._publishers, payloads):
+            publisher.put(payload)
+
+    # -- commands in --------------------------------------------------------------------------
+
+    def _on_info(self, robot_id: str, query: Any) -> None:
+        with query:
+            query.reply(protocol.info_key(robot_id), protocol.encode_reply(self.server.info(robot_id)))
+
+    def _on_command(self, robot_id: str, query: Any) -> None:
+        key = str(query.key_expr)
+        parts = key.split("/")
+        verb = "/".join(parts[3:]) if len(parts) >= 4 and parts[2] == "cmd" else key
+        reply_key = protocol.cmd_key(robot_id, verb) if verb in protocol.VERBS else key
+        raw = query.payload.to_bytes() if query.payload is not None else None
+        fut = self.server.submit(robot_id, verb, raw)
+        if fut.done():
+            self._reply(query, reply_key, fut.result())
+        else:
+            try:
+                self._replies.submit(self._reply_when_done, query, reply_key, verb, fut)
+            except RuntimeError:  # the pool is shut down: the server is stopping
+                self._reply(query, reply_key, protocol.error_reply("server stopped"))
+
+    def _reply_when_done(self, query: Any, key: str, verb: str, fut: concurrent.futures.Future) -> None:
+        timeout = self.config.command_timeout
+        while True:
+            try:
+                reply = fut.result(timeout)
+                break
+            except concurrent.futures.TimeoutError:
+                if not self.server._is_pending_step(fut):  # a step in progress is waited for
+                    reply = protocol.error_reply(f"{verb}: no answer from the server loop within {timeout:g} s")
+                    break
+        self._reply(query, key, reply)
+
+    @staticmethod
+    def _reply(query: Any, key: str, reply: dict[str, Any]) -> None:
+        try:
+            with query:
+                query.reply(key, protocol.encode_reply(reply))
+        except Exception as exc:  # the querier is gone: nothing to tell
+            log.debug("could not reply on %s: %s", key, exc)
+

@@ -1,0 +1,86 @@
+"""Opening Zenoh sessions the twin's way: peer mode, explicit endpoints, no scouting.
+
+Every omnitwin process (server, client, bridge, tools) opens its session through
+:func:`open_session`, so they find each other the same way: one of them listens on an
+explicit ``tcp/HOST:PORT`` endpoint and the others connect to it. Multicast and gossip
+scouting are off, so nothing is discovered or joined by accident; no router is needed.
+
+A session must be closed on every exit path: a process that exits with a session open and a
+callback declared can hang. Use it as a context manager or call ``close()`` in ``finally``.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from pathlib import Path
+
+import zenoh
+
+__all__ = ["DEFAULT_ENDPOINT", "SessionError", "make_config", "open_session"]
+
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+"""Where ``omnitwin serve`` listens, and where clients connect, unless told otherwise."""
+
+
+class SessionError(RuntimeError):
+    """A Zenoh session could not be opened (bad config file, endpoint in use or malformed)."""
+
+
+def _endpoints(value: str | Sequence[str] | None) -> list[str]:
+    if value is None:
+        return []
+    return [value] if isinstance(value, str) else list(value)
+
+
+def make_config(
+    listen: str | Sequence[str] | None = None,
+    connect: str | Sequence[str] | None = None,
+    config_file: str | Path | None = None,
+) -> zenoh.Config:
+    """A peer-mode config listening on ``listen`` and connecting to ``connect``.
+
+    ``config_file`` (JSON5, Zenoh's own format) is read first; ``listen`` and ``connect``, when
+    given, replace its endpoints. Scouting is switched off unless the file sets it.
+    """
+    if config_file is not None:
+        path = Path(config_file)
+        if not path.is_file():
+            raise SessionError(f"Zenoh config file not found: {path}")
+        try:
+            conf = zenoh.Config.from_file(str(path))
+        except zenoh.ZError as exc:
+            raise SessionError(f"{path}: not a valid Zenoh config: {exc}") from None
+    else:
+        conf = zenoh.Config()
+        conf.insert_json5("mode", '"peer"')
+        conf.insert_json5("scouting/multicast/enabled", "false")
+        conf.insert_json5("scouting/gossip/enabled", "false")
+    for key, value in (("listen/endpoints", listen), ("connect/endpoints", connect)):
+        endpoints = _endpoints(value)
+        if endpoints:
+            try:
+                conf.insert_json5(key, json.dumps(endpoints))
+            except zenoh.ZError as exc:
+                raise SessionError(f"invalid {key.split('/')[0]} endpoint in {endpoints}: {exc}") from None
+    return conf
+
+
+def open_session(
+    listen: str | Sequence[str] | None = None,
+    connect: str | Sequence[str] | None = None,
+    config_file: str | Path | None = None,
+) -> zenoh.Session:
+    """Open a session (see :func:`make_config`); a clear :class:`SessionError` if it cannot."""
+    conf = make_config(listen, connect, config_file)
+    try:
+        return zenoh.open(conf)
+    except zenoh.ZError as exc:
+        text = str(exc)
+        if "Address already in use" in text:
+            where = ", ".join(_endpoints(listen)) or "the configured endpoint"
+            raise SessionError(
+                f"cannot listen on {where}: address already in use "
+                "(another omnitwin serve? pick another port with --listen tcp/127.0.0.1:PORT)"
+            ) from None
+        raise SessionError(f"cannot open a Zenoh session: {text}") from None
