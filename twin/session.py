@@ -37,12 +37,18 @@ def make_config(
     listen: str | Sequence[str] | None = None,
     connect: str | Sequence[str] | None = None,
     config_file: str | Path | None = None,
+    mode: str = "peer",
 ) -> zenoh.Config:
-    """A peer-mode config listening on ``listen`` and connecting to ``connect``.
+    """A ``mode`` (peer or client) config listening on ``listen`` and connecting to ``connect``.
 
     ``config_file`` (JSON5, Zenoh's own format) is read first; ``listen`` and ``connect``, when
-    given, replace its endpoints. Scouting is switched off unless the file sets it.
+    given, replace its endpoints. Scouting is switched off unless the file sets it. A client
+    session reaches everything the node it connects to routes (a router, or a server's peer
+    session), where a peer sees only the peers it is linked to directly: tools that look
+    at a whole network through a router (``omnitwin ls``, ``omnitwin health``) use client mode.
     """
+    if mode not in ("peer", "client"):
+        raise SessionError(f"Zenoh mode must be 'peer' or 'client', got {mode!r}")
     if config_file is not None:
         path = Path(config_file)
         if not path.is_file():
@@ -53,7 +59,7 @@ def make_config(
             raise SessionError(f"{path}: not a valid Zenoh config: {exc}") from None
     else:
         conf = zenoh.Config()
-        conf.insert_json5("mode", '"peer"')
+        conf.insert_json5("mode", json.dumps(mode))
         conf.insert_json5("scouting/multicast/enabled", "false")
         conf.insert_json5("scouting/gossip/enabled", "false")
     for key, value in (("listen/endpoints", listen), ("connect/endpoints", connect)):
@@ -70,9 +76,10 @@ def open_session(
     listen: str | Sequence[str] | None = None,
     connect: str | Sequence[str] | None = None,
     config_file: str | Path | None = None,
+    mode: str = "peer",
 ) -> zenoh.Session:
     """Open a session (see :func:`make_config`); a clear :class:`SessionError` if it cannot."""
-    conf = make_config(listen, connect, config_file)
+    conf = make_config(listen, connect, config_file, mode)
     try:
         return zenoh.open(conf)
     except zenoh.ZError as exc:
