@@ -14,6 +14,12 @@ closed form, caster by caster (each caster acts at its steering axis as an effec
 ``mu_X`` along Xi and ``mu_Y`` along Yi), which is algebraically the same as the matrix
 products of Eq 28 and Eq 32; the literal matrices are kept below (``G1``, ``G2``, ``H1``,
 ``H2``...) as the reference the fast path is tested against.
+
+:class:`ExactModel` is the same machine derived from first principles (Kane's method with
+exact inertial accelerations; docs/exact-model.md): the same mass matrix, plus the
+velocity-product terms of the casters' centres of gravity that the paper's Eqs 10-14 drop.
+It also gives the constraint forces (:class:`ConstraintForces`), M(q), h(q, xv), J(q)^T K
+and the kinetic energy.
 """
 
 from __future__ import annotations
@@ -479,8 +485,9 @@ class ExactModel(Model):
 
     with M = diag(m, m, I) + sum_i P_i^T diag(muX_i, muY_i) P_i symmetric positive definite
     (P_i maps xv to steering axis i's velocity in caster frame i) and h the velocity-product
-    terms with the caster c.g.'s exact acceleration (centripetal e_i phi_i'^2 along Xi;
-    along Yi the tangential e_i phi_i'' of the rotating frame). M equals the paper's mass
+    terms, from every body's exact inertial acceleration (each caster c.g.'s is its steering
+    axis's plus e_i phi_i'^2 towards the axis and e_i phi_i'' across it, e_i = s_i - sg_i,
+    resolved in the rotating caster frame). M equals the paper's mass
     matrix, so at zero velocity the two models agree; h differs from the paper's by, per
     caster, -m_i sg_i phi_i'^2 along Xi and m_i sg_i phi_i' vX_i / s_i along Yi (what the
     paper's Eqs 10-14 drop). The inverse resolves the fourth torque by Eq 29 applied to the
@@ -499,8 +506,9 @@ class ExactModel(Model):
 
         aX, aY: inertial acceleration of the steering axis along Xi, Yi [m/s^2]; om = phi_i'
         [rad/s]; vX, vY: the axis's velocity along Xi, Yi [m/s]. Returns (QX, QY, alpha):
-        the force the platform must apply to the assembly (minus the wheels' drive) [N], and
-        phi_i'' [rad/s^2].
+        the force at the steering axis, along Xi and Yi, that accelerates the assembly and
+        spins its wheels (wheels' drive = pin reaction on the platform + Q) [N], and phi_i''
+        [rad/s^2].
         """
         alpha = (aY - om * vX) / k.s  # phi_i'': Eq 4 differentiated in the rotating frame
         spin = aX + om * vY  # r (w_r' + w_l') / 2, from Eq 3
