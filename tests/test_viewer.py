@@ -1,0 +1,235 @@
+"""The viewer's scene maths, trails, plots and GUI on a real viser server (no browser here)."""
+
+from __future__ import annotations
+
+import math
+import socket
+import threading
+import time
+
+import numpy as np
+import pytest
+import viser
+import viser.transforms as vtf
+
+from twin import sim
+from twin.params import RobotParams
+from twin.viewer.gui import payload_inertia
+from twin.viewer.plots import LivePlots, PlotHistory, relative_caster_angles
+from twin.viewer.scene import FleetGeometry, FleetScene, Trail, fleet_poses, quat_mul, quat_y, quat_z
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture
+def viser_server():
+    server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
+    yield server
+    server.stop()
+
+
+def test_quaternions_match_viser_transforms(rng):
+    a, b = rng.uniform(-4, 4, 2)
+    np.testing.assert_allclose(quat_z(a), vtf.SO3.from_z_radians(a).wxyz, atol=1e-12)
+    np.testing.assert_allclose(quat_y(b), vtf.SO3.from_y_radians(b).wxyz, atol=1e-12)
+    want = (vtf.SO3.from_z_radians(a) @ vtf.SO3.from_y_radians(b)).wxyz
+    np.testing.assert_allclose(quat_mul(quat_z(a), quat_y(b)), want, atol=1e-12)
+
+
+def test_fleet_poses_put_every_frame_where_model_md_does(rng):
+    p = [RobotParams(), RobotParams(L1=0.5, L2=0.3, s1=0.1, d2=0.2, r2=0.07)]
+    geom = FleetGeometry.from_params(p)
+    q = rng.uniform(-3, 3, (2, 5))
+    theta = rng.uniform(-10, 10, (2, 4))
+    xd = rng.uniform(-1, 1, (2, 3))
+    poses = fleet_poses(q, theta, xd, geom)
+    for n, pn in enumerate(p):
+        x, y, phi, phi1, phi2 = q[n]
+        X = np.array([math.cos(phi), math.sin(phi)])
+        np.testing.assert_allclose(poses.platform_pos[n], [x, y, 0.0], atol=1e-12)
+        axes = [np.array([x, y]) + pn.L1 * X, np.array([x, y]) - pn.L2 * X]  # +L1 X and -L2 X
+        for i, (phi_i, s, d, r) in enumerate(((phi1, pn.s1, pn.d1, pn.r1), (phi2, pn.s2, pn.d2, pn.r2))):
+            np.testing.assert_allclose(poses.caster_pos[n, i], [*axes[i], 0.0], atol=1e-12)
+            caster_rot = vtf.SO3(poses.caster_wxyz[n, i])
+            # The caster's absolute posture is phi_i; relative to the platform phi_i - phi.
+            rel = (vtf.SO3(poses.platform_wxyz[n]).inverse() @ caster_rot).log()
+            assert rel[2] == pytest.approx(relative_caster_angles(q[n])[i], abs=1e-9)
+            Xi = np.array([math.cos(phi_i), math.sin(phi_i)])
+            Yi = np.array([-math.sin(phi_i), math.cos(phi_i)])
+            axle = axes[i] - s * Xi
+            np.testing.assert_allclose(poses.wheel_pos[n, i, 0], [*(axle - d * Yi), r], atol=1e-12)  # right
+            np.testing.assert_allclose(poses.wheel_pos[n, i, 1], [*(axle + d * Yi), r], atol=1e-12)  # left
+            for j in (0, 1):
+                want = vtf.SO3.from_z_radians(phi_i) @ vtf.SO3.from_y_radians(theta[n, 2 * i + j])
+                got = vtf.SO3(poses.wheel_wxyz[n, i, j])
+                np.testing.assert_allclose((want.inverse() @ got).log(), 0.0, atol=1e-9)
+        np.testing.assert_allclose(poses.ghost_pos[n], [xd[n, 0], xd[n, 1], 0.0])
+        assert vtf.SO3(poses.ghost_wxyz[n]).log()[2] == pytest.approx(
+            (xd[n, 2] + math.pi) % (2 * math.pi) - math.pi, abs=1e-9)
+
+
+def test_wheels_roll_without_slipping_in_the_drawn_frames():
+    """Over one short period, r dtheta equals the wheel centre's travel along Xi: the drawn
+    spin (positive about +Yi) agrees with the simulated wheel angles and the frames."""
+    simulation = sim.build("circle")
+    params = RobotParams()
+    geom = FleetGeometry.from_params([params])
+    for _ in range(300):
+        simulation.step()
+    a = simulation.observe()
+    simulation.step()
+    b = simulation.observe()
+    pa = fleet_poses(a.q, a.theta, a.xd, geom)
+    pb = fleet_poses(b.q, b.theta, b.xd, geom)
+    for i, phi_i in enumerate(a.q[3:5]):
+        Xi = np.array([math.cos(phi_i), math.sin(phi_i)])
+        for j in (0, 1):
+            travel = (pb.wheel_pos[0, i, j, :2] - pa.wheel_pos[0, i, j, :2]) @ Xi
+            spun = params.r1 * (b.theta[2 * i + j] - a.theta[2 * i + j])
+            assert abs(travel) > 1e-4
+            assert spun == pytest.approx(travel, rel=2e-2)
+
+
+def test_fleet_scene_holds_every_part_and_follows_the_simulation(viser_server):
+    simulation = sim.build("table3", n_robots=3)
+    scene = FleetScene(viser_server, [RobotParams()] * 3, ["a", "b", "c"])
+    for name in ("/grid", "/fleet/platform", "/fleet/caster1", "/fleet/caster2", "/fleet/wheels1",
+                 "/fleet/wheels2", "/fleet/ghost", "/fleet/frames/platform", "/fleet/frames/casters",
+                 "/trails/actual", "/trails/desired", "/trails/axis1", "/trails/axis2"):
+        assert viser_server.scene.get_handle_by_name(name) is not None, name
+    for _ in range(50):
+        simulation.step()
+    s = simulation.observe()
+    scene.update(s.t, s.q, s.theta, s.xd)
+    poses = fleet_poses(s.q, s.theta, s.xd, scene.geometry)
+    np.testing.assert_allclose(scene.platform.batched_positions, poses.platform_pos, atol=1e-6)
+    np.testing.assert_allclose(scene.casters[1].batched_wxyzs, poses.caster_wxyz[:, 1], atol=1e-6)
+    assert scene.wheels[0].batched_positions.shape == (6, 3)
+    scene.select(2)
+    assert scene.label.text == "c"
+    with pytest.raises(ValueError, match="out of range"):
+        scene.select(3)
+    # Frames are hidden until asked for, then placed.
+    assert not scene.frames.visible
+    scene.show_frames(True)
+    scene.update(s.t + 0.2, s.q, s.theta, s.xd)
+    np.testing.assert_allclose(scene.caster_frames.batched_positions[:, :2],
+                               poses.caster_pos[:, :, :2].reshape(6, 2), atol=1e-6)
+
+
+def test_casters_of_another_size_are_scaled_per_instance(viser_server):
+    scene = FleetScene(viser_server, [RobotParams(), RobotParams(s1=0.15, r2=0.1)], ["a", "b"])
+    np.testing.assert_allclose(scene.casters[0].batched_scales, [[1, 1, 1], [2, 1, 1]])
+    np.testing.assert_allclose(scene.wheels[1].batched_scales, [[1, 1, 1]] * 2 + [[2, 1, 2]] * 2)
+    scene.set_robot_params(0, RobotParams(d1=0.26))
+    np.testing.assert_allclose(scene.casters[0].batched_scales, [[1, 2, 1], [2, 1, 1]])
+
+
+def test_trail_is_bounded_breaks_on_jumps_and_clears(viser_server):
+    trail = Trail(viser_server.scene, "/t", (0, 0, 255), z=0.0, chunk=10, chunks=3)
+    for k in range(100):
+        trail.append(np.array([[0.01 * k, 0.0], [0.0, 0.01 * k]]))
+    # 99 segments per robot were drawn; 3 frozen chunks of 10 appends survive, plus the live one.
+    assert 2 * 3 * 10 <= trail.segments <= 2 * (3 * 10 + 9)
+    nodes = [k for k in range(12) if viser_server.scene.get_handle_by_name(f"/t/{k}") is not None]
+    assert nodes == [6, 7, 8, 9]  # the oldest chunks were removed from the scene
+    trail.clear()
+    assert trail.segments == 0
+    trail.append(np.array([[0.0, 0.0], [1.0, 0.0]]))
+    trail.append(np.array([[0.01, 0.0], [1.01, 0.0]]))
+    assert trail.segments == 2
+    trail.append(np.array([[5.0, 5.0], [1.02, 0.0]]))  # robot 0 jumps (a reset), robot 1 moves on
+    assert trail.segments == 3
+    trail.append(np.array([[5.01, 5.0], [np.nan, 0.0]]))  # robot 0 draws on from there; a NaN is skipped
+    assert trail.segments == 4
+    trail.clear()
+    assert trail.segments == 0
+    assert all(viser_server.scene.get_handle_by_name(f"/t/{k}") is None for k in range(12))
+
+
+def test_scene_trails_sample_by_time_and_restart(viser_server):
+    scene = FleetScene(viser_server, [RobotParams()], ["r"], trail_length=2.0, trail_spacing=0.1)
+    q = np.zeros((1, 5))
+    for k in range(200):
+        q[0, 0] = 0.001 * k
+        scene.update(0.02 * k, q, np.zeros((1, 4)), q[:, :3])
+    # 4 s at one point per 0.1 s: 40 appends, of which at most 2 s (+ one chunk) are kept.
+    assert 0 < scene.trails["actual"].segments <= 50
+    scene.update(0.0, q, np.zeros((1, 4)), q[:, :3])  # time went back: a restart
+    assert scene.trails["actual"].segments == 0
+
+
+def test_plot_history_is_a_sliding_window():
+    history = PlotHistory(window=1.0, period=0.1)
+    assert history.capacity == 11
+    for k in range(30):
+        history.push(0.1 * k, np.full(3, k), np.full(4, -k), np.array([0, 0, 0.0, 0.1, -0.1]))
+    data = history.arrays()
+    assert len(data) == 11
+    np.testing.assert_allclose(data[:, 0], 0.1 * np.arange(19, 30))
+    np.testing.assert_allclose(data[:, 1], np.arange(19, 30))
+    np.testing.assert_allclose(data[:, 8:10], [[0.1, -0.1]] * 11)
+    history.push(2.9, np.zeros(3), np.zeros(4), np.zeros(5))  # a repeated instant is ignored
+    assert len(history) == 11
+    history.push(0.0, np.zeros(3), np.zeros(4), np.zeros(5))  # time went back: start again
+    assert len(history) == 1
+    with pytest.raises(ValueError):
+        PlotHistory(window=0.0)
+
+
+def test_relative_caster_angles_wrap():
+    q = np.array([0, 0, 3.0, -3.0, 3.0 + 2 * math.pi])
+    np.testing.assert_allclose(relative_caster_angles(q), [2 * math.pi - 6.0, 0.0], atol=1e-12)
+
+
+def test_payload_inertia_of_a_slab_over_the_footprint():
+    assert payload_inertia(12.0) == pytest.approx(12.0 * (1.1**2 + 0.6**2) / 12)
+
+
+@pytest.mark.timeout(30)
+def test_scene_and_plots_follow_a_simulation_stepping_in_a_thread(viser_server):
+    """The layout without the server: a Simulation steps in its own thread and the viewer's
+    parts are fed the same Sample, throttled like the viewer does."""
+    simulation = sim.build("figure8")
+    scene = FleetScene(viser_server, [RobotParams()], ["robot0"])
+    plots = LivePlots(viser_server.gui, window=2.0, period=simulation.period)
+    latest: list = []
+    done = threading.Event()
+
+    def loop() -> None:
+        while not done.is_set() and simulation.k < 400:
+            s = simulation.observe()
+            latest.append(s)
+            simulation.step()
+            time.sleep(0.002)
+        done.set()
+
+    thread = threading.Thread(target=loop)
+    thread.start()
+    pushed = 0
+    while not done.is_set() or latest:
+        batch, latest[:] = list(latest), []
+        for s in batch:
+            plots.push(s.t, s.e, s.u, s.q)
+        if batch:
+            s = batch[-1]
+            with viser_server.atomic():
+                scene.update(s.t, s.q[None], s.theta[None], s.xd[None])
+                plots.refresh()
+            pushed += 1
+        time.sleep(0.04)
+    thread.join()
+    s = simulation.observe()
+    scene.update(s.t, s.q[None], s.theta[None], s.xd[None])
+    plots.refresh()
+    assert pushed >= 3
+    np.testing.assert_allclose(scene.platform.batched_positions[0, :2], s.q[:2], atol=1e-6)
+    t, e_x = plots.errors.data[0], plots.errors.data[1]
+    assert len(t) == plots.history.capacity and t[-1] == pytest.approx(s.t - simulation.period)
+    assert np.all(np.diff(t) > 0)
+    assert np.all(np.isfinite(e_x))
+    assert scene.trails["actual"].segments > 0

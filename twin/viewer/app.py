@@ -1,0 +1,242 @@
+"""The viewer: a viser server showing a running twin, on its own thread.
+
+The twin's loop calls :meth:`Viewer.observe` after every step; it only keeps the snapshot and
+wakes the viewer's thread, so the loop never waits for a browser. The thread pushes the scene
+at up to ``scene_rate`` Hz and the plots at ``plot_rate`` Hz; viser keeps one buffer of scene
+messages for every client and drops superseded updates for a client that falls behind, and a
+client that connects late is sent the whole current scene.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import threading
+import time
+import traceback
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+import viser
+
+from twin.params import RobotParams
+from twin.viewer.gui import Backend, ControlPanel
+from twin.viewer.plots import LivePlots
+from twin.viewer.scene import FleetScene
+
+__all__ = ["Twin", "Viewer", "ViewerConfig"]
+
+
+class Twin(Backend, Protocol):
+    """What the viewer needs from the twin (``twin.server.TwinServer`` has it)."""
+
+    def add_observer(self, fn: Callable[[Any], None]) -> None: ...
+
+
+@dataclass(frozen=True)
+class ViewerConfig:
+    """Where the viewer listens and how often it updates.
+
+    host, port: the HTTP/websocket address (loopback unless asked otherwise).
+    scene_rate, plot_rate [Hz]: most scene and plot updates per second.
+    info_interval [s]: how often the GUI re-reads the selected robot's info.
+    plot_window [s]: the plots' sliding window. trail_length [s]: how much path is kept.
+    """
+
+    host: str = "127.0.0.1"
+    port: int = 8080
+    scene_rate: float = 25.0
+    plot_rate: float = 10.0
+    info_interval: float = 0.5
+    plot_window: float = 10.0
+    trail_length: float = 120.0
+    label: str = "omnitwin"
+
+    def __post_init__(self) -> None:
+        for name in ("scene_rate", "plot_rate", "info_interval", "plot_window", "trail_length"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"viewer {name} must be a positive number, got {value!r}")
+        if not (isinstance(self.port, int) and 0 <= self.port <= 65535):
+            raise ValueError(f"viewer port must be 0-65535, got {self.port!r}")
+
+
+def _params(info: dict[str, Any]) -> RobotParams:
+    return RobotParams.from_dict(info.get("plant", {}).get("params", {}))
+
+
+class Viewer:
+    """The browser twin of ``twin``: scene, GUI and live plots on a viser server.
+
+    >>> viewer = Viewer(server, ViewerConfig(port=8080)).start()   # doctest: +SKIP
+    >>> print(viewer.url)                                          # doctest: +SKIP
+    >>> viewer.stop()                                              # doctest: +SKIP
+    """
+
+    def __init__(self, twin: Twin, config: ViewerConfig = ViewerConfig()) -> None:
+        self.twin = twin
+        self.config = config
+        self.server: viser.ViserServer | None = None
+        self.scene: FleetScene | None = None
+        self.plots: LivePlots | None = None
+        self.panel: ControlPanel | None = None
+        self.updates = 0
+        self._latest: Any = None
+        self._pending: deque[Any] = deque(maxlen=512)
+        self._wake = threading.Event()
+        self._stopped = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._follow = False
+        self._errors: set[str] = set()
+
+    @property
+    def url(self) -> str:
+        if self.server is None:
+            raise RuntimeError("the viewer is not started")
+        return f"http://{self.server.get_host()}:{self.server.get_port()}"
+
+    def start(self) -> Viewer:
+        """Open the viser server, build the scene and GUI, start following the twin."""
+        ids = list(self.twin.robot_ids)
+        infos = [self.twin.info(rid) for rid in ids]
+        cfg = self.config
+        self.server = viser.ViserServer(host=cfg.host, port=cfg.port, label=cfg.label, verbose=False)
+        try:
+            server = self.server
+            server.gui.configure_theme(control_width="large", dark_mode=False)
+            server.initial_camera.position = (-2.2, -2.6, 2.0)
+            server.initial_camera.look_at = (0.0, 0.0, 0.2)
+            self.scene = FleetScene(server, [_params(i) for i in infos], ids, trail_length=cfg.trail_length)
+            self.panel = ControlPanel(server, self.twin, on_select=self._select, on_view=self._view)
+            period = float(infos[0].get("period", 0.02))
+            self.plots = LivePlots(server.gui, window=cfg.plot_window, period=period)
+            self.panel.apply_info(infos[0])
+        except BaseException:
+            self.server.stop()
+            raise
+        self._thread = threading.Thread(target=self._run, name="omnitwin-viewer", daemon=True)
+        self._thread.start()
+        self.twin.add_observer(self.observe)
+        return self
+
+    def stop(self) -> None:
+        """Stop the thread and the viser server (the twin keeps running)."""
+        self._stopped.set()
+        self._wake.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
+            self._thread = None
+        if self.server is not None:
+            self.server.stop()
+
+    def __enter__(self) -> Viewer:
+        return self.start() if self.server is None else self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    # -- the twin's side: return at once ------------------------------------------------
+
+    def observe(self, snapshot: Any) -> None:
+        """Called from the twin's loop after every step: keep the snapshot, wake the thread."""
+        if self._stopped.is_set():
+            return
+        self._latest = snapshot
+        self._pending.append(snapshot)
+        self._wake.set()
+
+    # -- the viewer's thread ------------------------------------------------------------
+
+    def _select(self, index: int) -> None:
+        assert self.scene is not None and self.plots is not None
+        self.scene.select(index)
+        self.plots.clear()
+
+    def _view(self, name: str, value: Any) -> None:
+        assert self.scene is not None
+        if name == "follow":
+            self._follow = bool(value)
+        elif name == "frames":
+            self.scene.show_frames(bool(value))
+        elif name == "trails":
+            self.scene.show_trails(bool(value))
+        elif name == "clear_trails":
+            self.scene.clear_trails()
+
+    def _run(self) -> None:
+        cfg = self.config
+        last_scene = last_plot = last_info = last_status = -math.inf
+        shown = None
+        while not self._stopped.is_set():
+            now = time.monotonic()
+            wait = max(0.0, min(last_scene + 1.0 / cfg.scene_rate, last_info + cfg.info_interval) - now)
+            if self._wake.wait(timeout=max(wait, 1e-3)) and time.monotonic() < last_scene + 1.0 / cfg.scene_rate:
+                time.sleep(max(0.0, last_scene + 1.0 / cfg.scene_rate - time.monotonic()))
+            self._wake.clear()
+            if self._stopped.is_set():
+                break
+            now = time.monotonic()
+            try:
+                assert self.server is not None and self.panel is not None and self.plots is not None
+                with self.server.atomic():
+                    self._drain_plots()
+                    snapshot = self._latest
+                    if snapshot is not None and snapshot is not shown:
+                        self._show(snapshot)
+                        shown, last_scene = snapshot, now
+                        self.updates += 1
+                    if now - last_plot >= 1.0 / cfg.plot_rate:
+                        self.plots.refresh()
+                        last_plot = now
+                    if self.panel.refresh_due() or now - last_info >= cfg.info_interval:
+                        self._refresh_info()
+                        last_info = now
+                    if snapshot is not None and now - last_status >= 0.25:
+                        rate = self.panel._info.get("rate")
+                        self.panel.show_status(float(snapshot.t), bool(snapshot.running), str(snapshot.mode),
+                                               int(snapshot.overruns), rate)
+                        last_status = now
+                self.server.flush()
+            except Exception as exc:  # keep showing: report each distinct failure once
+                key = f"{type(exc).__name__}: {exc}"
+                if key not in self._errors:
+                    self._errors.add(key)
+                    print(f"omnitwin viewer: {key}", file=sys.stderr)
+                    traceback.print_exc(file=sys.stderr)
+
+    def _drain_plots(self) -> None:
+        assert self.plots is not None and self.panel is not None
+        i = self.panel.selected
+        while self._pending:
+            snap = self._pending.popleft()
+            s = snap.sample
+            self.plots.push(float(snap.t), np.atleast_2d(s.e)[i], np.atleast_2d(s.u)[i], np.atleast_2d(s.q)[i])
+
+    def _show(self, snapshot: Any) -> None:
+        assert self.scene is not None
+        s = snapshot.sample
+        poses = self.scene.update(float(snapshot.t), np.atleast_2d(s.q), np.atleast_2d(s.theta), np.atleast_2d(s.xd))
+        if self._follow:
+            self._camera_follow(poses.platform_pos[self.scene.selected])
+
+    def _camera_follow(self, target: np.ndarray) -> None:
+        assert self.server is not None
+        target = np.asarray(target, dtype=float) + np.array([0.0, 0.0, 0.3])
+        for client in self.server.get_clients().values():
+            camera = client.camera
+            try:
+                offset = np.asarray(camera.position) - np.asarray(camera.look_at)
+            except AssertionError:  # no camera message from this client yet
+                continue
+            if np.linalg.norm(np.asarray(camera.look_at) - target) > 1e-3:
+                camera.position = target + offset  # moves look_at with it, onto the target
+
+    def _refresh_info(self) -> None:
+        assert self.panel is not None and self.scene is not None
+        info = self.twin.info(self.panel.robot_id)
+        self.panel.apply_info(info)
+        if "plant" in info:
+            self.scene.set_robot_params(self.panel.selected, _params(info))

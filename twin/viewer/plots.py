@@ -1,0 +1,130 @@
+"""Live plots of one robot over a sliding window: tracking errors, wheel torques, caster angles.
+
+:class:`PlotHistory` keeps the window (pure NumPy ring buffers, one entry per sampling
+instant); :class:`LivePlots` draws it with viser's uPlot charts.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import viser
+import viser.uplot as uplot
+
+__all__ = ["LivePlots", "PlotHistory", "relative_caster_angles"]
+
+
+def relative_caster_angles(q: np.ndarray) -> np.ndarray:
+    """Caster angles relative to the platform, phi_i - phi wrapped to [-pi, pi) [rad], shape q.shape[:-1] + (2,)."""
+    q = np.asarray(q, dtype=float)
+    return (q[..., 3:5] - q[..., 2:3] + math.pi) % (2 * math.pi) - math.pi
+
+
+class PlotHistory:
+    """The last ``window`` seconds at period ``period`` [s]: t, e (3), u (4), relative caster angles (2).
+
+    A time that goes back (a restart) clears the window; a repeated time (to 1 ns) is ignored.
+    """
+
+    def __init__(self, window: float = 10.0, period: float = 0.02) -> None:
+        if not (math.isfinite(window) and window > 0 and math.isfinite(period) and period > 0):
+            raise ValueError(f"window and period must be positive seconds, got {window!r}, {period!r}")
+        self.window = window
+        self.capacity = round(window / period) + 1
+        self._data = np.full((self.capacity, 10), np.nan)  # t, e(3), u(4), rel(2)
+        self._next = 0
+        self._count = 0
+
+    def __len__(self) -> int:
+        return self._count
+
+    @property
+    def last_t(self) -> float | None:
+        return None if self._count == 0 else float(self._data[(self._next - 1) % self.capacity, 0])
+
+    def clear(self) -> None:
+        self._next = self._count = 0
+
+    def push(self, t: float, e: np.ndarray, u: np.ndarray, q: np.ndarray) -> None:
+        """Add the instant t [s]: error e (3), torque u (4) and pose q (5) of one robot."""
+        last = self.last_t
+        if last is not None:
+            if t < last - 1e-9:
+                self.clear()
+            elif t <= last + 1e-9:
+                return
+        row = self._data[self._next]
+        row[0] = t
+        row[1:4] = e
+        row[4:8] = u
+        row[8:10] = relative_caster_angles(q)
+        self._next = (self._next + 1) % self.capacity
+        self._count = min(self._count + 1, self.capacity)
+
+    def arrays(self) -> np.ndarray:
+        """The window in time order, shape (K, 10): t, e_x, e_y, e_phi, u_r1, u_l1, u_r2, u_l2, rel1, rel2."""
+        if self._count < self.capacity:
+            return self._data[: self._count].copy()
+        return np.roll(self._data, -self._next, axis=0)
+
+
+_PALETTE = ("#1f6fe5", "#e5611f", "#2ca02c", "#9467bd")
+
+
+def _series(label: str, colour: str, scale: str = "y") -> uplot.Series:
+    return uplot.Series(label=label, stroke=colour, width=1.5, scale=scale)
+
+
+class LivePlots:
+    """Three uPlot charts in a GUI folder, fed from a :class:`PlotHistory`."""
+
+    def __init__(self, gui: viser.GuiApi, window: float = 10.0, period: float = 0.02) -> None:
+        self.history = PlotHistory(window, period)
+        empty = np.zeros(0)
+        time_axis = uplot.Axis(label="t [s]")
+        x_scale = uplot.Scale(time=False, auto=True)
+        with gui.add_folder("Plots"):
+            self.errors = gui.add_uplot(
+                (empty,) * 4,
+                (uplot.Series(label="t [s]"), _series("e_x [m]", _PALETTE[0], "m"),
+                 _series("e_y [m]", _PALETTE[1], "m"), _series("e_phi [rad]", _PALETTE[2], "rad")),
+                title="Tracking error",
+                scales={"x": x_scale, "m": uplot.Scale(auto=True), "rad": uplot.Scale(auto=True)},
+                axes=(time_axis, uplot.Axis(scale="m", label="m"), uplot.Axis(scale="rad", label="rad", side=1)),
+                aspect=1.6,
+            )
+            self.torques = gui.add_uplot(
+                (empty,) * 5,
+                (uplot.Series(label="t [s]"),
+                 *(_series(f"u_{w} [N m]", c) for w, c in zip(("r1", "l1", "r2", "l2"), _PALETTE))),
+                title="Wheel torques",
+                scales={"x": x_scale, "y": uplot.Scale(auto=True)},
+                axes=(time_axis, uplot.Axis(label="N m")),
+                aspect=1.6,
+            )
+            self.casters = gui.add_uplot(
+                (empty,) * 3,
+                (uplot.Series(label="t [s]"), _series("phi1 - phi [rad]", _PALETTE[0]),
+                 _series("phi2 - phi [rad]", _PALETTE[1])),
+                title="Caster angles relative to the platform",
+                scales={"x": x_scale, "y": uplot.Scale(auto=False, range=(-math.pi, math.pi))},
+                axes=(time_axis, uplot.Axis(label="rad")),
+                aspect=1.6,
+            )
+
+    def push(self, t: float, e: np.ndarray, u: np.ndarray, q: np.ndarray) -> None:
+        """Add one instant of one robot (see :meth:`PlotHistory.push`)."""
+        self.history.push(t, e, u, q)
+
+    def clear(self) -> None:
+        self.history.clear()
+        self.refresh()
+
+    def refresh(self) -> None:
+        """Send the current window to the charts."""
+        data = self.history.arrays()
+        columns = tuple(np.ascontiguousarray(data[:, k]) for k in range(data.shape[1]))
+        self.errors.data = columns[0:4]
+        self.torques.data = (columns[0], *columns[4:8])
+        self.casters.data = (columns[0], *columns[8:10])
