@@ -1,0 +1,97 @@
+"""``omnitwin ls`` and ``omnitwin health``: what is live on the Zenoh network, and is it well."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from twin.cli import CommandError
+from twin.session import DEFAULT_ENDPOINT
+
+
+def _network_options(p: argparse.ArgumentParser, timeout: float) -> None:
+    p.add_argument("--connect", action="append", metavar="ENDPOINT",
+                   help=f"Zenoh endpoint to connect to, repeatable (default: {DEFAULT_ENDPOINT}): a router, "
+                        "or a server's listening endpoint")
+    p.add_argument("--zenoh-config", type=Path, metavar="JSON5", help="a Zenoh config file (its mode is kept)")
+    p.add_argument("--timeout", type=float, default=timeout, help=f"seconds to wait for answers (default: {timeout:g})")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("ls", help="list the live robots and bridges on the Zenoh network",
+                       description="List every robot served and every hardware bridge running on the Zenoh network, "
+                                   "from their liveliness tokens, with each robot's clock and scenario.")
+    _network_options(p, 2.0)
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p.set_defaults(func=ls)
+
+    h = sub.add_parser("health", help="exit 0 if a twin answers its info queryable (container health check)",
+                       description="Exit 0 if a twin's info queryable answers (any robot, or --robot ID; or the bridge "
+                                   "of --bridge ID holds its liveliness token), 1 if not.")
+    _network_options(h, 3.0)
+    h.add_argument("--robot", metavar="ID", help="this robot must answer (default: any)")
+    h.add_argument("--bridge", metavar="ID", help="check the bridge of robot ID instead")
+    h.set_defaults(func=health)
+
+
+def _open(args: argparse.Namespace):
+    from twin.session import SessionError, open_session
+
+    if not (args.timeout > 0):
+        raise CommandError(f"--timeout must be a positive number of seconds, got {args.timeout}")
+    try:
+        if args.zenoh_config is not None:
+            return open_session(connect=args.connect, config_file=args.zenoh_config)
+        return open_session(connect=args.connect or [DEFAULT_ENDPOINT], mode="client")
+    except SessionError as exc:
+        return exc
+
+
+def _server_label(fleet: list[str]) -> str:
+    return fleet[0] if len(fleet) == 1 else f"{fleet[0]}..{fleet[-1]} ({len(fleet)})"
+
+
+def ls(args: argparse.Namespace) -> int:
+    from twin import discovery
+
+    session = _open(args)
+    if isinstance(session, Exception):
+        raise CommandError(f"{session} (is a server or router running there?)")
+    with session:
+        listing = discovery.live(session, args.timeout)
+        info = discovery.infos(session, listing.robots, args.timeout) if listing.robots else {}
+    rows = []
+    for rid in listing.robots:
+        i = info.get(rid, {})
+        rows.append({"robot": rid, "bridge": rid in listing.bridges, "server": _server_label(i.get("fleet", [rid])),
+                     "clock": i.get("clock"), "t": i.get("t"), "mode": i.get("mode"), "scenario": i.get("scenario")})
+    orphans = [b for b in listing.bridges if b not in listing.robots]
+    if args.json:
+        print(json.dumps({"robots": rows, "bridges": listing.bridges, "bridges_without_robot": orphans}, indent=1))
+        return 0
+    if not rows and not orphans:
+        print("no robots or bridges live")
+        return 0
+    header = f"{'ROBOT':16} {'SERVER':24} {'CLOCK':9} {'T [s]':>10} {'MODE':9} {'SCENARIO':10} BRIDGE"
+    print(header)
+    for r in rows:
+        t = "" if r["t"] is None else f"{r['t']:.2f}"
+        print(f"{r['robot']:16} {r['server']:24} {r['clock'] or '?':9} {t:>10} {r['mode'] or '?':9} "
+              f"{r['scenario'] or '?':10} {'yes' if r['bridge'] else '-'}")
+    for b in orphans:
+        print(f"{b:16} {'(no server)':24} {'':9} {'':>10} {'':9} {'':10} yes")
+    return 0
+
+
+def health(args: argparse.Namespace) -> int:
+    from twin import discovery
+
+    session = _open(args)
+    if isinstance(session, Exception):
+        print(f"unhealthy: {session}")
+        return 1
+    with session:
+        ok, why = discovery.check_health(session, robot=args.robot, bridge=args.bridge, timeout=args.timeout)
+    print(("healthy: " if ok else "unhealthy: ") + why)
+    return 0 if ok else 1
