@@ -1,7 +1,7 @@
 """The real-time twin server: one clock, one command queue, a fleet stepped as one batch.
 
 :class:`TwinServer` steps a :class:`twin.sim.Simulation` of every robot it serves (one
-batch, q of shape (N, 5); a single robot uses the simulator's faster one-robot path) on one
+batch, q of shape (N, 5); the simulator runs a fleet of one on its faster float path) on one
 clock, publishes every tick over Zenoh, and takes commands from Zenoh queryables and from
 in-process callers (the browser GUI) through one path, :meth:`TwinServer.submit`.
 
@@ -89,7 +89,7 @@ class ServerConfig:
     kp: Any = None
     kv: Any = None
     period: float | None = None
-    substeps: int = 4
+    substeps: int = 1
     rate: float = 1.0
     paused: bool = False
     duration: float | None = None
@@ -152,21 +152,18 @@ def _versions() -> dict[str, str]:
             "numpy": np.__version__, "python": platform.python_version()}
 
 
-def _readonly(a: Any, shape: tuple[int, ...]) -> np.ndarray:
-    out = np.array(np.broadcast_to(np.asarray(a, dtype=float), shape))
-    out.setflags(write=False)
-    return out
-
-
 class _Fleet:
-    """The simulation of every robot and each robot's settings; touched only by the loop."""
+    """The simulation of every robot and each robot's settings; touched only by the loop.
+
+    The simulation is always built as a fleet (q0 of shape (N, 5)), so its outputs carry the
+    robot axis; :class:`twin.sim.Simulation` runs a fleet of one on its faster float path.
+    """
 
     def __init__(self, config: ServerConfig, ids: list[str]) -> None:
         sc = sim.scenario(config.scenario)
         self.scenario = sc
         self.ids = ids
         n = len(ids)
-        self.single = n == 1  # the simulator's one-robot path: about 15x faster than a batch of one
         period = sc.period if config.period is None else config.period
         if not (isinstance(period, (int, float)) and math.isfinite(period) and period > 0):
             raise ValueError(f"period must be a positive number of seconds, got {period!r}")
@@ -192,49 +189,44 @@ class _Fleet:
                 trajs.append(trajectories.Anchored(sc.trajectory, 0.0, origin))
             else:
                 origin = tuple(float(v) for v in start)
-                trajs.append(sc.trajectory)
+                trajs.append(sc.trajectory)  # one shared object: its desired values are computed once
             info = {**sc.trajectory.to_dict(), "frame": "world", "t0": 0.0, "origin": list(origin)}
             self.trajectory_info.append(info)
         controller = ResolvedAccelerationController(
-            dynamics.make_model(config.controller, self.controller_params[0]), self._gains(self.kp, self.kv)
-        )
+            self._model(config.controller, self.controller_params), Gains(self.kp, self.kv))
         self.sim = sim.Simulation(
-            dynamics.make_model(config.plant, self.plant_params[0]), controller,
-            trajs[0] if self.single else trajs, self.q0[0] if self.single else self.q0,
-            self.xv0[0] if self.single else self.xv0, period=period, substeps=config.substeps,
+            self._model(config.plant, self.plant_params), controller, trajs, self.q0, self.xv0,
+            period=period, substeps=config.substeps,
         )
-        self._raw: sim.Sample | None = None
-        self._batched: sim.Sample | None = None
+        self._changes = 0
+        self._cache: tuple[tuple[int, int], sim.Sample] | None = None
 
     @property
     def period(self) -> float:
         return self.sim.period
 
-    def _robots(self, i: int) -> list[int] | None:
-        return None if self.single else [i]
-
-    def _gains(self, kp: np.ndarray, kv: np.ndarray) -> Gains:
-        return Gains(kp[0], kv[0]) if self.single else Gains(kp, kv)
-
-    def _model(self, name: str, params: list[RobotParams]) -> dynamics.Model:
+    @staticmethod
+    def _model(name: str, params: list[RobotParams]) -> dynamics.Model:
+        """One model for the fleet: shared parameters when every robot has the same (faster)."""
         return dynamics.make_model(name, params[0] if len(set(params)) == 1 else params)
 
     def sample(self) -> sim.Sample:
-        """The current instant as a read-only batched sample (computed once per change)."""
-        raw = self.sim.observe()
-        if raw is not self._raw:
-            n = len(self.ids)
-            arrays = [_readonly(v, (n, np.shape(v)[-1])) for v in raw[2:]]
-            self._raw, self._batched = raw, sim.Sample(raw.k, raw.t, *arrays)
-        assert self._batched is not None
-        return self._batched
+        """The current instant, read-only, robot axis first; computed once per step or change."""
+        key = (self.sim.k, self._changes)
+        if self._cache is None or self._cache[0] != key:
+            raw = self.sim.observe()
+            for a in raw[2:]:
+                a.setflags(write=False)
+            self._cache = (key, raw)
+        return self._cache[1]
 
     # -- per-robot commands: each validates everything before it changes anything ------------
 
     def reset(self, i: int, cmd: protocol.Reset) -> dict[str, Any]:
         q0 = self.q0[i] if cmd.q0 is None else np.array(cmd.q0)
         xv0 = self.xv0[i] if cmd.xv0 is None else np.array(cmd.xv0)
-        self.sim.reset(q0, xv0, robots=self._robots(i))
+        self.sim.reset(q0, xv0, robots=[i])
+        self._changes += 1
         return {"q": q0.tolist(), "xv": xv0.tolist()}
 
     def set_trajectory(self, i: int, cmd: protocol.SetTrajectory) -> dict[str, Any]:
@@ -244,7 +236,8 @@ class _Fleet:
         else:
             origin = tuple(float(v) for v in base.start_pose())
         t0 = self.sim.t
-        self.sim.set_trajectory(trajectories.Anchored(base, t0, origin), robots=self._robots(i))
+        self.sim.set_trajectory(trajectories.Anchored(base, t0, origin), robots=[i])
+        self._changes += 1
         self.trajectory_info[i] = {**cmd.to_payload(), "t0": t0, "origin": list(origin)}
         return {"trajectory": self.trajectory_info[i]}
 
@@ -254,8 +247,9 @@ class _Fleet:
             kp[i] = cmd.kp
         if cmd.kv is not None:
             kv[i] = cmd.kv
-        self.sim.set_gains(self._gains(kp, kv))
+        self.sim.set_gains(Gains(kp, kv))
         self.kp, self.kv = kp, kv
+        self._changes += 1
         return {"gains": self.gains(i)}
 
     def set_params(self, i: int, cmd: protocol.SetParams) -> dict[str, Any]:
@@ -273,6 +267,7 @@ class _Fleet:
             self.sim.controller.model = controller
         self.sim.invalidate()
         self.plant_params, self.controller_params = plant_params, controller_params
+        self._changes += 1
         return {"plant": plant_params[i].to_dict(), "controller": controller_params[i].to_dict()}
 
     def gains(self, i: int) -> dict[str, list[float]]:

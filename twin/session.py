@@ -17,10 +17,14 @@ from pathlib import Path
 
 import zenoh
 
-__all__ = ["DEFAULT_ENDPOINT", "SessionError", "make_config", "open_session"]
+__all__ = ["DEFAULT_ENDPOINT", "EPHEMERAL_ENDPOINT", "SessionError", "make_config", "open_session"]
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 """Where ``omnitwin serve`` listens, and where clients connect, unless told otherwise."""
+
+EPHEMERAL_ENDPOINT = "tcp/127.0.0.1:0"
+"""What a session listens on when told nothing: a free loopback port (Zenoh's own default for
+a peer, ``tcp/[::]:0``, would listen on every interface)."""
 
 
 class SessionError(RuntimeError):
@@ -42,7 +46,8 @@ def make_config(
     """A ``mode`` (peer or client) config listening on ``listen`` and connecting to ``connect``.
 
     ``config_file`` (JSON5, Zenoh's own format) is read first; ``listen`` and ``connect``, when
-    given, replace its endpoints. Scouting is switched off unless the file sets it. A client
+    given, replace its endpoints. Without a file, scouting is off and a peer told no ``listen``
+    endpoint listens on :data:`EPHEMERAL_ENDPOINT` (loopback only). A client
     session reaches everything the node it connects to routes (a router, or a server's peer
     session), where a peer sees only the peers it is linked to directly: tools that look
     at a whole network through a router (``omnitwin ls``, ``omnitwin health``) use client mode.
@@ -62,6 +67,8 @@ def make_config(
         conf.insert_json5("mode", json.dumps(mode))
         conf.insert_json5("scouting/multicast/enabled", "false")
         conf.insert_json5("scouting/gossip/enabled", "false")
+        if mode == "peer" and not _endpoints(listen):
+            listen = [EPHEMERAL_ENDPOINT]
     for key, value in (("listen/endpoints", listen), ("connect/endpoints", connect)):
         endpoints = _endpoints(value)
         if endpoints:

@@ -1,0 +1,137 @@
+"""``omnitwin serve``: the twin as a real-time service on Zenoh (see :mod:`twin.server`)."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import signal
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+from twin import sim
+from twin.cli import CommandError
+from twin.cli._common import add_gain_options, add_model_options, gains, load_params
+from twin.control import GainError
+from twin.params import ParameterError
+from twin.session import DEFAULT_ENDPOINT
+
+log = logging.getLogger("twin.serve")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "serve", help="run the twin in real time, publishing state and taking commands over Zenoh",
+        description="Step plant and controller at the sampling period, publish omnitwin/<id>/state every period "
+                    "and answer commands on omnitwin/<id>/cmd/<verb> (see docs/protocol.md). Stop with Ctrl-C.",
+    )
+    z = p.add_argument_group("Zenoh")
+    z.add_argument("--listen", action="append", metavar="ENDPOINT",
+                   help=f"endpoint to listen on, repeatable (default: {DEFAULT_ENDPOINT})")
+    z.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
+                   help="endpoint of a peer or router to connect to, repeatable")
+    z.add_argument("--zenoh-config", type=Path, metavar="FILE",
+                   help="a Zenoh JSON5 config file (its endpoints apply unless --listen/--connect are given)")
+    t = p.add_argument_group("twin")
+    t.add_argument("--robots", type=int, default=1, metavar="N", help="robots served, ids robot0... (default: 1)")
+    t.add_argument("--spacing", type=float, default=0.0, metavar="M",
+                   help="place the fleet on a square grid this many metres apart (default: 0, all at one pose)")
+    t.add_argument("--scenario", default="table3",
+                   help="table2, table3 or a trajectory name (default: table3)")
+    add_model_options(t)
+    add_gain_options(t)
+    c = p.add_argument_group("clock")
+    c.add_argument("--rate", type=float, default=1.0, metavar="R",
+                   help="real-time factor, simulated s per wall s; 0 = as fast as possible (default: 1)")
+    c.add_argument("--period", type=float, metavar="T", help="sampling period in seconds (default: the scenario's)")
+    c.add_argument("--paused", action="store_true", help="start with the clock paused")
+    c.add_argument("--duration", type=float, metavar="S", help="stop after this many simulated seconds")
+    v = p.add_argument_group("viewer")
+    v.add_argument("--no-viewer", action="store_true", help="run headless, without the browser viewer")
+    v.add_argument("--viewer-host", default="127.0.0.1", help="viewer address (default: 127.0.0.1)")
+    v.add_argument("--viewer-port", type=int, default=8080, help="viewer port (default: 8080)")
+    p.add_argument("--log-level", default="info", choices=("debug", "info", "warning", "error"))
+    p.set_defaults(func=serve)
+
+
+def _config(args: argparse.Namespace) -> Any:
+    from twin.server import ServerConfig
+
+    if args.robots < 1:
+        raise CommandError(f"--robots must be at least 1, got {args.robots}")
+    if not (math.isfinite(args.rate) and args.rate >= 0):
+        raise CommandError(f"--rate must be a non-negative number, got {args.rate}")
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration >= 0):
+        raise CommandError(f"--duration must be a non-negative number of seconds, got {args.duration}")
+    if args.zenoh_config is not None and not args.zenoh_config.is_file():
+        raise CommandError(f"Zenoh config file not found: {args.zenoh_config}")
+    listen = args.listen or ([] if args.zenoh_config else [DEFAULT_ENDPOINT])
+    return ServerConfig(
+        scenario=args.scenario, robots=args.robots, spacing=args.spacing, plant=args.plant,
+        controller=args.controller, plant_params=load_params(args.params),
+        controller_params=load_params(args.controller_params), kp=gains(args.kp, "kp"), kv=gains(args.kv, "kv"),
+        period=args.period, substeps=args.substeps, rate=args.rate, paused=args.paused, duration=args.duration,
+        listen=listen, connect=args.connect, zenoh_config=args.zenoh_config,
+    )
+
+
+def _start_viewer(server: Any, args: argparse.Namespace) -> Any:
+    """The browser viewer on ``server`` (:class:`twin.viewer.Viewer`), or None when headless.
+
+    Without ``--no-viewer`` the viewer is started if the ``twin.viewer`` package can be
+    imported; if it cannot, the server runs headless and says so.
+    """
+    if args.no_viewer:
+        return None
+    try:
+        from twin.viewer import Viewer, ViewerConfig
+    except ImportError as exc:
+        log.warning("the viewer is not available (%s); running headless", exc)
+        return None
+    viewer = Viewer(server, ViewerConfig(host=args.viewer_host, port=args.viewer_port)).start()
+    print(f"omnitwin serve: viewer on {viewer.url}", flush=True)
+    return viewer
+
+
+def serve(args: argparse.Namespace) -> int:
+    logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(name)s %(levelname)s: %(message)s")
+    from twin.server import ServerError, TwinServer
+
+    try:
+        server = TwinServer(_config(args))
+    except (sim.ScenarioError, GainError, ParameterError, ValueError) as exc:
+        raise CommandError(str(exc)) from None
+
+    stop = threading.Event()
+    previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
+    viewer = None
+    try:
+        try:
+            server.start()
+        except ServerError as exc:
+            raise CommandError(str(exc)) from None
+        ids = server.robot_ids
+        where = ", ".join(server.config.listen) or f"the endpoints of {args.zenoh_config}"
+        robots = ids[0] if len(ids) == 1 else f"{ids[0]} ... {ids[-1]} ({len(ids)} robots)"
+        print(f"omnitwin serve: listening on {where}; serving {robots}; scenario {args.scenario}, "
+              f"T = {server.period * 1e3:g} ms, rate {args.rate:g}", flush=True)
+        print("omnitwin serve: state on omnitwin/<id>/state, commands on omnitwin/<id>/cmd/<verb>, "
+              "info on omnitwin/<id>/info", flush=True)
+        viewer = _start_viewer(server, args)
+        while not stop.is_set() and not server.wait(0.1):
+            pass
+        if server.error is not None:
+            log.error("the server loop failed: %s", server.error)
+            return 1
+        return 0
+    finally:
+        t0 = time.monotonic()
+        if viewer is not None:
+            viewer.stop()
+        server.stop()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        log.info("stopped in %.2f s at t = %.2f s", time.monotonic() - t0,
+                 server.latest().t if server.latest() is not None else 0.0)
