@@ -8,7 +8,7 @@ import pytest
 
 from twin import sim, trajectory
 from twin.cli import main
-from twin.cli.compare import COLUMNS, compare, scaled_scenario
+from twin.compare import COLUMNS, compare, scaled_scenario
 from twin.dynamics import ExactModel, PaperModel
 from twin.params import RobotParams
 

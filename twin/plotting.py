@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import matplotlib
 
@@ -18,6 +18,9 @@ import numpy as np
 
 from twin.params import RobotParams
 from twin.sim import Run
+
+if TYPE_CHECKING:
+    from twin.compare import Comparison
 
 __all__ = [
     "PLATFORM_LENGTH",
@@ -56,6 +59,15 @@ def draw_robot(ax: Any, params: RobotParams, q: Sequence[float], color: str = "C
         ax.plot(*axis, "o", color=color, alpha=alpha, ms=3)
 
 
+def _finish(fig: Any, path: str | Path, title: str) -> None:
+    """Title, lay out, save and close a figure."""
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def _instants(run: Run, count: int) -> np.ndarray:
     return np.linspace(0, len(run.t) - 1, count).round().astype(int)
 
@@ -83,11 +95,7 @@ def plot_motion(run: Run, params: RobotParams, path: str | Path, title: str = ""
     casters.legend(fontsize=8)
     for ax in axes:
         ax.grid(alpha=0.3)
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _finish(fig, path, title)
 
 
 def plot_errors(run: Run, path: str | Path, title: str = "", reference: dict[str, np.ndarray] | None = None) -> None:
@@ -101,11 +109,7 @@ def plot_errors(run: Run, path: str | Path, title: str = "", reference: dict[str
         axes[2].plot(run.t, curve, "k--", lw=0.8, label=name)
         axes[2].legend(fontsize=8)
     axes[-1].set_xlabel("t [s]")
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _finish(fig, path, title)
 
 
 def plot_topviews(run: Run, params: RobotParams, path: str | Path, times: Sequence[float], window: float = 2.0,
@@ -122,21 +126,17 @@ def plot_topviews(run: Run, params: RobotParams, path: str | Path, times: Sequen
         ax.set(xlim=(centre[0] - half, centre[0] + half), ylim=(centre[1] - half, centre[1] + half),
                aspect="equal", title=f"around {t:.0f} s")
         ax.tick_params(labelsize=7)
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _finish(fig, path, title)
 
 
-def plot_comparison(paper: Run, exact: Run, a_paper: np.ndarray, a_exact: np.ndarray, path: str | Path,
-                    title: str = "") -> None:
+def plot_comparison(comparison: Comparison, path: str | Path, title: str = "") -> None:
     """One scenario on the paper's plant and on the exact plant, same controller.
 
     Paths; tracking errors of both runs; the exact-plant run minus the paper-plant run (pose,
     caster angles wrapped to (-pi, pi], torques); and the paper model's acceleration error
     a_paper - a_exact (K+1, 3) along the exact run, for the torques applied there.
     """
+    paper, exact = comparison.paper, comparison.exact
     fig, axes = plt.subplots(2, 3, figsize=(16, 8.5))
     (top, errors, pose), (casters, torques, model) = axes
     top.plot(exact.xd[:, 0], exact.xd[:, 1], "k--", lw=1, label="desired")
@@ -149,8 +149,7 @@ def plot_comparison(paper: Run, exact: Run, a_paper: np.ndarray, a_exact: np.nda
         errors.plot(exact.t, exact.e[:, i], f"C{i}", ls="--", lw=1.0, label=f"{label} exact plant")
     errors.set(xlabel="t [s]", title="tracking errors (solid: paper plant, dashed: exact)")
     errors.legend(fontsize=7, ncol=2)
-    diff = exact.q - paper.q
-    diff[:, 2:] = np.pi - np.mod(np.pi - diff[:, 2:], 2 * np.pi)
+    diff = comparison.pose_difference
     for i, label in enumerate(("x [m]", "y [m]", "phi [rad]")):
         pose.plot(exact.t, diff[:, i], f"C{i}", label=label)
     pose.set(xlabel="t [s]", title="pose, exact plant - paper plant")
@@ -160,18 +159,14 @@ def plot_comparison(paper: Run, exact: Run, a_paper: np.ndarray, a_exact: np.nda
     casters.set(xlabel="t [s]", title="caster angles, exact plant - paper plant")
     casters.legend(fontsize=8)
     for i, label in enumerate(("u_r1", "u_l1", "u_r2", "u_l2")):
-        torques.plot(exact.t, exact.u[:, i] - paper.u[:, i], f"C{i}", lw=1.0, label=label)
+        torques.plot(exact.t, comparison.torque_difference[:, i], f"C{i}", lw=1.0, label=label)
     torques.set(xlabel="t [s]", ylabel="[N m]", title="torques, exact plant - paper plant")
     torques.legend(fontsize=8)
-    err = np.asarray(a_paper) - np.asarray(a_exact)
+    err = comparison.acceleration_error
     for i, label in enumerate(("x [m/s^2]", "y [m/s^2]", "phi [rad/s^2]")):
         model.plot(exact.t, err[:, i], f"C{i}", lw=1.0, label=label)
     model.set(xlabel="t [s]", title="model error a_paper - a_exact (applied torques)")
     model.legend(fontsize=8)
     for ax in axes.flat:
         ax.grid(alpha=0.3)
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _finish(fig, path, title)

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 from tqdm import tqdm
 
@@ -64,3 +65,15 @@ def run_with_progress(sim, duration: float, desc: str):
     steps = round(duration / sim.period)
     with progress(steps, desc) as bar:
         return run(sim, duration, progress=lambda k: bar.update(k - bar.n))
+
+
+def write_output(path: Path | None, what: str, writer: Callable[..., object], *args: Any, **kwargs: Any) -> None:
+    """Call ``writer(*args, path, **kwargs)`` and say so; a file-system error becomes a CommandError."""
+    if path is None:
+        return
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        writer(*args, path, **kwargs)
+    except OSError as exc:
+        raise CommandError(f"cannot write {what} {path}: {exc}") from None
+    print(f"wrote {path}")

@@ -1,177 +1,17 @@
-"""``omnitwin compare``: one scenario on the paper's plant and on the exact plant, side by side.
-
-The same controller (the paper's model by default) drives both plants through the same
-scenario. The command prints how far apart the two runs end up (pose, caster angles,
-torques), how well each tracks, and the paper model's error along the exact run: at every
-sampling instant, for the torques applied there, the acceleration the paper's model
-predicts against the exact model's.
-"""
+"""``omnitwin compare``: one scenario on the paper's plant and on the exact plant, side by side."""
 
 from __future__ import annotations
 
 import argparse
-import csv
 import math
-from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
 
-import numpy as np
-
-from twin import dynamics, kinematics, sim, trajectory
+from twin import dynamics, sim, trajectory
 from twin.cli import CommandError
-from twin.cli._common import add_gain_options, gains, load_params, run_with_progress
+from twin.cli._common import add_gain_options, gains, load_params, run_with_progress, write_output
+from twin.compare import compare, scaled_scenario
 from twin.control import GainError
-from twin.params import ParameterError, RobotParams
-
-__all__ = ["COLUMNS", "Comparison", "compare", "model_error", "scaled_scenario"]
-
-COLUMNS = (
-    "t",
-    "dx", "dy", "dphi", "dphi1", "dphi2",  # exact-plant run minus paper-plant run [m, m, rad x3]
-    "dur1", "dul1", "dur2", "dul2",  # torque difference [N m]
-    "ex_paper", "ey_paper", "ephi_paper", "ex_exact", "ey_exact", "ephi_exact",  # tracking errors
-    "ax_paper", "ay_paper", "aphi_paper", "ax_exact", "ay_exact", "aphi_exact",  # model accelerations
-)
-
-
-def _wrap(angle: np.ndarray) -> np.ndarray:
-    """An angle difference brought into (-pi, pi] [rad]."""
-    return np.pi - np.mod(np.pi - angle, 2 * np.pi)
-
-
-def model_error(params: RobotParams, q: np.ndarray, xv: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Accelerations (..., 3) the paper's model and the exact model give for states q (..., 5),
-    xv (..., 3) and torques u (..., 4): (a_paper, a_exact) [m/s^2, m/s^2, rad/s^2]."""
-    return dynamics.PaperModel(params).forward(q, xv, u), dynamics.ExactModel(params).forward(q, xv, u)
-
-
-@dataclass
-class Comparison:
-    """Two runs of one scenario and the paper model's error along the exact one.
-
-    ``params`` are the plants' parameters; ``paper`` and ``exact`` the runs on each plant
-    (same instants); ``a_paper`` and ``a_exact`` (K+1, 3) the accelerations each model gives
-    for the exact run's state and applied torques at each instant.
-    """
-
-    name: str
-    controller: str
-    params: RobotParams
-    paper: sim.Run
-    exact: sim.Run
-    a_paper: np.ndarray
-    a_exact: np.ndarray
-
-    @property
-    def pose_difference(self) -> np.ndarray:
-        """Exact-plant minus paper-plant pose (K+1, 5) [m, m, rad, rad, rad], angles wrapped."""
-        d = self.exact.q - self.paper.q
-        d[:, 2:] = _wrap(d[:, 2:])
-        return d
-
-    @property
-    def torque_difference(self) -> np.ndarray:
-        """Exact-plant minus paper-plant torques (K+1, 4) [N m]."""
-        return self.exact.u - self.paper.u
-
-    @property
-    def acceleration_error(self) -> np.ndarray:
-        """a_paper - a_exact (K+1, 3) along the exact run [m/s^2, m/s^2, rad/s^2]."""
-        return self.a_paper - self.a_exact
-
-    def summary(self) -> dict[str, Any]:
-        """Max |.| of the differences, each run's max and final tracking error, the model error's
-        max and RMS (with the RMS acceleration for scale), the largest caster rates [rad/s]."""
-        err = self.acceleration_error
-        return {
-            "max_pose_difference": np.abs(self.pose_difference).max(axis=0).tolist(),
-            "max_torque_difference": np.abs(self.torque_difference).max(axis=0).tolist(),
-            "max_error_paper_plant": np.abs(self.paper.e).max(axis=0).tolist(),
-            "max_error_exact_plant": np.abs(self.exact.e).max(axis=0).tolist(),
-            "final_error_paper_plant": self.paper.e[-1].tolist(),
-            "final_error_exact_plant": self.exact.e[-1].tolist(),
-            "max_model_error": np.abs(err).max(axis=0).tolist(),
-            "rms_model_error": np.sqrt(np.mean(err**2, axis=0)).tolist(),
-            "rms_acceleration": np.sqrt(np.mean(self.a_exact**2, axis=0)).tolist(),
-            "max_caster_rate": np.abs(kinematics.caster_rates(self.params, self.exact.q, self.exact.xv)).max(axis=1)
-            .tolist(),
-        }
-
-    def format(self) -> str:
-        """The summary as a table."""
-        s = self.summary()
-
-        def row(label: str, values: list[float]) -> str:
-            return f"{label:32}" + "".join(f"{v:13.4g}" for v in values)
-
-        pose = s["max_pose_difference"]
-        return "\n".join([
-            f"{self.name}: {self.exact.t[-1]:.2f} s at T = {self.exact.period * 1e3:g} ms, controller "
-            f"{self.controller}, on the paper plant and on the exact plant",
-            f"{'':32}{'x [m]':>13}{'y [m]':>13}{'phi [rad]':>13}",
-            row("max |e|, paper plant", s["max_error_paper_plant"]),
-            row("max |e|, exact plant", s["max_error_exact_plant"]),
-            row("final e, paper plant", s["final_error_paper_plant"]),
-            row("final e, exact plant", s["final_error_exact_plant"]),
-            row("max |exact - paper| pose", pose[:3]),
-            f"{'':32}{'phi1 [rad]':>13}{'phi2 [rad]':>13}",
-            row("max |exact - paper| caster", pose[3:]),
-            row("max |phi_i'| exact run [rad/s]", s["max_caster_rate"]),
-            f"{'':32}{'u_r1':>13}{'u_l1':>13}{'u_r2':>13}{'u_l2':>13}",
-            row("max |exact - paper| u [N m]", s["max_torque_difference"]),
-            "model error along the exact run, a_paper - a_exact for the applied torques:",
-            f"{'':32}{'x [m/s2]':>13}{'y [m/s2]':>13}{'phi [rad/s2]':>13}",
-            row("max |a_paper - a_exact|", s["max_model_error"]),
-            row("rms (a_paper - a_exact)", s["rms_model_error"]),
-            row("rms a_exact (for scale)", s["rms_acceleration"]),
-        ])
-
-    def write_csv(self, path: str | Path) -> None:
-        """One row per sampling instant, columns :data:`COLUMNS`."""
-        data = np.column_stack([self.exact.t, self.pose_difference, self.torque_difference, self.paper.e, self.exact.e,
-                                self.a_paper, self.a_exact])
-        with open(path, "w", newline="") as fh:
-            writer = csv.writer(fh)
-            writer.writerow(COLUMNS)
-            writer.writerows([[repr(float(v)) for v in row] for row in data])
-
-
-def scaled_scenario(name: str, speed: float = 1.0) -> sim.Scenario:
-    """Scenario ``name`` with its trajectory run ``speed`` times as fast (same path, duration / speed)."""
-    sc = sim.scenario(name)
-    if speed == 1.0:
-        return sc
-    traj = trajectory.TimeScaled(sc.trajectory, speed)
-    return replace(sc, name=f"{sc.name} x{speed:g}", trajectory=traj, duration=sc.duration / speed)
-
-
-def compare(
-    scenario: sim.Scenario,
-    duration: float | None = None,
-    *,
-    controller: str = "paper",
-    plant_params: RobotParams | None = None,
-    controller_params: RobotParams | None = None,
-    kp: Any = None,
-    kv: Any = None,
-    substeps: int = 4,
-    runner: Any = sim.run,
-) -> Comparison:
-    """Run ``scenario`` on both plants with the same controller and compare (see :class:`Comparison`).
-
-    ``runner(simulation, duration)`` steps a simulation and returns its :class:`~twin.sim.Run`.
-    """
-    duration = scenario.duration if duration is None else duration
-    runs = {}
-    for plant in ("paper", "exact"):
-        simulation = sim.build(scenario, plant=plant, controller=controller, plant_params=plant_params,
-                               controller_params=controller_params, kp=kp, kv=kv, substeps=substeps)
-        runs[plant] = runner(simulation, duration)
-        runs[plant].scenario = scenario.name
-    exact, params = runs["exact"], plant_params or scenario.plant_params
-    a_paper, a_exact = model_error(params, exact.q, exact.xv, exact.u)
-    return Comparison(scenario.name, controller, params, runs["paper"], exact, a_paper, a_exact)
+from twin.params import ParameterError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -189,21 +29,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--controller-params", type=Path, metavar="TOML",
                    help="controller parameters (default: the scenario's)")
     add_gain_options(p)
-    p.add_argument("--substeps", type=int, default=4, help="RK4 steps per sampling period (default: 4)")
+    p.add_argument("--substeps", type=int, default=1, help="RK4 steps per sampling period (default: 1)")
     p.add_argument("--out", type=Path, metavar="CSV", help="write the differences at every sampling instant")
     p.add_argument("--plot", type=Path, metavar="PNG", help="write a figure of the comparison")
     p.set_defaults(func=run_compare)
-
-
-def _write(path: Path | None, what: str, writer) -> None:
-    if path is None:
-        return
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        writer(path)
-    except OSError as exc:
-        raise CommandError(f"cannot write {what} {path}: {exc}") from None
-    print(f"wrote {path}")
 
 
 def run_compare(args: argparse.Namespace) -> int:
@@ -225,11 +54,10 @@ def run_compare(args: argparse.Namespace) -> int:
                      controller_params=controller_params, kp=kp, kv=kv, substeps=args.substeps,
                      runner=lambda s, d: run_with_progress(s, d, scenario.name))
     print(result.format())
-    _write(args.out, "CSV", result.write_csv)
+    write_output(args.out, "CSV", result.write_csv)
     if args.plot is not None:
         from twin import plotting
 
-        _write(args.plot, "figure", lambda path: plotting.plot_comparison(
-            result.paper, result.exact, result.a_paper, result.a_exact, path,
-            title=f"{scenario.name}: paper plant vs exact plant, controller {args.controller}"))
+        write_output(args.plot, "figure", plotting.plot_comparison, result,
+                     title=f"{scenario.name}: paper plant vs exact plant, controller {args.controller}")
     return 0

@@ -10,7 +10,14 @@ import numpy as np
 
 from twin import sim
 from twin.cli import CommandError
-from twin.cli._common import add_gain_options, add_model_options, gains, load_params, run_with_progress
+from twin.cli._common import (
+    add_gain_options,
+    add_model_options,
+    gains,
+    load_params,
+    run_with_progress,
+    write_output,
+)
 from twin.control import GainError
 from twin.params import ParameterError
 
@@ -60,18 +67,6 @@ def format_summary(name: str, run: sim.Run, plant: str, controller: str) -> str:
     return "\n".join(rows)
 
 
-def _write(path: Path | None, what: str, writer, *args, **kwargs) -> None:
-    """Call ``writer(*args, path, **kwargs)``, turning a file-system error into a CommandError."""
-    if path is None:
-        return
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        writer(*args, path, **kwargs)
-    except OSError as exc:
-        raise CommandError(f"cannot write {what} {path}: {exc}") from None
-    print(f"wrote {path}")
-
-
 def simulate(args: argparse.Namespace) -> int:
     from twin import plotting, recording
 
@@ -82,9 +77,9 @@ def simulate(args: argparse.Namespace) -> int:
     run = run_with_progress(simulation, duration, args.scenario)
     run.scenario = args.scenario
     print(format_summary(args.scenario, run, args.plant, args.controller))
-    _write(args.out, "CSV", run.write_csv)
-    _write(args.plot, "figure", plotting.plot_motion, run, simulation.plant.params, title=scenario.description)
-    _write(args.record, "recording", recording.write_run, run,
+    write_output(args.out, "CSV", run.write_csv)
+    write_output(args.plot, "figure", plotting.plot_motion, run, simulation.plant.params, title=scenario.description)
+    write_output(args.record, "recording", recording.write_run, run,
            metadata={"plant": args.plant, "controller": args.controller})
     return 0
 
@@ -106,13 +101,13 @@ def reproduce(args: argparse.Namespace) -> int:
         run.scenario = name
         print(format_summary(name, run, args.plant, args.controller))
         params = simulation.plant.params
-        _write(out / f"{name}.csv", "CSV", run.write_csv)
-        _write(out / motion, "figure", plotting.plot_motion, run, params, title=scenario.description)
+        write_output(out / f"{name}.csv", "CSV", run.write_csv)
+        write_output(out / motion, "figure", plotting.plot_motion, run, params, title=scenario.description)
         reference = None
         if name == "table2":
             reference = {"Eq 36: -(pi/60) t exp(-t)": -(math.pi / 60) * run.t * np.exp(-run.t)}
-        _write(out / errors, "figure", plotting.plot_errors, run, title=scenario.description, reference=reference)
+        write_output(out / errors, "figure", plotting.plot_errors, run, title=scenario.description, reference=reference)
         if name == "table3":
-            _write(out / "fig14_table3_topviews.png", "figure", plotting.plot_topviews, run, params,
+            write_output(out / "fig14_table3_topviews.png", "figure", plotting.plot_topviews, run, params,
                    times=(0.5, 15, 30, 45, 59.5), title="casters around 0, 15, 30, 45 and 60 s")
     return 0
