@@ -51,7 +51,7 @@ from twin.control import Gains, ResolvedAccelerationController
 from twin.params import RobotParams
 from twin.session import DEFAULT_ENDPOINT, SessionError, open_session
 
-__all__ = ["ServerConfig", "ServerError", "Snapshot", "TwinServer"]
+__all__ = ["ServerConfig", "ServerError", "Snapshot", "TwinServer", "encode_snapshot"]
 
 log = logging.getLogger("twin.server")
 
@@ -288,6 +288,21 @@ class _Fleet:
 
 
 Observer = Callable[[Snapshot], None]
+CommandObserver = Callable[[str, str, Any, dict[str, Any]], None]
+
+
+def encode_snapshot(snap: Snapshot, dropped: int = 0) -> list[bytes]:
+    """Every robot's state message at ``snap``, as published on ``omnitwin/<id>/state``
+    (``dropped``: ticks the publisher has dropped so far)."""
+    s = snap.sample
+    return protocol.encode_states(
+        snap.robot_ids,
+        {"q": s.q, "xv": s.xv, "theta": s.theta, "w": s.w, "u": s.u, "xd": s.xd, "xvd": s.xvd, "xad": s.xad,
+         "e": s.e},
+        seq=snap.seq, k=snap.k, t=snap.t, wall=snap.wall, period=snap.period, running=snap.running,
+        clock=snap.clock, mode=snap.mode, rate=snap.rate, overruns=snap.overruns, late=snap.late,
+        dropped=dropped,
+    )
 
 
 class TwinServer:
@@ -330,6 +345,7 @@ class TwinServer:
         self._stopping = False
         self._started = False
         self._observers: tuple[Observer, ...] = ()
+        self._command_observers: tuple[CommandObserver, ...] = ()
         self._observer_lock = threading.Lock()
         self._latest: Snapshot | None = None
         self._lateness: collections.deque[float] = collections.deque(maxlen=100_000)
@@ -401,6 +417,28 @@ class TwinServer:
         resolves when its n periods are done. Done-callbacks run in the loop thread and must
         return at once.
         """
+        fut = self._submit(robot_id, verb, payload)
+        for fn in self._command_observers:
+            fut.add_done_callback(functools.partial(self._command_done, fn, robot_id, verb, payload))
+        return fut
+
+    def add_command_observer(self, fn: CommandObserver) -> None:
+        """Call ``fn(robot_id, verb, payload, reply)`` when a command submitted from now on is
+        answered (refused ones too), from the thread that answers it; it must return at once."""
+        with self._observer_lock:
+            self._command_observers = (*self._command_observers, fn)
+
+    @staticmethod
+    def _command_done(fn: CommandObserver, robot_id: str, verb: str, payload: Any,
+                      fut: concurrent.futures.Future) -> None:
+        try:
+            fn(robot_id, verb, payload, fut.result())
+        except Exception:
+            log.exception("command observer %r raised", fn)
+
+    def _submit(self, robot_id: str, verb: str, payload: Mapping[str, Any] | bytes | None = None
+                ) -> concurrent.futures.Future[dict[str, Any]]:
+        """Validate and queue (see :meth:`submit`)."""
         fut: concurrent.futures.Future[dict[str, Any]] = concurrent.futures.Future()
         index = self._index.get(robot_id) if isinstance(robot_id, str) else None
         if index is None:
@@ -721,15 +759,7 @@ class _ZenohFront:
                 return
 
     def _publish(self, snap: Snapshot) -> None:
-        s = snap.sample
-        payloads = protocol.encode_states(
-            snap.robot_ids,
-            {"q": s.q, "xv": s.xv, "theta": s.theta, "w": s.w, "u": s.u, "xd": s.xd, "xvd": s.xvd, "xad": s.xad,
-             "e": s.e},
-            seq=snap.seq, k=snap.k, t=snap.t, wall=snap.wall, period=snap.period, running=snap.running,
-            clock=snap.clock, mode=snap.mode, rate=snap.rate, overruns=snap.overruns, late=snap.late,
-            dropped=self.dropped,
-        )
+        payloads = encode_snapshot(snap, self.dropped)
         for publisher, payload in zip(self._publishers, payloads):
             publisher.put(payload)
 
