@@ -17,7 +17,7 @@ from collections.abc import Callable
 import numpy as np
 
 from twin import sim
-from twin.dynamics import PaperModel
+from twin.dynamics import ExactModel, PaperModel
 
 __all__ = ["FLEET_SIZES", "MUJOCO_MS_PER_SIM_SECOND", "SECTIONS", "Report", "machine", "median_time", "run"]
 
@@ -60,6 +60,8 @@ def bench_model(report: Report, quick: bool = False) -> None:
     n = 2000 if quick else 20000
     report("forward, one robot", median_time(lambda: model.forward(q, xv, u), n) * 1e6, "us")
     report("inverse, one robot", median_time(lambda: model.inverse(q, xv, a), n) * 1e6, "us")
+    exact = ExactModel()
+    report("forward, exact model, one robot", median_time(lambda: exact.forward(q, xv, u), n) * 1e6, "us")
     for substeps in (1, 2, 4):
         s = sim.build("table3", substeps=substeps)
         per_step = median_time(s.step, n // 10)
