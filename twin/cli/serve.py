@@ -36,6 +36,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="a Zenoh JSON5 config file (its endpoints apply unless --listen/--connect are given)")
     t = p.add_argument_group("twin")
     t.add_argument("--robots", type=int, default=1, metavar="N", help="robots served, ids robot0... (default: 1)")
+    t.add_argument("--robot-ids", metavar="A,B,...",
+                   help="serve these robot ids instead (comma-separated; disjoint ids shard a fleet over servers)")
     t.add_argument("--spacing", type=float, default=0.0, metavar="M",
                    help="place the fleet on a square grid this many metres apart (default: 0, all at one pose)")
     t.add_argument("--scenario", default="table3",
@@ -52,6 +54,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     v.add_argument("--no-viewer", action="store_true", help="run headless, without the browser viewer")
     v.add_argument("--viewer-host", default="127.0.0.1", help="viewer address (default: 127.0.0.1)")
     v.add_argument("--viewer-port", type=int, default=8080, help="viewer port (default: 8080)")
+    p.add_argument("--record", type=Path, metavar="MCAP",
+                   help="record every tick's states and every command with its reply to this MCAP file")
     p.add_argument("--log-level", default="info", choices=("debug", "info", "warning", "error"))
     p.set_defaults(func=serve)
 
@@ -68,8 +72,9 @@ def _config(args: argparse.Namespace) -> Any:
     if args.zenoh_config is not None and not args.zenoh_config.is_file():
         raise CommandError(f"Zenoh config file not found: {args.zenoh_config}")
     listen = args.listen or ([] if args.zenoh_config else [DEFAULT_ENDPOINT])
+    robot_ids = None if args.robot_ids is None else [r.strip() for r in args.robot_ids.split(",")]
     return ServerConfig(
-        scenario=args.scenario, robots=args.robots, spacing=args.spacing, plant=args.plant,
+        scenario=args.scenario, robots=args.robots, robot_ids=robot_ids, spacing=args.spacing, plant=args.plant,
         controller=args.controller, plant_params=load_params(args.params),
         controller_params=load_params(args.controller_params), kp=gains(args.kp, "kp"), kv=gains(args.kv, "kv"),
         period=args.period, substeps=args.substeps, rate=args.rate, paused=args.paused, duration=args.duration,
@@ -104,6 +109,14 @@ def serve(args: argparse.Namespace) -> int:
     except (sim.ScenarioError, GainError, ParameterError, ValueError) as exc:
         raise CommandError(str(exc)) from None
 
+    recorder = None
+    if args.record is not None:
+        from twin.recording import record_server
+
+        try:
+            recorder = record_server(server, args.record)
+        except OSError as exc:
+            raise CommandError(f"cannot write recording {args.record}: {exc}") from None
     stop = threading.Event()
     previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
     viewer = None
@@ -131,6 +144,10 @@ def serve(args: argparse.Namespace) -> int:
         if viewer is not None:
             viewer.stop()
         server.stop()
+        if recorder is not None:
+            recorder.close()
+            print(f"omnitwin serve: recorded {recorder.writer.count} messages to {args.record}"
+                  + (f" (recording failed: {recorder.error})" if recorder.error else ""), flush=True)
         for sig, handler in previous.items():
             signal.signal(sig, handler)
         log.info("stopped in %.2f s at t = %.2f s", time.monotonic() - t0,
