@@ -26,6 +26,7 @@ import math
 import os
 import queue
 import threading
+import time
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,7 +37,7 @@ from mcap.records import Channel, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
-from twin import __version__
+from twin import __version__, protocol
 
 __all__ = [
     "COMMAND_SCHEMA",
@@ -48,6 +49,7 @@ __all__ = [
     "RecordingWriter",
     "key_kind",
     "open_recording",
+    "record_server",
     "robot_of",
     "run_from_recording",
     "write_run",
@@ -89,29 +91,37 @@ def robot_of(key: str) -> str | None:
 
 
 def key_kind(key: str) -> str:
-    """What a key carries: ``state``, ``command``, or the rest of the key after the robot id
-    (``hw/dac``, ``hw/counts``, ``plant/torque``...)."""
+    """What a key carries: ``state``, ``info``, ``command``, or the rest of the key after the
+    robot id (``hw/dac``, ``hw/counts``, ``plant/torque``...)."""
     parts = key.split("/")
     if len(parts) < 3 or parts[0] != "omnitwin":
         return key
     rest = parts[2:]
-    if rest == ["state"]:
-        return "state"
+    if rest in (["state"], ["info"]):
+        return rest[0]
     if rest[0] == "cmd":
         return "command"
     return "/".join(rest)
 
 
-def _default_schemas() -> dict[str, dict[str, Any]]:
-    """JSON schemas per kind of key: the protocol's where it has them, the command record's."""
-    schemas: dict[str, dict[str, Any]] = {"command": COMMAND_SCHEMA}
-    try:
-        from twin import protocol
-    except ImportError:  # the protocol module is optional for a bare recording
-        return schemas
-    for kind, schema in getattr(protocol, "RECORDED_SCHEMAS", {}).items():
-        schemas.setdefault(kind, schema)
-    return schemas
+def _schema_for(key: str) -> tuple[str, dict[str, Any]]:
+    """The schema name and JSON schema of a key's channel: the protocol's for states and info,
+    the command record (request and reply) for commands, any object for the rest."""
+    from twin import protocol
+
+    kind = key_kind(key)
+    if kind == "state":
+        return "omnitwin.State", protocol.STATE_SCHEMA
+    if kind == "info":
+        return "omnitwin.Info", protocol.SCHEMAS["info"]
+    if kind == "command":
+        verb = key.split("/", 3)[3]
+        request = protocol.SCHEMAS.get(f"cmd/{verb}", {"description": "a verb the twin does not know"})
+        schema = {**COMMAND_SCHEMA, "title": f"omnitwin command {verb}",
+                  "properties": {**COMMAND_SCHEMA["properties"], "request": request,
+                                 "reply": protocol.REPLY_SCHEMA}}
+        return f"omnitwin.cmd.{verb}", schema
+    return f"omnitwin.{kind.replace('/', '.')}", ANY_OBJECT_SCHEMA
 
 
 class RecordingWriter:
@@ -122,7 +132,7 @@ class RecordingWriter:
     path : the file to write (its folder is created).
     clock : ``"wall"`` (log times since the Unix epoch) or ``"sim"`` (since t = 0).
     metadata : extra string fields for the ``omnitwin`` metadata record.
-    schemas : JSON schema per kind of key (see :func:`key_kind`), overriding the defaults.
+    schemas : JSON schema per kind of key (see :func:`key_kind`), overriding the protocol's.
     chunk_size : bytes per compressed chunk; a writer killed before :meth:`close` loses at most
         the last chunk (``open_recording(..., recover=True)`` reads the rest).
     """
@@ -141,7 +151,7 @@ class RecordingWriter:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._file: IO[bytes] = open(self.path, "wb")
-        self._schemas = {**_default_schemas(), **(schemas or {})}
+        self._schemas = dict(schemas or {})
         self._schema_ids: dict[str, int] = {}
         self._channels: dict[str, int] = {}
         self._lock = threading.Lock()
@@ -156,12 +166,13 @@ class RecordingWriter:
         channel = self._channels.get(key)
         if channel is None:
             kind = key_kind(key)
-            schema_id = self._schema_ids.get(kind)
+            name, schema = _schema_for(key)
+            if kind in self._schemas:
+                name, schema = f"omnitwin.{kind.replace('/', '.')}", dict(self._schemas[kind])
+            schema_id = self._schema_ids.get(name)
             if schema_id is None:
-                schema = self._schemas.get(kind, ANY_OBJECT_SCHEMA)
-                name = f"omnitwin.{kind.replace('/', '.')}"
                 schema_id = self._writer.register_schema(name, "jsonschema", json.dumps(schema).encode())
-                self._schema_ids[kind] = schema_id
+                self._schema_ids[name] = schema_id
             channel = self._writer.register_channel(key, "json", schema_id, {"kind": kind})
             self._channels[key] = channel
         return channel
@@ -380,24 +391,12 @@ def open_recording(path: str | Path, *, recover: bool = False) -> RecordingReade
 # -- headless runs ---------------------------------------------------------------------------
 
 
-def _run_state(run: Any, i: int, robot: int | None) -> dict[str, Any]:
-    """The state message of instant i (robot ``robot`` of a fleet): the server's shape."""
-    def row(a: Any) -> list[float]:
-        v = a[i] if robot is None else a[i, robot]
-        return [float(x) for x in v]
-
-    return {
-        "seq": i, "t": float(run.t[i]), "q": row(run.q), "xv": row(run.xv), "theta": row(run.theta),
-        "w": row(run.w), "u": row(run.u), "xd": row(run.xd), "xvd": row(run.xvd), "xad": row(run.xad),
-        "e": row(run.e), "running": True,
-    }
-
-
 def write_run(run: Any, path: str | Path, robot_ids: list[str] | None = None,
               metadata: Mapping[str, str] | None = None) -> int:
     """Write a :class:`twin.sim.Run` as a recording: every sampling instant as the state
-    messages of ``omnitwin/<id>/state`` (ids ``robot0``... by default), ``log_time`` the
-    simulated time. Returns the number of messages written."""
+    messages of ``omnitwin/<id>/state`` (ids ``robot0``... by default) in the server's shape
+    (:func:`twin.protocol.encode_states`; ``rate`` 0: as fast as possible, ``wall`` when
+    written), ``log_time`` the simulated time. Returns the number of messages written."""
     fleet = run.q.ndim == 3
     n = run.q.shape[1] if fleet else 1
     ids = robot_ids or [f"robot{i}" for i in range(n)]
@@ -405,11 +404,18 @@ def write_run(run: Any, path: str | Path, robot_ids: list[str] | None = None,
         raise ValueError(f"need {n} robot ids, got {len(ids)}")
     meta = {"source": "simulate", "scenario": run.scenario, "period": repr(run.period), "robots": ",".join(ids),
             **(metadata or {})}
+    arrays = {name: getattr(run, name) for name in protocol.STATE_ARRAYS}
+    keys = [protocol.state_key(rid) for rid in ids]
     with RecordingWriter(path, clock="sim", metadata=meta) as writer:
         for i in range(len(run.t)):
-            stamp = round(float(run.t[i]) * 1e9)
-            for r, rid in enumerate(ids):
-                writer.write(f"omnitwin/{rid}/state", _run_state(run, i, r if fleet else None), stamp, i)
+            t = float(run.t[i])
+            stamp = round(t * 1e9)
+            payloads = protocol.encode_states(
+                ids, {name: a[i] for name, a in arrays.items()}, seq=i, k=i, t=t, wall=time.time(),
+                period=run.period, running=True, clock="running", mode="ideal", rate=0.0, overruns=0, late=0.0,
+                dropped=0)
+            for key, payload in zip(keys, payloads):
+                writer.write(key, payload, stamp, i)
         return writer.count
 
 
@@ -464,8 +470,6 @@ class Recorder:
         encode: Callable[[Any], Iterable[tuple[str, Mapping[str, Any] | bytes, int]]],
         clock: Callable[[], int] | None = None,
     ) -> None:
-        import time
-
         self.writer = writer
         self._encode = encode
         self._clock = clock or time.time_ns
@@ -473,6 +477,7 @@ class Recorder:
         self._last_seq: int | None = None
         self.gaps = 0
         self.error: BaseException | None = None
+        self.on_close: Callable[[Recorder], None] | None = None
         self._thread = threading.Thread(target=self._run, name="omnitwin-recorder", daemon=True)
         self._thread.start()
 
@@ -517,7 +522,9 @@ class Recorder:
                 self.error = exc
 
     def close(self, timeout: float | None = None) -> None:
-        """Write what is queued, then close the file."""
+        """Write what is queued (after calling ``on_close``, if set), then close the file."""
+        if self.on_close is not None:
+            self.on_close(self)
         self._queue.put(_STOP)
         self._thread.join(timeout)
         self.writer.close()
@@ -526,3 +533,47 @@ class Recorder:
     def pending(self) -> int:
         """Items queued and not yet written (approximate)."""
         return self._queue.qsize()
+
+
+def _request(payload: Any) -> Any:
+    """A command's payload as recorded: JSON as it came, or the text of what was not JSON."""
+    if isinstance(payload, (bytes, bytearray, memoryview)):
+        raw = bytes(payload)
+        if not raw.strip():
+            return None
+        try:
+            return json.loads(raw)
+        except ValueError:
+            return {"unparsed": raw[:4096].decode("utf-8", "replace")}
+    return payload
+
+
+def record_server(server: Any, path: str | Path, metadata: Mapping[str, str] | None = None) -> Recorder:
+    """Record a :class:`twin.server.TwinServer` to ``path``: every tick's states as the server
+    publishes them (:func:`twin.server.encode_snapshot`; ``dropped`` is 0, the recorder drops
+    nothing), every command with its reply, each robot's info when recording starts and when
+    it stops. Call before ``server.start()`` to have the first tick; ``close()`` the recorder
+    after ``server.stop()``."""
+    from twin.server import encode_snapshot
+
+    ids = list(server.robot_ids)
+    keys = [protocol.state_key(rid) for rid in ids]
+    config = server.config
+    meta = {"source": "serve", "scenario": config.scenario, "period": repr(server.period), "robots": ",".join(ids),
+            "plant": config.plant, "controller": config.controller, **(metadata or {})}
+    recorder = Recorder(RecordingWriter(path, clock="wall", metadata=meta),
+                        lambda snap: zip(keys, encode_snapshot(snap), [snap.seq] * len(keys)))
+
+    def infos(rec: Recorder) -> None:
+        for rid in ids:
+            rec.message(protocol.info_key(rid), protocol.encode_reply(server.info(rid)))
+
+    def on_command(robot: str, verb: str, payload: Any, reply: dict[str, Any]) -> None:
+        t = reply.get("t")
+        recorder.command(robot, verb, _request(payload), reply, t if isinstance(t, (int, float)) else None)
+
+    infos(recorder)
+    server.add_observer(recorder.observe)
+    server.add_command_observer(on_command)
+    recorder.on_close = infos
+    return recorder
