@@ -1,0 +1,145 @@
+"""``omnitwin replay``: play a recording back onto Zenoh and into the viewer."""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import math
+import os
+import select
+import signal
+import sys
+import threading
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+from twin.cli import CommandError
+from twin.session import DEFAULT_ENDPOINT
+
+KEYS = "space: pause/resume, + / -: speed x2 / /2, s: step, r: restart, q: quit"
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "replay", help="play an MCAP recording back onto Zenoh and into the viewer",
+        description="Publish a recording's states on their keys (omnitwin/<id>/state, with \"replay\": true) at the "
+                    "recorded pace times --speed; omnitwin/<id>/cmd/pause, resume, step, rate and reset control it, "
+                    f"and so do keys in a terminal ({KEYS}).")
+    p.add_argument("recording", type=Path, help="the MCAP file (omnitwin serve --record or simulate --record)")
+    p.add_argument("--speed", type=float, default=1.0, help="playback factor; 0 = as fast as possible (default: 1)")
+    p.add_argument("--loop", action="store_true", help="start over at the end")
+    p.add_argument("--paused", action="store_true", help="start paused at the first tick")
+    p.add_argument("--robots", metavar="A,B", help="replay only these recorded robots")
+    p.add_argument("--recover", action="store_true", help="play the complete part of a truncated recording")
+    z = p.add_argument_group("Zenoh")
+    z.add_argument("--listen", action="append", metavar="ENDPOINT",
+                   help=f"endpoint to listen on, repeatable (default: {DEFAULT_ENDPOINT})")
+    z.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
+                   help="endpoint of a peer or router to connect to, repeatable")
+    z.add_argument("--zenoh-config", type=Path, metavar="FILE", help="a Zenoh JSON5 config file")
+    z.add_argument("--no-zenoh", action="store_true", help="do not publish on Zenoh (viewer only)")
+    v = p.add_argument_group("viewer")
+    v.add_argument("--no-viewer", action="store_true", help="no browser viewer")
+    v.add_argument("--viewer-host", default="127.0.0.1", help="viewer address (default: 127.0.0.1)")
+    v.add_argument("--viewer-port", type=int, default=8080, help="viewer port (default: 8080)")
+    p.set_defaults(func=replay)
+
+
+@contextlib.contextmanager
+def _keyboard(player: Any, stop: threading.Event) -> Iterator[None]:
+    """Single-key control of the player while stdin is a terminal."""
+    if not (sys.stdin.isatty() and os.name == "posix"):
+        yield
+        return
+    import termios
+    import tty
+
+    fd = sys.stdin.fileno()
+    saved = termios.tcgetattr(fd)
+    robot = player.robot_ids[0]
+
+    def read() -> None:
+        while not stop.is_set():
+            if not select.select([fd], [], [], 0.2)[0]:
+                continue
+            key = os.read(fd, 1).decode(errors="ignore")
+            if key in ("q", "\x03"):
+                stop.set()
+            elif key in (" ", "p"):
+                player.submit(robot, "resume" if player.clock == "paused" else "pause")
+            elif key in ("+", "="):
+                player.submit(robot, "rate", {"factor": min(player.speed * 2 or 1.0, 1000.0)})
+            elif key == "-":
+                player.submit(robot, "rate", {"factor": player.speed / 2})
+            elif key == "s":
+                player.submit(robot, "step", {"n": 1})
+            elif key == "r":
+                player.submit(robot, "reset")
+
+    tty.setcbreak(fd)
+    thread = threading.Thread(target=read, name="omnitwin-replay-keys", daemon=True)
+    thread.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        thread.join(1.0)
+        termios.tcsetattr(fd, termios.TCSADRAIN, saved)
+
+
+def replay(args: argparse.Namespace) -> int:
+    from twin.recording import RecordingError, open_recording
+    from twin.replay import Player, ReplayError
+    from twin.session import SessionError, open_session
+
+    if not (math.isfinite(args.speed) and args.speed >= 0):
+        raise CommandError(f"--speed must be a non-negative number, got {args.speed}")
+    try:
+        rec = open_recording(args.recording, recover=args.recover)
+        robots = None if args.robots is None else [r.strip() for r in args.robots.split(",")]
+        player = Player(rec, robots=robots, speed=args.speed, loop=args.loop, paused=args.paused)
+    except (RecordingError, ReplayError, ValueError) as exc:
+        raise CommandError(str(exc)) from None
+
+    session = None
+    if not args.no_zenoh:
+        listen = args.listen or ([] if args.zenoh_config else [DEFAULT_ENDPOINT])
+        try:
+            session = open_session(listen, args.connect, args.zenoh_config)
+        except SessionError as exc:
+            raise CommandError(str(exc)) from None
+    stop = threading.Event()
+    previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
+    viewer = None
+    try:
+        if session is not None:
+            player.serve(session)
+        if not args.no_viewer:
+            from twin.viewer import Viewer, ViewerConfig
+
+            viewer = Viewer(player, ViewerConfig(host=args.viewer_host, port=args.viewer_port,
+                                                 label="omnitwin replay")).start()
+        ids = player.robot_ids
+        where = "not on Zenoh" if session is None else f"on {', '.join(listen) or args.zenoh_config}"
+        print(f"omnitwin replay: {rec.path.name}, {rec.message_count} messages, robots {', '.join(ids)}; "
+              f"speed {args.speed:g}; publishing {where}" + (f"; viewer on {viewer.url}" if viewer else ""),
+              flush=True)
+        with _keyboard(player, stop):
+            if sys.stdin.isatty():
+                print(f"omnitwin replay: {KEYS}", flush=True)
+            player.start()
+            while not stop.is_set() and not player.wait(0.1):
+                pass
+        if player.error is not None:
+            raise CommandError(f"the replay failed: {player.error}")
+        print(f"omnitwin replay: played {player.played} ticks", flush=True)
+        return 0
+    finally:
+        player.stop()
+        if viewer is not None:
+            viewer.stop()
+        if session is not None:
+            session.close()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
