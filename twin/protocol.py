@@ -11,7 +11,12 @@ Key space (``<id>`` is a robot id such as ``robot0``; see :func:`check_robot_id`
   (or nothing), decoded into one of the command dataclasses of :data:`VERBS`; the reply is
   ``{"ok": true, ...}`` or ``{"ok": false, "error": "..."}``;
 - ``omnitwin/<id>/info``: a queryable replying the robot's full current configuration;
-- ``omnitwin/<id>/alive``: a liveliness token held while the robot is served.
+- ``omnitwin/<id>/alive``: a liveliness token held while the robot is served;
+- hardware mode (the interface board emulated by ``omnitwin bridge``, :mod:`twin.bridge`):
+  ``omnitwin/<id>/hw/dac`` (:class:`DacMessage`, controller to bridge),
+  ``omnitwin/<id>/hw/counts`` (:class:`CountsMessage`, bridge to controller),
+  ``omnitwin/<id>/plant/torque`` (:class:`TorqueMessage`, bridge to server) and the liveliness
+  token ``omnitwin/<id>/bridge/alive``; their schemas are :data:`HW_SCHEMAS`.
 
 Limits on a command payload: at most :data:`MAX_PAYLOAD` bytes of UTF-8 JSON, an object at
 the top level, finite numbers only (``NaN``, ``Infinity`` and overflowing literals are
@@ -44,6 +49,8 @@ __all__ = [
     "ALIVE_ALL",
     "ENCODING",
     "FRAMES",
+    "HW_SCHEMAS",
+    "HW_STATUSES",
     "INFO_ALL",
     "MAX_PAYLOAD",
     "MAX_RATE",
@@ -57,6 +64,8 @@ __all__ = [
     "STATE_SCHEMA",
     "VERBS",
     "Command",
+    "CountsMessage",
+    "DacMessage",
     "Pause",
     "ProtocolError",
     "Reset",
@@ -67,20 +76,26 @@ __all__ = [
     "SetTrajectory",
     "State",
     "Step",
+    "TorqueMessage",
     "alive_key",
+    "bridge_alive_key",
     "check_robot_id",
     "cmd_key",
+    "counts_key",
+    "dac_key",
     "decode_command",
     "decode_reply",
     "encode_reply",
     "encode_states",
     "error_reply",
+    "hw_schemas_markdown",
     "info_key",
     "ok_reply",
     "parse_key",
     "parse_payload",
     "schemas_markdown",
     "state_key",
+    "torque_key",
 ]
 
 SCHEMA_VERSION = 1
@@ -599,7 +614,8 @@ STATE_ARRAYS: dict[str, tuple[int, str]] = {
     "xv": (3, "platform velocity [x' m/s, y' m/s, phi' rad/s] (world frame)"),
     "theta": (4, "wheel angles [r1, l1, r2, l2] rad, integrated from t = 0 or the last reset"),
     "w": (4, "wheel rates [r1, l1, r2, l2] rad/s"),
-    "u": (4, "wheel torques [u_r1, u_l1, u_r2, u_l2] N m held from this instant (zero-order hold)"),
+    "u": (4, "wheel torques [u_r1, u_l1, u_r2, u_l2] N m held from this instant (zero-order hold); in hardware "
+             "mode the torques the bridge's drives held over the period that ended at this instant"),
     "xd": (3, "desired pose [x m, y m, phi rad]"),
     "xvd": (3, "desired velocity [m/s, m/s, rad/s]"),
     "xad": (3, "desired acceleration [m/s^2, m/s^2, rad/s^2]"),
@@ -617,12 +633,23 @@ _STATE_SCALARS: dict[str, tuple[dict[str, Any], str]] = {
     "period": ({"type": "number", "exclusiveMinimum": 0}, "sampling period T [s]"),
     "running": ({"type": "boolean"}, "true while the clock advances"),
     "clock": ({"enum": ["running", "paused", "stepping"]}, "the clock's state"),
-    "mode": ({"type": "string"}, "feedback mode: 'ideal' (full state feedback)"),
+    "mode": ({"type": "string"}, "feedback mode: 'ideal' (full state feedback) or 'hardware' (through the bridge)"),
     "rate": ({"type": "number", "minimum": 0}, "real-time factor (0 = as fast as possible)"),
     "overruns": ({"type": "integer", "minimum": 0}, "ticks that ended after the next deadline, since start"),
     "late": ({"type": "number"}, "how late this tick started after its deadline [s]"),
     "dropped": ({"type": "integer", "minimum": 0}, "ticks the publisher dropped because it fell behind, since start"),
+    "lockstep": ({"type": "boolean"}, "hardware mode: each period waits for the bridge instead of the wall clock"),
+    "resets": ({"type": "integer", "minimum": 0}, "resets of this robot since start (its wheel angles restart at 0)"),
+    "bridge": ({"enum": ["none", "ok", "hold", "watchdog", "late", "lost"]},
+               "hardware mode: what the bridge did for the period that ended here ('none' in ideal mode): ok, hold "
+               "(no voltages: no torque), watchdog (controller silent: braking), late (missed the deadline: no "
+               "torque), lost (bridge gone: the server brakes the wheels)"),
+    "fault": ({"type": "boolean"}, "hardware mode: the bridge is lost and the wheels are being braked to rest"),
+    "missed": ({"type": "integer", "minimum": 0}, "hardware mode: periods the bridge missed its deadline, since start"),
 }
+
+_STATE_DEFAULTS: dict[str, Any] = {"lockstep": False, "resets": 0, "bridge": "none", "fault": False, "missed": 0}
+"""Values of the hardware-mode fields in ideal mode (and in recordings made before they existed)."""
 
 STATE_SCHEMA: dict[str, Any] = _object(
     {
@@ -664,6 +691,11 @@ class State:
     xvd: tuple[float, ...]
     xad: tuple[float, ...]
     e: tuple[float, ...]
+    lockstep: bool = False
+    resets: int = 0
+    bridge: str = "none"
+    fault: bool = False
+    missed: int = 0
 
     @classmethod
     def from_json(cls, raw: bytes | str) -> State:
@@ -674,7 +706,7 @@ class State:
             raise ProtocolError(f"state is not valid JSON: {exc}") from None
         if not isinstance(d, dict):
             raise ProtocolError("state must be a JSON object")
-        missing = [f.name for f in dataclasses.fields(cls) if f.name not in d]
+        missing = [f.name for f in dataclasses.fields(cls) if f.name not in d and f.name not in _STATE_DEFAULTS]
         if missing:
             raise ProtocolError(f"state: missing fields {', '.join(missing)}")
         if d["schema"] != SCHEMA_VERSION:
@@ -686,7 +718,7 @@ class State:
                 raise ProtocolError(f"state: {name}: must be a list of {n} numbers, got {arr!r}")
             values[name] = tuple(math.nan if v is None else float(v) for v in arr)
         for name in _STATE_SCALARS:
-            values[name] = d[name]
+            values[name] = d.get(name, _STATE_DEFAULTS.get(name))
         return cls(**values)
 
     def to_json(self) -> bytes:
@@ -694,23 +726,34 @@ class State:
         return _ENCODER.encode(dataclasses.asdict(self))
 
 
-def encode_states(robot_ids: Sequence[str], arrays: Mapping[str, np.ndarray], **scalars: Any) -> list[bytes]:
+def encode_states(robot_ids: Sequence[str], arrays: Mapping[str, np.ndarray],
+                  per_robot: Mapping[str, Sequence[Any]] | None = None, **scalars: Any) -> list[bytes]:
     """The state messages of a fleet at one tick, one JSON document per robot.
 
     ``arrays`` maps every name of :data:`STATE_ARRAYS` to an array of shape (N, length) (or
     (length,), shared by every robot); ``scalars`` gives every other field of
-    :data:`STATE_SCHEMA` except ``schema`` and ``robot``.
+    :data:`STATE_SCHEMA` except ``schema`` and ``robot``, one value for every robot, and
+    ``per_robot`` those that differ between robots, one value per robot. The hardware-mode
+    fields (``lockstep``, ``resets``, ``bridge``, ``fault``, ``missed``) may be left out: they
+    then take their ideal-mode values.
     """
     n = len(robot_ids)
     lists = {}
     for name, (size, _) in STATE_ARRAYS.items():
         lists[name] = np.broadcast_to(np.asarray(arrays[name], dtype=float), (n, size)).tolist()
+    per_robot = {name: np.asarray(values).tolist() for name, values in (per_robot or {}).items()}
+    scalars = {**{k: v for k, v in _STATE_DEFAULTS.items() if k not in per_robot}, **scalars}
     expected = set(_STATE_SCALARS) - {"schema", "robot"}
-    if set(scalars) != expected:
-        raise ValueError(f"encode_states: scalars must be exactly {sorted(expected)}, got {sorted(scalars)}")
+    if set(scalars) | set(per_robot) != expected or set(scalars) & set(per_robot):
+        raise ValueError(f"encode_states: scalars must be exactly {sorted(expected)}, each given once in scalars or "
+                         f"per_robot; got {sorted(scalars)} and {sorted(per_robot)}")
+    for name, values in per_robot.items():
+        if len(values) != n:
+            raise ValueError(f"encode_states: per_robot[{name!r}] needs {n} values, got {len(values)}")
     head = {"schema": SCHEMA_VERSION, **scalars}
     encode = _ENCODER.encode
-    return [encode({**head, "robot": rid, **{name: col[i] for name, col in lists.items()}})
+    return [encode({**head, "robot": rid, **{name: v[i] for name, v in per_robot.items()},
+                    **{name: col[i] for name, col in lists.items()}})
             for i, rid in enumerate(robot_ids)]
 
 
@@ -760,3 +803,254 @@ def schemas_markdown() -> str:
     for name, schema in SCHEMAS.items():
         parts.append(f"### `{name}`\n\n```json\n{json.dumps(schema, indent=2)}\n```\n")
     return "\n".join(parts)
+
+
+# -- hardware emulation: the bridge's key space ------------------------------------------------
+#
+# The interface board of the prototype (paper Section 5.2-5.3), emulated by ``omnitwin bridge``
+# (twin.bridge): a controller writes D/A voltages and reads encoder pulse counts, the bridge
+# turns voltages into wheel torques for the server's plant.
+#
+# - omnitwin/<id>/hw/dac        controller -> bridge: DacMessage, four voltages per period
+# - omnitwin/<id>/hw/counts     bridge -> controller: CountsMessage, pulses per period
+# - omnitwin/<id>/plant/torque  bridge -> server: TorqueMessage, the drives' wheel torques
+# - omnitwin/<id>/bridge/alive  liveliness token held while the bridge runs
+
+HW_STATUSES = ("ok", "hold", "watchdog")
+"""What the drives did in a period: ``ok`` a fresh command, ``hold`` no command this period (the
+D/A holds its voltage, no torque), ``watchdog`` the controller silent too long (0 V, braking)."""
+
+MAX_HW_PAYLOAD = 4096
+"""Largest hw/dac, hw/counts or plant/torque payload accepted [bytes]."""
+
+
+def dac_key(robot_id: str) -> str:
+    """``omnitwin/<id>/hw/dac``."""
+    return f"{PREFIX}/{check_robot_id(robot_id)}/hw/dac"
+
+
+def counts_key(robot_id: str) -> str:
+    """``omnitwin/<id>/hw/counts``."""
+    return f"{PREFIX}/{check_robot_id(robot_id)}/hw/counts"
+
+
+def torque_key(robot_id: str) -> str:
+    """``omnitwin/<id>/plant/torque``."""
+    return f"{PREFIX}/{check_robot_id(robot_id)}/plant/torque"
+
+
+def bridge_alive_key(robot_id: str) -> str:
+    """``omnitwin/<id>/bridge/alive``."""
+    return f"{PREFIX}/{check_robot_id(robot_id)}/bridge/alive"
+
+
+def _hw_object(what: str, raw: bytes | bytearray | memoryview | str, fields: Sequence[str],
+               optional: Sequence[str] = ()) -> dict[str, Any]:
+    """A hw payload as a dict with exactly ``fields`` (plus any of ``optional``)."""
+    data = raw.encode() if isinstance(raw, str) else bytes(raw)
+    if len(data) > MAX_HW_PAYLOAD:
+        raise ProtocolError(f"{what}: payload too large: {len(data)} bytes, the limit is {MAX_HW_PAYLOAD}")
+    try:
+        d = json.loads(data, parse_constant=_refuse_constant, parse_float=_finite_float)
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ProtocolError(f"{what}: not valid JSON: {exc}") from None
+    except ProtocolError as exc:
+        raise ProtocolError(f"{what}: {exc}") from None
+    except RecursionError:
+        raise ProtocolError(f"{what}: nested too deeply") from None
+    if not isinstance(d, dict):
+        raise ProtocolError(f"{what}: must be a JSON object, got {type(d).__name__}")
+    missing = [f for f in fields if f not in d]
+    if missing:
+        raise ProtocolError(f"{what}: missing fields {', '.join(missing)}")
+    unknown = [k for k in d if k not in fields and k not in optional]
+    if unknown:
+        raise ProtocolError(f"{what}: unknown fields {', '.join(map(str, unknown))}")
+    if d["schema"] != SCHEMA_VERSION:
+        raise ProtocolError(f"{what}: schema version {d['schema']!r}, this side speaks {SCHEMA_VERSION}")
+    return d
+
+
+def _hw_seq(where: str, value: Any) -> int:
+    if not isinstance(value, int) or isinstance(value, bool) or value < 0:
+        raise ProtocolError(f"{where}: must be a non-negative integer, got {value!r}")
+    return value
+
+
+def _hw_ints(where: str, value: Any, size: int) -> tuple[int, ...]:
+    if (not isinstance(value, list) or len(value) != size
+            or not all(isinstance(v, int) and not isinstance(v, bool) for v in value)):
+        raise ProtocolError(f"{where}: must be a list of {size} integers, got {value!r}")
+    return tuple(value)
+
+
+def _hw_bools(where: str, value: Any, size: int) -> tuple[bool, ...]:
+    if not isinstance(value, list) or len(value) != size or not all(isinstance(v, bool) for v in value):
+        raise ProtocolError(f"{where}: must be a list of {size} booleans, got {value!r}")
+    return tuple(value)
+
+
+def _hw_text(where: str, value: Any, choices: Sequence[str] | None = None) -> str:
+    if not isinstance(value, str) or not 0 < len(value) <= 64:
+        raise ProtocolError(f"{where}: must be a string of 1-64 characters, got {value!r}")
+    if choices is not None and value not in choices:
+        raise ProtocolError(f"{where}: must be one of {', '.join(choices)}, got {value!r}")
+    return value
+
+
+_INT = {"type": "integer"}
+_SEQ = {"type": "integer", "minimum": 0, "description": "the sampling instant k of the server's state it answers"}
+_SCHEMA_FIELD = {"const": SCHEMA_VERSION}
+
+
+def _int_array(size: int, description: str) -> dict[str, Any]:
+    return {"type": "array", "items": _INT, "minItems": size, "maxItems": size, "description": description}
+
+
+@dataclass(frozen=True)
+class DacMessage:
+    """``omnitwin/<id>/hw/dac``: the voltages a controller writes to the D/A for period ``seq``."""
+
+    seq: int
+    v: tuple[float, float, float, float]
+    source: str = "controller"
+
+    schema: ClassVar[dict[str, Any]] = _object(
+        {
+            "schema": _SCHEMA_FIELD,
+            "seq": _SEQ,
+            "v": _array(4, "D/A voltages [V_r1, V_l1, V_r2, V_l2] V; clipped to the board's range"),
+            "source": {"type": "string", "maxLength": 64, "description": "who writes (free text, for logs)"},
+        },
+        required=["schema", "seq", "v"],
+        description="omnitwin/<id>/hw/dac: four D/A voltages for the period that starts at instant seq.",
+    )
+
+    @classmethod
+    def from_json(cls, raw: bytes | bytearray | memoryview | str) -> DacMessage:
+        d = _hw_object("hw/dac", raw, ("schema", "seq", "v"), ("source",))
+        return cls(_hw_seq("hw/dac: seq", d["seq"]), _vector("hw/dac: v", d["v"], 4),
+                   _hw_text("hw/dac: source", d.get("source", "controller")))
+
+    def to_json(self) -> bytes:
+        return _ENCODER.encode({"schema": SCHEMA_VERSION, "seq": self.seq, "v": list(self.v), "source": self.source})
+
+
+@dataclass(frozen=True)
+class CountsMessage:
+    """``omnitwin/<id>/hw/counts``: what the board's pulse counters read at instant ``seq``.
+
+    ``wheel`` and ``steer`` are the pulses of the last period (P of Eq 42, Ps of Eq 43);
+    ``wheel_total`` and ``steer_total`` the free-running counters, functions of the twin's
+    wheel angles and relative steering angles, so they stay consistent across a restart of
+    the bridge. ``boot`` names this run of the bridge: a new boot means the board powered up
+    (D/A at 0 V, drives at rest). ``resets`` is the twin's reset count of the robot: when it
+    changes the counters start again from the new pose (the board powers up again too).
+    ``voltage`` is the D/A output of the previous period.
+    """
+
+    seq: int
+    t: float
+    boot: str
+    resets: int
+    wheel: tuple[int, int, int, int]
+    steer: tuple[int, int]
+    wheel_total: tuple[int, int, int, int]
+    steer_total: tuple[int, int]
+    status: str
+    voltage: tuple[float, float, float, float]
+    saturated: tuple[bool, bool, bool, bool]
+
+    schema: ClassVar[dict[str, Any]] = _object(
+        {
+            "schema": _SCHEMA_FIELD,
+            "seq": _SEQ,
+            "t": {"type": "number", "description": "simulated time of the instant [s]"},
+            "boot": {"type": "string", "description": "this run of the bridge; a new value means a new power-up"},
+            "resets": {"type": "integer", "minimum": 0,
+                       "description": "the twin's resets of this robot; a change restarts the counters"},
+            "wheel": _int_array(4, "pulses during the last period [P_r1, P_l1, P_r2, P_l2] (Eq 42)"),
+            "steer": _int_array(2, "steering pulses during the last period [Ps_1, Ps_2] (Eq 43)"),
+            "wheel_total": _int_array(4, "free-running wheel counters [pulses]"),
+            "steer_total": _int_array(2, "free-running steering counters [pulses]"),
+            "status": {"enum": list(HW_STATUSES), "description": "what the drives did in the last period"},
+            "voltage": _array(4, "D/A output in the last period [V]"),
+            "saturated": {"type": "array", "items": {"type": "boolean"}, "minItems": 4, "maxItems": 4,
+                          "description": "which D/A channels were at a rail in the last period"},
+        },
+        required=["schema", "seq", "t", "boot", "resets", "wheel", "steer", "wheel_total", "steer_total", "status",
+                  "voltage", "saturated"],
+        description="omnitwin/<id>/hw/counts: the encoder counters at instant seq (published by the bridge).",
+    )
+
+    @classmethod
+    def from_json(cls, raw: bytes | bytearray | memoryview | str) -> CountsMessage:
+        names = ("schema", "seq", "t", "boot", "resets", "wheel", "steer", "wheel_total", "steer_total", "status",
+                 "voltage", "saturated")
+        d = _hw_object("hw/counts", raw, names)
+        return cls(
+            _hw_seq("hw/counts: seq", d["seq"]), _number("hw/counts: t", d["t"]),
+            _hw_text("hw/counts: boot", d["boot"]), _hw_seq("hw/counts: resets", d["resets"]),
+            _hw_ints("hw/counts: wheel", d["wheel"], 4), _hw_ints("hw/counts: steer", d["steer"], 2),
+            _hw_ints("hw/counts: wheel_total", d["wheel_total"], 4),
+            _hw_ints("hw/counts: steer_total", d["steer_total"], 2),
+            _hw_text("hw/counts: status", d["status"], HW_STATUSES),
+            _vector("hw/counts: voltage", d["voltage"], 4),
+            _hw_bools("hw/counts: saturated", d["saturated"], 4),
+        )
+
+    def to_json(self) -> bytes:
+        out = {"schema": SCHEMA_VERSION, **dataclasses.asdict(self)}
+        return _ENCODER.encode({k: list(v) if isinstance(v, tuple) else v for k, v in out.items()})
+
+
+@dataclass(frozen=True)
+class TorqueMessage:
+    """``omnitwin/<id>/plant/torque``: the wheel torques the drives deliver over period ``seq``."""
+
+    seq: int
+    boot: str
+    u: tuple[float, float, float, float]
+    status: str
+    voltage: tuple[float, float, float, float]
+
+    schema: ClassVar[dict[str, Any]] = _object(
+        {
+            "schema": _SCHEMA_FIELD,
+            "seq": _SEQ,
+            "boot": {"type": "string", "description": "the bridge run that sends it"},
+            "u": _array(4, "wheel torques [u_r1, u_l1, u_r2, u_l2] N m, held over the period"),
+            "status": {"enum": list(HW_STATUSES), "description": "ok, hold (no command: no torque) or watchdog"},
+            "voltage": _array(4, "the D/A output over the period [V]"),
+        },
+        required=["schema", "seq", "boot", "u", "status", "voltage"],
+        description="omnitwin/<id>/plant/torque: the drives' torques for the period that starts at instant seq.",
+    )
+
+    @classmethod
+    def from_json(cls, raw: bytes | bytearray | memoryview | str) -> TorqueMessage:
+        d = _hw_object("plant/torque", raw, ("schema", "seq", "boot", "u", "status", "voltage"))
+        return cls(
+            _hw_seq("plant/torque: seq", d["seq"]), _hw_text("plant/torque: boot", d["boot"]),
+            _vector("plant/torque: u", d["u"], 4),
+            _hw_text("plant/torque: status", d["status"], HW_STATUSES),
+            _vector("plant/torque: voltage", d["voltage"], 4),
+        )
+
+    def to_json(self) -> bytes:
+        out = {"schema": SCHEMA_VERSION, **dataclasses.asdict(self)}
+        return _ENCODER.encode({k: list(v) if isinstance(v, tuple) else v for k, v in out.items()})
+
+
+HW_SCHEMAS: dict[str, dict[str, Any]] = {
+    "hw/dac": DacMessage.schema,
+    "hw/counts": CountsMessage.schema,
+    "plant/torque": TorqueMessage.schema,
+}
+"""The hardware-emulation messages' JSON schemas, by key suffix."""
+
+
+def hw_schemas_markdown() -> str:
+    """The hardware-emulation schemas as Markdown sections (docs/protocol.md, hardware mode)."""
+    return "\n".join(f"### `{name}`\n\n```json\n{json.dumps(schema, indent=2)}\n```\n"
+                     for name, schema in HW_SCHEMAS.items())
