@@ -200,3 +200,92 @@ def test_recorder_counts_a_gap_in_sequence_numbers(tmp_path: Path) -> None:
     recorder.close()
     assert recorder.gaps == 1
     assert [r.sequence for r in open_recording(tmp_path / "gap.mcap").records()] == [0, 1, 2, 4, 5]
+
+
+def test_simulated_states_have_the_protocol_shape(table2_recording: Path) -> None:
+    from twin.protocol import State
+
+    rec = open_recording(table2_recording)
+    first = next(rec.states())
+    state = State.from_json(json.dumps(first.data))
+    assert state.robot == "robot0" and state.seq == 0 and state.period == 0.02 and state.rate == 0.0
+    from twin.protocol import STATE_SCHEMA
+
+    assert rec.schemas["omnitwin/robot0/state"] == STATE_SCHEMA
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.timeout(90)
+def test_serve_record_holds_every_tick_and_every_command(tmp_path: Path) -> None:
+    """A real server subprocess at full speed for a fleet of 3, commanded over Zenoh while it
+    records; read back with the mcap reader: every tick of every robot, in order, no gaps,
+    each command with its reply, the info at start and stop."""
+    import signal
+    import subprocess
+    import sys
+
+    from twin.session import open_session
+
+    path = tmp_path / "served.mcap"
+    for _ in range(5):
+        where = f"tcp/127.0.0.1:{_free_port()}"
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "twin", "serve", "--no-viewer", "--listen", where, "--robot-ids", "r0,r1,r2",
+             "--scenario", "table2", "--rate", "0", "--paused", "--record", str(path)],
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        assert proc.stdout is not None
+        line = proc.stdout.readline()
+        if "listening on" in line:
+            break
+        proc.wait(10)
+        assert "already in use" in line + proc.stdout.read(), line
+    try:
+        with open_session(connect=where, mode="client") as z:
+            def ask(key: str, payload: bytes | None = None) -> dict:
+                (reply,) = [json.loads(r.ok.payload.to_bytes()) for r in z.get(key, payload=payload, timeout=10)
+                            if r.ok is not None]
+                return reply
+
+            assert ask("omnitwin/r1/cmd/gains", b'{"kp": [2, 2, 2], "kv": [3, 3, 3]}')["ok"]
+            assert ask("omnitwin/r2/cmd/gains", b'{"kp": [-1, 2, 2], "kv": [3, 3, 3]}')["ok"] is False
+            assert ask("omnitwin/r0/cmd/step", b'{"n": 40}')["ok"]
+            assert ask("omnitwin/r0/cmd/resume")["ok"]
+            time.sleep(1.0)  # as fast as possible: thousands of ticks
+            assert ask("omnitwin/r0/cmd/pause")["ok"]
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        out = proc.communicate(timeout=20)[0]
+    assert proc.returncode == 0, out
+    assert "recorded" in out
+
+    with open(path, "rb") as fh:
+        messages = [(ch.topic, msg.sequence, json.loads(msg.data))
+                    for _, ch, msg in make_reader(fh).iter_messages(log_time_order=False)]
+    by_robot: dict[str, list[int]] = {}
+    for topic, sequence, data in messages:
+        if topic.endswith("/state"):
+            assert data["seq"] == sequence
+            by_robot.setdefault(data["robot"], []).append(data["seq"])
+    assert sorted(by_robot) == ["r0", "r1", "r2"]
+    n = len(by_robot["r0"])
+    assert n > 100
+    for seqs in by_robot.values():
+        assert seqs == list(range(n)), "every tick of every robot, none lost or reordered"
+    commands = [(topic, data) for topic, _, data in messages if "/cmd/" in topic]
+    assert [t for t, _ in commands] == ["omnitwin/r1/cmd/gains", "omnitwin/r2/cmd/gains", "omnitwin/r0/cmd/step",
+                                        "omnitwin/r0/cmd/resume", "omnitwin/r0/cmd/pause"]
+    assert commands[0][1]["request"] == {"kp": [2, 2, 2], "kv": [3, 3, 3]}
+    assert commands[0][1]["reply"]["ok"] and commands[0][1]["reply"]["gains"]["kp"] == [2.0, 2.0, 2.0]
+    assert commands[1][1]["reply"]["ok"] is False and "kp" in commands[1][1]["reply"]["error"]
+    assert commands[2][1]["reply"]["completed"] is True
+    infos = [data for topic, _, data in messages if topic == "omnitwin/r1/info"]
+    assert len(infos) == 2 and infos[-1]["gains"]["kp"] == [2.0, 2.0, 2.0], "info at start and at stop"
+    ks = [data["k"] for topic, _, data in messages if topic == "omnitwin/r0/state"]
+    assert ks == sorted(ks) and 40 in ks, "the clock's instants in order, the step of 40 periods among them"
