@@ -12,8 +12,8 @@ from twin.session import DEFAULT_ENDPOINT
 
 def _network_options(p: argparse.ArgumentParser, timeout: float) -> None:
     p.add_argument("--connect", action="append", metavar="ENDPOINT",
-                   help=f"Zenoh endpoint to connect to, repeatable (default: {DEFAULT_ENDPOINT}): a router, "
-                        "or a server's listening endpoint")
+                   help=f"Zenoh endpoint to connect to (default: {DEFAULT_ENDPOINT}): a router or one server; "
+                        "repeat it to link to several servers directly")
     p.add_argument("--zenoh-config", type=Path, metavar="JSON5", help="a Zenoh config file (its mode is kept)")
     p.add_argument("--timeout", type=float, default=timeout, help=f"seconds to wait for answers (default: {timeout:g})")
 
@@ -43,7 +43,10 @@ def _open(args: argparse.Namespace):
     try:
         if args.zenoh_config is not None:
             return open_session(connect=args.connect, config_file=args.zenoh_config)
-        return open_session(connect=args.connect or [DEFAULT_ENDPOINT], mode="client")
+        connect = args.connect or [DEFAULT_ENDPOINT]
+        # one endpoint (a router, or one server): a client sees all that node routes; several
+        # (servers with no router between them): a peer linked to each sees them all
+        return open_session(connect=connect, mode="client" if len(connect) == 1 else "peer")
     except SessionError as exc:
         return exc
 
