@@ -17,13 +17,22 @@ Threads and who owns what:
 - **Zenoh callbacks** never touch the simulation: they decode and validate a command
   (:mod:`twin.protocol`), queue it, and a small reply pool waits for the loop's answer
   (with a timeout) and sends it. A rejected command changes nothing.
-- the **publisher thread** takes the snapshots the loop hands it (a bounded backlog: the
-  loop never waits for it; when it falls behind the oldest ticks are dropped and counted),
-  encodes every robot's state to JSON and puts it with congestion control DROP, so a slow
-  subscriber can never hold the loop back.
+- the **publisher thread** takes the snapshots the loop hands it through a bounded backlog
+  (the loop never waits for it), encodes every robot's state to JSON (about 5 us per robot
+  with msgspec, off the loop) and puts it with congestion control BLOCK. So a message is
+  lost in one place only, visibly: when the publisher falls behind (a slow network or a
+  stuck subscriber: Zenoh closes a link that blocks for 5 s), the backlog drops its oldest
+  ticks and counts them in ``dropped``. Zenoh's DROP policy was tried and rejected: it lost
+  about one state in 10 000 of a 100-robot fleet on a loaded machine, without a trace.
 
 Pause, resume, step and rate act on the single clock, hence on every robot of the server;
 their replies list the robots affected. Trajectory, gains, params and reset act on one robot.
+
+Hardware mode (``mode="hardware"``, issue 6): each robot's plant takes its torques from a
+hardware-emulation bridge (``omnitwin bridge``), and the server's own controller runs as on
+the prototype, from encoder counts and dead reckoning through the bridge, unless an external
+controller takes its place; :class:`twin.bridge.HardwareMode` does that period, called from
+the loop in place of the ideal step.
 """
 
 from __future__ import annotations
@@ -41,7 +50,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -51,11 +60,15 @@ from twin.control import Gains, ResolvedAccelerationController
 from twin.params import RobotParams
 from twin.session import DEFAULT_ENDPOINT, SessionError, open_session
 
+if TYPE_CHECKING:
+    from twin.bridge import HardwareConfig, HardwareMode
+
 __all__ = ["ServerConfig", "ServerError", "Snapshot", "TwinServer", "encode_snapshot"]
 
 log = logging.getLogger("twin.server")
 
 RUNNING, PAUSED, STEPPING = "running", "paused", "stepping"
+MODES = ("ideal", "hardware")
 
 
 class ServerError(RuntimeError):
@@ -69,16 +82,23 @@ class ServerConfig:
     Robots: ``robots`` robots with ids ``robot0``..., or the ids ``robot_ids``; all start at
     the scenario's pose, or on a square grid ``spacing`` metres apart (each robot's
     trajectory moved with it). Models, parameters and gains default to the scenario's.
+    Mode: ``mode`` "ideal" (full state feedback) or "hardware" (through a bridge per robot,
+    ``hardware`` its settings, :class:`twin.bridge.HardwareConfig`); ``lockstep`` makes each
+    period wait for the bridge instead of the wall clock (with ``rate`` 0: deterministic and
+    as fast as possible).
     Clock: ``period`` T [s] (default the scenario's, 20 ms), ``substeps`` RK4 steps per
     period, ``rate`` real-time factor (0 = as fast as possible), ``paused`` to start paused,
     ``duration`` to stop after that many simulated seconds, ``max_lag`` [s] of wall time the
     loop may fall behind before it skips slots. Zenoh (``zenoh`` False serves in-process
     only): ``listen`` and ``connect`` endpoints, ``zenoh_config`` a Zenoh JSON5 file;
     ``command_timeout`` [s] a queryable waits for the loop; ``publish_backlog`` robot states
-    the publisher may hold before dropping ticks.
+    the publisher may hold before dropping ticks (at most 4096 ticks).
     """
 
     scenario: str = "table3"
+    mode: str = "ideal"
+    lockstep: bool = False
+    hardware: HardwareConfig | None = None
     robots: int = 1
     robot_ids: Sequence[str] | None = None
     spacing: float = 0.0
@@ -99,7 +119,7 @@ class ServerConfig:
     connect: Sequence[str] = ()
     zenoh_config: str | Path | None = None
     command_timeout: float = 5.0
-    publish_backlog: int = 4096
+    publish_backlog: int = 65536
 
     def ids(self) -> list[str]:
         """The robot ids served, validated."""
@@ -122,7 +142,10 @@ class Snapshot:
     axis (q (N, 5), xv (N, 3), theta w u (N, 4), xd xvd xad e (N, 3)), in ``robot_ids``
     order; its ``u`` is the torque held from this instant. ``seq`` counts ticks from 0 (one
     per snapshot, paused ticks included), ``t = k * period`` [s], ``wall`` is ``time.time()``
-    [s], ``late`` how late the tick started after its deadline [s].
+    [s], ``late`` how late the tick started after its deadline [s]. Per robot: ``resets``
+    since start; in hardware mode ``bridge`` (what the bridge did for the period that ended
+    here), ``fault`` (the bridge is lost: braking) and ``missed`` deadlines, and the sample's
+    ``u`` is the torque the bridge's drives held over that period.
     """
 
     seq: int
@@ -139,6 +162,11 @@ class Snapshot:
     overruns: int
     skipped: int
     late: float
+    lockstep: bool = False
+    resets: tuple[int, ...] = ()
+    bridge: tuple[str, ...] = ()
+    fault: tuple[bool, ...] = ()
+    missed: tuple[int, ...] = ()
 
 
 def _versions() -> dict[str, str]:
@@ -295,13 +323,16 @@ def encode_snapshot(snap: Snapshot, dropped: int = 0) -> list[bytes]:
     """Every robot's state message at ``snap``, as published on ``omnitwin/<id>/state``
     (``dropped``: ticks the publisher has dropped so far)."""
     s = snap.sample
+    per_robot: dict[str, Any] = {"resets": snap.resets or (0,) * len(snap.robot_ids)}
+    if snap.bridge:
+        per_robot.update(bridge=snap.bridge, fault=snap.fault, missed=snap.missed)
     return protocol.encode_states(
         snap.robot_ids,
         {"q": s.q, "xv": s.xv, "theta": s.theta, "w": s.w, "u": s.u, "xd": s.xd, "xvd": s.xvd, "xad": s.xad,
          "e": s.e},
         seq=snap.seq, k=snap.k, t=snap.t, wall=snap.wall, period=snap.period, running=snap.running,
         clock=snap.clock, mode=snap.mode, rate=snap.rate, overruns=snap.overruns, late=snap.late,
-        dropped=dropped,
+        dropped=dropped, per_robot=per_robot, lockstep=snap.lockstep,
     )
 
 
@@ -325,7 +356,13 @@ class TwinServer:
         self._index = {rid: i for i, rid in enumerate(self.robot_ids)}
         self._fleet = _Fleet(self.config, self.robot_ids)
         self.period: float = self._fleet.period
-        self.mode = "ideal"
+        if self.config.mode not in MODES:
+            raise ValueError(f"mode must be one of {', '.join(MODES)}, got {self.config.mode!r}")
+        if self.config.mode == "hardware" and not self.config.zenoh:
+            raise ValueError("hardware mode talks to its bridges over Zenoh: it needs zenoh=True")
+        self.mode = self.config.mode
+        self._hardware: HardwareMode | None = None
+        self._resets = [0] * len(self.robot_ids)
         self._versions = _versions()
         self._info = [self._fleet.robot_info(i) for i in range(len(self.robot_ids))]
         self._end_k = None if duration is None else round(duration / self.period)
@@ -370,6 +407,11 @@ class TwinServer:
                 self._front = None
                 self._done.set()
                 raise ServerError(str(exc)) from None
+            if self.mode == "hardware":
+                from twin.bridge import HardwareConfig, HardwareMode
+
+                self._hardware = HardwareMode(self._front.session, self.robot_ids, self._fleet.sim,
+                                              self.config.hardware or HardwareConfig(), self.config.lockstep)
         self._thread = threading.Thread(target=self._run, name="twin-loop", daemon=True)
         self._thread.start()
         return self
@@ -384,6 +426,9 @@ class TwinServer:
             if self._thread.is_alive():
                 log.error("the loop thread did not stop within %.1f s", timeout)
         self._fail_pending("server stopped")
+        if self._hardware is not None:
+            self._hardware.close()
+            self._hardware = None
         if self._front is not None:
             self._front.close()
             self._dropped = self._front.dropped
@@ -468,9 +513,10 @@ class TwinServer:
             "schema": protocol.SCHEMA_VERSION, "robot": robot_id, "fleet": list(self.robot_ids),
             "versions": dict(self._versions), "scenario": self.config.scenario,
             "period": self.period, "substeps": self._fleet.sim.substeps, "rate": self._rate,
-            "clock": self._clock, "mode": self.mode,
+            "clock": self._clock, "mode": self.mode, "lockstep": self.config.lockstep,
             "k": 0 if latest is None else latest.k, "t": 0.0 if latest is None else latest.t,
             "overruns": self._overruns, "verbs": list(protocol.VERBS), **self._info[i],
+            **({"hardware": self._hardware.info(i)} if self._hardware is not None else {}),
         }
 
     def add_observer(self, fn: Observer) -> None:
@@ -517,7 +563,12 @@ class TwinServer:
             self.error = exc
             log.exception("the server loop failed; stopping")
         finally:
-            self._fail_pending("server loop ended")
+            if self._stopping:
+                self._fail_pending("server stopped")
+            elif self._finished:
+                self._fail_pending(f"server stopped at the end of its duration (t = {self._fleet.sim.t:g} s)")
+            else:
+                self._fail_pending("server loop failed")
             self._done.set()
 
     def _wall_period(self) -> float:
@@ -570,11 +621,18 @@ class TwinServer:
         """One tick: drain commands -> controller + plant step -> snapshot -> observers."""
         self._drain_commands()
         if self._clock != PAUSED and self._seq > 0:
-            self._fleet.sim.step()
+            self._step()
             self._after_step()
         snapshot = self._snapshot(late)
         self._latest = snapshot
         self._notify(snapshot)
+
+    def _step(self) -> None:
+        """One period: full state feedback (ideal mode), or through the bridges (hardware mode)."""
+        if self._hardware is None:
+            self._fleet.sim.step()
+        else:
+            self._hardware.step(self._fleet.sim, self._wall_period())
 
     def _after_step(self) -> None:
         k = self._fleet.sim.k
@@ -585,10 +643,17 @@ class TwinServer:
 
     def _snapshot(self, late: float) -> Snapshot:
         sample = self._fleet.sample()
+        hardware: dict[str, Any] = {}
+        if self._hardware is not None:
+            applied = self._hardware.applied.copy()
+            applied.setflags(write=False)
+            sample = sample._replace(u=applied)
+            hardware = self._hardware.status()
         snap = Snapshot(
             seq=self._seq, k=sample.k, t=sample.t, wall=time.time(), period=self.period,
             robot_ids=tuple(self.robot_ids), sample=sample, running=self._clock != PAUSED, clock=self._clock,
             mode=self.mode, rate=self._rate, overruns=self._overruns, skipped=self._skipped, late=late,
+            lockstep=self.config.lockstep, resets=tuple(self._resets), **hardware,
         )
         self._seq += 1
         return snap
@@ -643,6 +708,10 @@ class TwinServer:
             apply = {protocol.Reset: self._fleet.reset, protocol.SetTrajectory: self._fleet.set_trajectory,
                      protocol.SetGains: self._fleet.set_gains, protocol.SetParams: self._fleet.set_params}[type(cmd)]
             fields = apply(index, cmd)  # type: ignore[operator]
+            if isinstance(cmd, protocol.Reset):
+                self._resets[index] += 1
+                if self._hardware is not None:
+                    self._hardware.reset(index)
             return protocol.ok_reply(robot=robot, k=self._fleet.sim.k, t=self._fleet.sim.t, **fields)
         return protocol.ok_reply(**self._clock_reply())
 
@@ -693,7 +762,7 @@ class _ZenohFront:
         self.config = server.config
         n = len(server.robot_ids)
         self._backlog: collections.deque[Snapshot] = collections.deque(
-            maxlen=max(2, self.config.publish_backlog // n))
+            maxlen=min(4096, max(2, self.config.publish_backlog // n)))
         self._ready = threading.Event()
         self._closing = False
         self.dropped = 0
@@ -711,7 +780,7 @@ class _ZenohFront:
             for rid in self.server.robot_ids:
                 self._publishers.append(self.session.declare_publisher(
                     protocol.state_key(rid), encoding=zenoh.Encoding.APPLICATION_JSON,
-                    congestion_control=zenoh.CongestionControl.DROP))
+                    congestion_control=zenoh.CongestionControl.BLOCK))
                 self._entities.append(self.session.declare_queryable(
                     protocol.cmd_key(rid, "**"), functools.partial(self._on_command, rid)))
                 self._entities.append(self.session.declare_queryable(

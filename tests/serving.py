@@ -1,0 +1,56 @@
+"""Helpers for tests that run a real twin server on loopback: free ports, a server with
+retries on "address in use", and waiting for conditions."""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import socket
+import time
+from collections.abc import Callable, Iterator
+from typing import Any
+
+from twin.server import ServerConfig, ServerError, TwinServer
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that was free a moment ago."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def endpoint(port: int) -> str:
+    return f"tcp/127.0.0.1:{port}"
+
+
+@contextlib.contextmanager
+def running_server(config: ServerConfig | None = None, attempts: int = 5, **changes: Any) -> Iterator[TwinServer]:
+    """A started :class:`TwinServer` listening on a free loopback port (retried if taken)."""
+    base = dataclasses.replace(config or ServerConfig(), **changes)
+    for attempt in range(attempts):
+        cfg = dataclasses.replace(base, listen=[endpoint(free_port())])
+        server = TwinServer(cfg)
+        try:
+            server.start()
+        except ServerError as exc:
+            if "address already in use" in str(exc) and attempt < attempts - 1:
+                continue
+            raise
+        try:
+            yield server
+        finally:
+            server.stop()
+        return
+
+
+def wait_for(predicate: Callable[[], Any], timeout: float = 5.0, interval: float = 0.01, what: str = "condition") -> Any:
+    """Poll ``predicate`` until it returns something truthy; AssertionError after ``timeout``."""
+    deadline = time.monotonic() + timeout
+    while True:
+        value = predicate()
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+        time.sleep(interval)
