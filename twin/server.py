@@ -446,6 +446,12 @@ class TwinServer:
         return self._done.wait(timeout)
 
     @property
+    def session(self) -> Any:
+        """The server's open Zenoh session (None before :meth:`start`, after :meth:`stop`, or
+        without Zenoh), e.g. to record the bridge's traffic beside the states."""
+        return None if self._front is None else self._front.session
+
+    @property
     def running(self) -> bool:
         """True while the loop thread runs."""
         return self._thread is not None and self._thread.is_alive()
