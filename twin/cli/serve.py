@@ -125,6 +125,8 @@ def serve(args: argparse.Namespace) -> int:
             server.start()
         except ServerError as exc:
             raise CommandError(str(exc)) from None
+        if recorder is not None and server.session is not None:
+            recorder.listen(server.session, server.robot_ids)
         ids = server.robot_ids
         where = ", ".join(server.config.listen) or f"the endpoints of {args.zenoh_config}"
         robots = ids[0] if len(ids) == 1 else f"{ids[0]} ... {ids[-1]} ({len(ids)} robots)"
