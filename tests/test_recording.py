@@ -154,42 +154,43 @@ def test_key_helpers() -> None:
 
 @pytest.mark.timeout(30)
 def test_recorder_never_blocks_its_producer_and_loses_nothing(tmp_path: Path) -> None:
-    """The observer call only queues: a producer feeding it at full speed from another thread
-    is never held up by the disk, and every snapshot is written in order."""
+    """The observer call only queues: while the writer thread is stuck (a disk that hangs),
+    a producer feeding it from another thread still gets through every call, and once the
+    writer moves again every snapshot is written, in order."""
     path = tmp_path / "fleet.mcap"
     robots = ["a", "b", "c"]
+    disk = threading.Event()
 
     def encode(snap: SimpleNamespace):
+        disk.wait()  # the writer thread is held here until the "disk" answers
         for i, rid in enumerate(robots):
             yield f"omnitwin/{rid}/state", {"seq": snap.seq, "t": snap.t, "q": [float(i)] * 5}, snap.seq
 
     recorder = Recorder(RecordingWriter(path, metadata={"robots": ",".join(robots)}), encode)
     n = 3000
-    longest = 0.0
 
     def produce() -> None:
-        nonlocal longest
         for k in range(n):
-            t0 = time.perf_counter()
             recorder.observe(SimpleNamespace(seq=k, t=k * 0.02))
             if k == n // 2:
                 recorder.command("b", "pause", None, {"ok": True}, t=k * 0.02)
-            longest = max(longest, time.perf_counter() - t0)
 
     producer = threading.Thread(target=produce)
     producer.start()
-    producer.join()
+    producer.join(10)
+    assert not producer.is_alive(), "the producer was held up by a stuck writer"
+    assert recorder.pending >= n, "nothing written while the disk hangs: all of it queued"
+    disk.set()
     recorder.close()
     assert recorder.error is None and recorder.gaps == 0
-    assert longest < 0.05, f"an observer call took {longest * 1e3:.1f} ms"
     rec = open_recording(path)
     assert rec.message_count == 3 * n + 1
     for rid in robots:
         assert [r.data["seq"] for r in rec.states(rid)] == list(range(n))
-    times = [r.log_time for r in rec.records()]
-    assert times == sorted(times)
     (command,) = rec.records(kinds=["command"])
     assert command.key == "omnitwin/b/cmd/pause" and command.data["reply"] == {"ok": True}
+    kinds = [r.kind for r in rec.records()]
+    assert kinds.index("command") == 3 * (n // 2 + 1), "the command lands between the ticks it came between"
 
 
 def test_recorder_counts_a_gap_in_sequence_numbers(tmp_path: Path) -> None:
@@ -259,6 +260,10 @@ def test_serve_record_holds_every_tick_and_every_command(tmp_path: Path) -> None
             assert ask("omnitwin/r0/cmd/resume")["ok"]
             time.sleep(1.0)  # as fast as possible: thousands of ticks
             assert ask("omnitwin/r0/cmd/pause")["ok"]
+            # a controller's D/A voltages on the hardware keys are recorded beside the states
+            for seq in range(3):
+                z.put("omnitwin/r1/hw/dac", json.dumps({"seq": seq, "v": [0.5, -0.5, 0.25, 0.0]}))
+            time.sleep(0.5)
     finally:
         proc.send_signal(signal.SIGTERM)
         out = proc.communicate(timeout=20)[0]
@@ -287,5 +292,13 @@ def test_serve_record_holds_every_tick_and_every_command(tmp_path: Path) -> None
     assert commands[2][1]["reply"]["completed"] is True
     infos = [data for topic, _, data in messages if topic == "omnitwin/r1/info"]
     assert len(infos) == 2 and infos[-1]["gains"]["kp"] == [2.0, 2.0, 2.0], "info at start and at stop"
+    dac = [(sequence, data) for topic, sequence, data in messages if topic == "omnitwin/r1/hw/dac"]
+    assert [s for s, _ in dac] == [0, 1, 2] and dac[0][1]["v"] == [0.5, -0.5, 0.25, 0.0]
+    with open(path, "rb") as fh:
+        summary = make_reader(fh).get_summary()
+    schemas = {ch.topic: json.loads(summary.schemas[ch.schema_id].data) for ch in summary.channels.values()}
+    from twin.protocol import HW_SCHEMAS, STATE_SCHEMA
+
+    assert schemas["omnitwin/r1/hw/dac"] == HW_SCHEMAS["hw/dac"] and schemas["omnitwin/r0/state"] == STATE_SCHEMA
     ks = [data["k"] for topic, _, data in messages if topic == "omnitwin/r0/state"]
     assert ks == sorted(ks) and 40 in ks, "the clock's instants in order, the step of 40 periods among them"

@@ -105,8 +105,8 @@ def key_kind(key: str) -> str:
 
 
 def _schema_for(key: str) -> tuple[str, dict[str, Any]]:
-    """The schema name and JSON schema of a key's channel: the protocol's for states and info,
-    the command record (request and reply) for commands, any object for the rest."""
+    """The schema name and JSON schema of a key's channel: the protocol's for states, info and
+    hardware traffic, the command record (request and reply) for commands, any object else."""
     from twin import protocol
 
     kind = key_kind(key)
@@ -121,7 +121,7 @@ def _schema_for(key: str) -> tuple[str, dict[str, Any]]:
                   "properties": {**COMMAND_SCHEMA["properties"], "request": request,
                                  "reply": protocol.REPLY_SCHEMA}}
         return f"omnitwin.cmd.{verb}", schema
-    return f"omnitwin.{kind.replace('/', '.')}", ANY_OBJECT_SCHEMA
+    return f"omnitwin.{kind.replace('/', '.')}", protocol.HW_SCHEMAS.get(kind, ANY_OBJECT_SCHEMA)
 
 
 class RecordingWriter:
@@ -478,6 +478,7 @@ class Recorder:
         self.gaps = 0
         self.error: BaseException | None = None
         self.on_close: Callable[[Recorder], None] | None = None
+        self._subscribers: list[Any] = []
         self._thread = threading.Thread(target=self._run, name="omnitwin-recorder", daemon=True)
         self._thread.start()
 
@@ -492,6 +493,21 @@ class Recorder:
     def message(self, key: str, message: Mapping[str, Any] | bytes, sequence: int = 0) -> None:
         """Queue any other message (hardware traffic) on its key."""
         self._queue.put(("raw", self._clock(), (key, message, sequence)))
+
+    def listen(self, session: Any, robot_ids: Iterable[str]) -> None:
+        """Record the hardware traffic of these robots seen on ``session`` (a Zenoh session):
+        ``omnitwin/<id>/hw/*`` and ``omnitwin/<id>/plant/*``, as published."""
+        def on_sample(sample: Any) -> None:
+            raw = sample.payload.to_bytes()
+            try:
+                seq = int(json.loads(raw).get("seq", 0))
+            except (ValueError, AttributeError, TypeError):
+                seq = 0
+            self.message(str(sample.key_expr), raw, seq)
+
+        for rid in robot_ids:
+            for part in ("hw", "plant"):
+                self._subscribers.append(session.declare_subscriber(f"omnitwin/{rid}/{part}/*", on_sample))
 
     def _run(self) -> None:
         commands = 0
@@ -523,6 +539,12 @@ class Recorder:
 
     def close(self, timeout: float | None = None) -> None:
         """Write what is queued (after calling ``on_close``, if set), then close the file."""
+        for subscriber in self._subscribers:
+            try:
+                subscriber.undeclare()
+            except Exception:  # its session is already closed
+                pass
+        self._subscribers.clear()
         if self.on_close is not None:
             self.on_close(self)
         self._queue.put(_STOP)
@@ -552,8 +574,9 @@ def record_server(server: Any, path: str | Path, metadata: Mapping[str, str] | N
     """Record a :class:`twin.server.TwinServer` to ``path``: every tick's states as the server
     publishes them (:func:`twin.server.encode_snapshot`; ``dropped`` is 0, the recorder drops
     nothing), every command with its reply, each robot's info when recording starts and when
-    it stops. Call before ``server.start()`` to have the first tick; ``close()`` the recorder
-    after ``server.stop()``."""
+    it stops; once the server has started, ``recorder.listen(server.session, server.robot_ids)``
+    adds the bridge's traffic. Call before ``server.start()`` to have the first tick;
+    ``close()`` the recorder after ``server.stop()``."""
     from twin.server import encode_snapshot
 
     ids = list(server.robot_ids)
