@@ -107,12 +107,16 @@ class Viewer:
         try:
             server = self.server
             server.gui.configure_theme(control_width="large", dark_mode=False)
-            server.initial_camera.position = (-2.2, -2.6, 2.0)
+            server.initial_camera.position = (-1.7, -2.1, 1.5)
             server.initial_camera.look_at = (0.0, 0.0, 0.2)
             self.scene = FleetScene(server, [_params(i) for i in infos], ids, trail_length=cfg.trail_length)
             self.panel = ControlPanel(server, self.twin, on_select=self._select, on_view=self._view)
             period = float(infos[0].get("period", 0.02))
-            self.plots = LivePlots(server.gui, window=cfg.plot_window, period=period)
+            self.plot_panel = server.gui.add_panel()
+            with self.plot_panel.add_tab("Plots", viser.Icon.CHART_LINE):
+                self.plots = LivePlots(server.gui, window=cfg.plot_window, period=period)
+            self.plot_panel.dock_left()
+            self.plot_panel.set_width(400)
             self.panel.apply_info(infos[0])
         except BaseException:
             self.server.stop()
@@ -125,6 +129,9 @@ class Viewer:
     def stop(self) -> None:
         """Stop the thread and the viser server (the twin keeps running)."""
         self._stopped.set()
+        remove = getattr(self.twin, "remove_observer", None)
+        if remove is not None:
+            remove(self.observe)
         self._wake.set()
         if self._thread is not None:
             self._thread.join(timeout=5.0)
@@ -195,9 +202,8 @@ class Viewer:
                         self._refresh_info()
                         last_info = now
                     if snapshot is not None and now - last_status >= 0.25:
-                        rate = self.panel._info.get("rate")
                         self.panel.show_status(float(snapshot.t), bool(snapshot.running), str(snapshot.mode),
-                                               int(snapshot.overruns), rate)
+                                               int(snapshot.overruns), getattr(snapshot, "rate", None))
                         last_status = now
                 self.server.flush()
             except Exception as exc:  # keep showing: report each distinct failure once

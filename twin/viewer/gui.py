@@ -56,10 +56,6 @@ class Backend(Protocol):
     def info(self, robot_id: str) -> dict: ...
 
 
-def _fmt(value: float) -> str:
-    return f"{value:.3g}"
-
-
 class ControlPanel:
     """The GUI on ``server`` for ``backend``'s robots.
 
@@ -80,25 +76,42 @@ class ControlPanel:
         self._refresh_wanted = True
         self._info: dict[str, Any] = {}
         self._trajectory_seen: dict[str, Any] | None = None
+        self.last_error: str | None = None
         gui = server.gui
         self.status = gui.add_markdown("connecting...")
         self.robot = gui.add_dropdown("Robot", self.robot_ids, initial_value=self.robot_ids[0],
                                       disabled=len(self.robot_ids) == 1, hint="the robot this panel acts on")
         self.robot.on_update(self._select)
-        with gui.add_folder("Clock"):
-            self.play = gui.add_button("Play", icon=viser.Icon.PLAYER_PLAY)
-            self.pause = gui.add_button("Pause", icon=viser.Icon.PLAYER_PAUSE)
-            self.step = gui.add_button("Step", icon=viser.Icon.PLAYER_TRACK_NEXT, hint="advance n periods, then pause")
-            self.step_n = gui.add_number("Step n", 1, min=1, max=100000, step=1, hint="periods per Step")
-            self.reset = gui.add_button("Reset robot", icon=viser.Icon.REFRESH,
-                                        hint="back to the initial pose, at rest; time goes on")
-            self.rate = gui.add_slider("Real-time factor", 0.0, 4.0, 0.05, 1.0,
-                                       marks=((0.0, "max"), 1.0, 2.0, 4.0), hint="0 = as fast as possible")
+        tabs = gui.add_tab_group()
+        with tabs.add_tab("Run", viser.Icon.PLAYER_PLAY):
+            self._build_clock(gui)
+            self._build_view(gui)
+        with tabs.add_tab("Trajectory", viser.Icon.ROUTE):
+            self._build_trajectory(gui)
+        with tabs.add_tab("Gains", viser.Icon.ADJUSTMENTS):
+            self._build_gains(gui)
+        with tabs.add_tab("Model", viser.Icon.ENGINE):
+            self._build_params(gui)
+            self._build_mode(gui)
+
+    # -- building ------------------------------------------------------------------------
+
+    def _build_clock(self, gui: viser.GuiApi) -> None:
+        self.play = gui.add_button("Play", icon=viser.Icon.PLAYER_PLAY)
+        self.pause = gui.add_button("Pause", icon=viser.Icon.PLAYER_PAUSE)
+        self.step = gui.add_button("Step", icon=viser.Icon.PLAYER_TRACK_NEXT, hint="advance n periods, then pause")
+        self.step_n = gui.add_number("Step n", 1, min=1, max=100000, step=1, hint="periods per Step")
+        self.reset = gui.add_button("Reset robot", icon=viser.Icon.REFRESH,
+                                    hint="back to the initial pose, at rest; time goes on")
+        self.rate = gui.add_slider("Real-time factor", 0.0, 4.0, 0.05, 1.0,
+                                   marks=((0.0, "max"), 1.0, 2.0, 4.0), hint="0 = as fast as possible")
         self.play.on_click(lambda e: self._send(e, "resume", {}))
         self.pause.on_click(lambda e: self._send(e, "pause", {}))
         self.step.on_click(lambda e: self._send(e, "step", {"n": int(self.step_n.value)}))
         self.reset.on_click(lambda e: self._send(e, "reset", {}))
         self.rate.on_update(lambda e: self._edit(e, "rate", "rate", {"factor": float(self.rate.value)}))
+
+    def _build_view(self, gui: viser.GuiApi) -> None:
         with gui.add_folder("View"):
             self.follow = gui.add_checkbox("Camera follow", False, hint="keep the selected robot in view")
             self.frames = gui.add_checkbox("Show frames", False, hint="platform frame O and caster frames Xi-Yi")
@@ -109,33 +122,29 @@ class ControlPanel:
         self.frames.on_update(lambda e: self.on_view("frames", self.frames.value))
         self.trails.on_update(lambda e: self.on_view("trails", self.trails.value))
         self.clear.on_click(lambda e: self.on_view("clear_trails", True))
-        self._build_mode(gui)
-        self._build_trajectory(gui)
-        self._build_gains(gui)
-        self._build_params(gui)
-
-    # -- building ------------------------------------------------------------------------
 
     def _build_mode(self, gui: viser.GuiApi) -> None:
-        self.mode_folder = gui.add_folder("Mode", visible=False)
+        self.mode_folder = gui.add_folder("Feedback mode", visible=False)
         with self.mode_folder:
             self.mode = gui.add_dropdown("Feedback", ["ideal"], initial_value="ideal",
                                          hint="ideal: full state; hardware: the emulated interface board")
         self.mode.on_update(lambda e: self._edit(e, "mode", "mode", {"mode": self.mode.value}))
 
     def _build_trajectory(self, gui: viser.GuiApi) -> None:
-        self.trajectory_folder = gui.add_folder("Trajectory", expand_by_default=False)
-        with self.trajectory_folder:
-            names = list(trajectories.TRAJECTORIES)
-            self.trajectory = gui.add_dropdown("Trajectory", names, initial_value=names[0])
-            self.frame = gui.add_dropdown("Start", ["robot", "world"], initial_value="robot",
-                                          hint="robot: from the robot's pose now; world: as defined")
-            self.trajectory_params = gui.add_folder("Parameters")
-            self.apply_trajectory = gui.add_button("Track it")
+        names = list(trajectories.TRAJECTORIES)
+        self.trajectory = gui.add_dropdown("Trajectory", names, initial_value=names[0])
+        self.frame = gui.add_dropdown("Start", ["robot", "world"], initial_value="robot",
+                                      hint="robot: from the robot's pose now; world: as defined")
+        self.trajectory_params = gui.add_folder("Parameters")
+        self.apply_trajectory = gui.add_button("Track it", icon=viser.Icon.ROUTE)
         self.trajectory_inputs: dict[str, Any] = {}
-        self.trajectory.on_update(lambda e: self._fill_trajectory_inputs(self.trajectory.value, None))
+        self.trajectory.on_update(self._pick_trajectory)
         self.apply_trajectory.on_click(self._send_trajectory)
         self._fill_trajectory_inputs(self.trajectory.value, None)
+
+    def _pick_trajectory(self, event: Any) -> None:
+        if event.client_id is not None:  # a user picked it: show its defaults
+            self._fill_trajectory_inputs(self.trajectory.value, None)
 
     def _fill_trajectory_inputs(self, name: str, values: dict[str, Any] | None) -> None:
         """Inputs for trajectory ``name``'s parameters, set to ``values`` (default: its defaults)."""
@@ -161,8 +170,10 @@ class ControlPanel:
         self.kp: list[Any] = []
         self.kv: list[Any] = []
         self.loop_text: list[Any] = []
-        with gui.add_folder("Gains (Eq 34)"):
-            for axis in AXES:
+        gui.add_markdown("Eq 34, a* = x_d'' + Kv e' + Kp e; per axis the ideal loop (Eq 36) has "
+                         "ω_n = sqrt(Kp) and ζ = Kv / (2 sqrt(Kp)).")
+        for axis in AXES:
+            with gui.add_folder(f"Axis {axis}"):
                 self.kp.append(gui.add_slider(f"Kp {axis}", 0.05, 25.0, 0.01, 1.69, hint="[1/s^2]"))
                 self.kv.append(gui.add_slider(f"Kv {axis}", 0.05, 25.0, 0.01, 2.6, hint="[1/s]"))
                 self.loop_text.append(gui.add_markdown(""))
@@ -189,7 +200,7 @@ class ControlPanel:
         self.params: dict[str, dict[str, Any]] = {}
         self.models: dict[str, Any] = {}
         for side in ("plant", "controller"):
-            with gui.add_folder(side.capitalize(), expand_by_default=False):
+            with gui.add_folder(side.capitalize()):
                 self.models[side] = gui.add_dropdown("Model", ["paper"], initial_value="paper", disabled=True,
                                                      hint="the dynamic model (the server picks it at start)")
                 if side == "plant":

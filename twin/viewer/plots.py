@@ -72,46 +72,46 @@ class PlotHistory:
 _PALETTE = ("#1f6fe5", "#e5611f", "#2ca02c", "#9467bd")
 
 
-def _series(label: str, colour: str, scale: str = "y") -> uplot.Series:
-    return uplot.Series(label=label, stroke=colour, width=1.5, scale=scale)
+def _series(label: str, colour: str) -> uplot.Series:
+    return uplot.Series(label=label, stroke=colour, width=1.5)
 
 
 class LivePlots:
-    """Three uPlot charts in a GUI folder, fed from a :class:`PlotHistory`."""
+    """Three uPlot charts, fed from a :class:`PlotHistory`, added where ``gui`` adds now
+    (inside ``with folder:`` or ``with tab:`` to place them)."""
 
     def __init__(self, gui: viser.GuiApi, window: float = 10.0, period: float = 0.02) -> None:
         self.history = PlotHistory(window, period)
         empty = np.zeros(0)
         time_axis = uplot.Axis(label="t [s]")
         x_scale = uplot.Scale(time=False, auto=True)
-        with gui.add_folder("Plots"):
-            self.errors = gui.add_uplot(
-                (empty,) * 4,
-                (uplot.Series(label="t [s]"), _series("e_x [m]", _PALETTE[0], "m"),
-                 _series("e_y [m]", _PALETTE[1], "m"), _series("e_phi [rad]", _PALETTE[2], "rad")),
-                title="Tracking error",
-                scales={"x": x_scale, "m": uplot.Scale(auto=True), "rad": uplot.Scale(auto=True)},
-                axes=(time_axis, uplot.Axis(scale="m", label="m"), uplot.Axis(scale="rad", label="rad", side=1)),
-                aspect=1.6,
-            )
-            self.torques = gui.add_uplot(
-                (empty,) * 5,
-                (uplot.Series(label="t [s]"),
-                 *(_series(f"u_{w} [N m]", c) for w, c in zip(("r1", "l1", "r2", "l2"), _PALETTE))),
-                title="Wheel torques",
-                scales={"x": x_scale, "y": uplot.Scale(auto=True)},
-                axes=(time_axis, uplot.Axis(label="N m")),
-                aspect=1.6,
-            )
-            self.casters = gui.add_uplot(
-                (empty,) * 3,
-                (uplot.Series(label="t [s]"), _series("phi1 - phi [rad]", _PALETTE[0]),
-                 _series("phi2 - phi [rad]", _PALETTE[1])),
-                title="Caster angles relative to the platform",
-                scales={"x": x_scale, "y": uplot.Scale(auto=False, range=(-math.pi, math.pi))},
-                axes=(time_axis, uplot.Axis(label="rad")),
-                aspect=1.6,
-            )
+        self.errors = gui.add_uplot(
+            (empty,) * 4,
+            (uplot.Series(label="t [s]"), _series("e_x [m]", _PALETTE[0]), _series("e_y [m]", _PALETTE[1]),
+             _series("e_phi [rad]", _PALETTE[2])),
+            title="Tracking error (Eq 33)",
+            scales={"x": x_scale, "y": uplot.Scale(auto=True)},
+            axes=(time_axis, uplot.Axis(label="m, rad", size=60)),
+            aspect=1.6,
+        )
+        self.torques = gui.add_uplot(
+            (empty,) * 5,
+            (uplot.Series(label="t [s]"),
+             *(_series(f"u_{w} [N m]", c) for w, c in zip(("r1", "l1", "r2", "l2"), _PALETTE))),
+            title="Wheel torques",
+            scales={"x": x_scale, "y": uplot.Scale(auto=True)},
+            axes=(time_axis, uplot.Axis(label="N m", size=60)),
+            aspect=1.6,
+        )
+        self.casters = gui.add_uplot(
+            (empty,) * 3,
+            (uplot.Series(label="t [s]"), _series("phi1 - phi [rad]", _PALETTE[0]),
+             _series("phi2 - phi [rad]", _PALETTE[1])),
+            title="Caster angles relative to the platform",
+            scales={"x": x_scale, "y": uplot.Scale(auto=False, range=(-math.pi, math.pi))},
+            axes=(time_axis, uplot.Axis(label="rad", size=60)),
+            aspect=1.6,
+        )
 
     def push(self, t: float, e: np.ndarray, u: np.ndarray, q: np.ndarray) -> None:
         """Add one instant of one robot (see :meth:`PlotHistory.push`)."""

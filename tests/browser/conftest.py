@@ -1,0 +1,117 @@
+"""Browser test fixtures: Debian's Chromium driven by Playwright, a real twin server on a free
+Zenoh port and its viewer on a free loopback port.
+
+Every test under tests/browser is marked ``browser`` (``pytest -m "not browser"`` skips them).
+Chromium runs headless on SwiftShader (WebGL in software, a few frames per second): tests
+wait for the scene instead of timing it. Screenshots go to ``artifacts/`` (gitignored).
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+ARTIFACTS = REPO / "artifacts"
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = [
+    "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+    "--disable-background-networking", "--disable-component-update", "--disable-sync",
+    "--enable-unsafe-swiftshader",
+]
+SCENE_PARTS = ("/fleet/platform", "/fleet/caster1", "/fleet/caster2", "/fleet/wheels1", "/fleet/wheels2")
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    here = Path(__file__).parent
+    for item in items:
+        if here in Path(str(item.fspath)).parents:
+            item.add_marker(pytest.mark.browser)
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="session")
+def chromium(tmp_path_factory: pytest.TempPathFactory) -> Iterator[object]:
+    """A Playwright browser context of Debian's Chromium with a fresh user-data-dir."""
+    if not os.path.exists(CHROMIUM):
+        pytest.fail(f"{CHROMIUM} is missing: scripts/setup.sh installs Debian's chromium")
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        context = p.chromium.launch_persistent_context(
+            str(tmp_path_factory.mktemp("chromium-profile")), executable_path=CHROMIUM, headless=True,
+            args=CHROMIUM_ARGS, viewport={"width": 1280, "height": 800})
+        try:
+            yield context
+        finally:
+            context.close()
+
+
+@dataclass
+class LiveTwin:
+    """A running twin server (real Zenoh on ``endpoint``) and its viewer at ``url``."""
+
+    server: object
+    viewer: object
+    endpoint: str
+    url: str
+
+
+def start_twin(**config: object) -> tuple[object, str]:
+    """A started :class:`twin.server.TwinServer` on a free loopback Zenoh port (retried if taken)."""
+    from twin.server import ServerConfig, ServerError, TwinServer
+
+    for _ in range(5):
+        endpoint = f"tcp/127.0.0.1:{free_port()}"
+        try:
+            return TwinServer(ServerConfig(listen=[endpoint], **config)).start(), endpoint
+        except ServerError as exc:
+            if "in use" not in str(exc):
+                raise
+    raise RuntimeError("no free Zenoh port on 127.0.0.1 after 5 tries")
+
+
+@pytest.fixture(scope="module")
+def live_twin() -> Iterator[LiveTwin]:
+    from twin.viewer import Viewer, ViewerConfig
+
+    server, endpoint = start_twin(scenario="table3")
+    try:
+        viewer = Viewer(server, ViewerConfig(port=free_port())).start()  # type: ignore[arg-type]
+        try:
+            yield LiveTwin(server, viewer, endpoint, viewer.url)
+        finally:
+            viewer.stop()
+    finally:
+        server.stop()  # type: ignore[attr-defined]
+
+
+def open_viewer(context: object, url: str, timeout: float = 45.0) -> object:
+    """A new page on the viewer, returned once the robot's parts are mounted in three.js."""
+    page = context.new_page()  # type: ignore[attr-defined]
+    page.goto(url)
+    page.wait_for_function(
+        "(names) => window.__viserMutable && names.every(n => window.__viserMutable.nodeRefFromName[n])",
+        arg=list(SCENE_PARTS), timeout=timeout * 1000,
+    )
+    return page
+
+
+def wait_until(predicate, timeout: float = 10.0, interval: float = 0.05, what: str = "condition") -> None:
+    """Poll ``predicate`` until it is true; fail with ``what`` after ``timeout`` seconds."""
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            pytest.fail(f"timed out after {timeout:g} s waiting for {what}")
+        time.sleep(interval)
