@@ -12,6 +12,7 @@ callback declared can hang. Use it as a context manager or call ``close()`` in `
 from __future__ import annotations
 
 import json
+import re
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -31,10 +32,21 @@ class SessionError(RuntimeError):
     """A Zenoh session could not be opened (bad config file, endpoint in use or malformed)."""
 
 
+_ENDPOINT = re.compile(r"(?P<proto>[a-z][a-z0-9-]*)/(?P<address>[^#?]+)(?P<rest>[#?].*)?")
+_HOST_PORT_PROTOCOLS = ("tcp", "udp", "tls", "quic", "ws")
+
+
 def _endpoints(value: str | Sequence[str] | None) -> list[str]:
+    """A list of endpoints, each checked (Zenoh ignores a malformed connect endpoint silently)."""
     if value is None:
         return []
-    return [value] if isinstance(value, str) else list(value)
+    endpoints = [value] if isinstance(value, str) else list(value)
+    for ep in endpoints:
+        m = _ENDPOINT.fullmatch(ep) if isinstance(ep, str) else None
+        port = m["address"].rpartition(":")[2] if m else ""
+        if m is None or (m["proto"] in _HOST_PORT_PROTOCOLS and not (port.isdigit() and int(port) <= 65535)):
+            raise SessionError(f"invalid Zenoh endpoint {ep!r}: expected PROTOCOL/HOST:PORT, e.g. {DEFAULT_ENDPOINT}")
+    return endpoints
 
 
 def make_config(
