@@ -43,6 +43,7 @@ import numpy as np
 
 from twin import trajectory as trajectories
 from twin.control import GainError, Gains
+from twin.dynamics import MODELS
 from twin.params import ParameterError, RobotParams
 
 __all__ = [
@@ -71,6 +72,7 @@ __all__ = [
     "Reset",
     "Resume",
     "SetGains",
+    "SetModel",
     "SetParams",
     "SetRate",
     "SetTrajectory",
@@ -546,8 +548,37 @@ class SetRate(Command):
         return {"factor": self.factor}
 
 
+@dataclass(frozen=True)
+class SetModel(Command):
+    """Another dynamic model (a name of :data:`twin.dynamics.MODELS`) for the plant and/or the
+    controller, parameters kept. The fleet is stepped as one batch, so it acts on every robot."""
+
+    verb: ClassVar[str] = "model"
+    fields_allowed: ClassVar[tuple[str, ...]] = ("plant", "controller")
+    schema: ClassVar[dict[str, Any]] = _object(
+        {side: {"enum": sorted(MODELS), "description": f"the {side}'s dynamic model"} for side in fields_allowed},
+        description="Rebuild the plant and/or controller of every robot with another dynamic model.",
+        minProperties=1,
+    )
+    plant: str | None = None
+    controller: str | None = None
+
+    @classmethod
+    def from_payload(cls, payload: Mapping[str, Any]) -> SetModel:
+        _fields(cls.verb, payload, cls.fields_allowed)
+        if not payload:
+            raise ProtocolError("model: give plant, controller or both")
+        for side, name in payload.items():
+            if not isinstance(name, str) or name not in MODELS:
+                raise ProtocolError(f"model: {side}: unknown model {name!r}; known: {', '.join(sorted(MODELS))}")
+        return cls(**payload)
+
+    def to_payload(self) -> dict[str, Any]:
+        return {k: v for k, v in (("plant", self.plant), ("controller", self.controller)) if v is not None}
+
+
 VERBS: dict[str, type[Command]] = {
-    cls.verb: cls for cls in (Pause, Resume, Step, Reset, SetTrajectory, SetGains, SetParams, SetRate)
+    cls.verb: cls for cls in (Pause, Resume, Step, Reset, SetTrajectory, SetGains, SetParams, SetRate, SetModel)
 }
 """Every command verb and its dataclass."""
 

@@ -298,6 +298,18 @@ class _Fleet:
         self._changes += 1
         return {"plant": plant_params[i].to_dict(), "controller": controller_params[i].to_dict()}
 
+    def set_model(self, i: int, cmd: protocol.SetModel) -> dict[str, Any]:
+        """Another dynamic model for the plant and/or controller of every robot (one batch)."""
+        plant = None if cmd.plant is None else self._model(cmd.plant, self.plant_params)
+        controller = None if cmd.controller is None else self._model(cmd.controller, self.controller_params)
+        if plant is not None:
+            self.sim.plant, self.plant_name = plant, cmd.plant
+        if controller is not None:
+            self.sim.controller.model, self.controller_name = controller, cmd.controller
+        self.sim.invalidate()
+        self._changes += 1
+        return {"plant": self.plant_name, "controller": self.controller_name, "robots": list(self.ids)}
+
     def gains(self, i: int) -> dict[str, list[float]]:
         return {"kp": self.kp[i].tolist(), "kv": self.kv[i].tolist()}
 
@@ -689,7 +701,9 @@ class TwinServer:
                 reply = protocol.error_reply(f"{cmd.verb}: internal error: {exc}")
             if reply is not None:
                 fut.set_result(reply)
-            if cmd.verb not in protocol.CLOCK_VERBS:
+            if isinstance(cmd, protocol.SetModel):  # every robot's models changed
+                self._info = [self._fleet.robot_info(i) for i in range(len(self.robot_ids))]
+            elif cmd.verb not in protocol.CLOCK_VERBS:
                 self._info[index] = self._fleet.robot_info(index)
 
     def _apply(self, index: int, cmd: protocol.Command, fut: concurrent.futures.Future) -> dict[str, Any] | None:
@@ -712,7 +726,8 @@ class TwinServer:
         else:
             robot = self.robot_ids[index]
             apply = {protocol.Reset: self._fleet.reset, protocol.SetTrajectory: self._fleet.set_trajectory,
-                     protocol.SetGains: self._fleet.set_gains, protocol.SetParams: self._fleet.set_params}[type(cmd)]
+                     protocol.SetGains: self._fleet.set_gains, protocol.SetParams: self._fleet.set_params,
+                     protocol.SetModel: self._fleet.set_model}[type(cmd)]
             fields = apply(index, cmd)  # type: ignore[operator]
             if isinstance(cmd, protocol.Reset):
                 self._resets[index] += 1
