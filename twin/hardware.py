@@ -652,6 +652,16 @@ class PrototypeController:
         self.restorative = DrivingRestorative(board.GO(params, period), board.dac_range, q0.shape[:-1])
         self.u = np.zeros((*q0.shape[:-1], 4))
 
+    def set_controller(self, controller: ResolvedAccelerationController) -> None:
+        """Use another controller (new gains or model) from the next step; dead reckoning carries on
+        with the new model's parameters."""
+        params = controller.model.params
+        if not isinstance(params, RobotParams):
+            raise TypeError("PrototypeController needs a controller model with one set of parameters")
+        self.controller = controller
+        self.dead_reckoning.params = params
+        self.restorative.GO = self.board.GO(params, self.period)
+
     def reset(self, q0: np.ndarray) -> None:
         """Start again from the known pose q0, with the voltages at 0."""
         self.dead_reckoning.reset(q0)

@@ -1,0 +1,72 @@
+"""``omnitwin bridge``: the prototype's interface board, emulated between the twin and a controller."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import threading
+from pathlib import Path
+
+from twin.cli import CommandError
+from twin.cli._common import load_params
+from twin.params import ParameterError
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "bridge", help="emulate the prototype's interface board (D/A voltages in, encoder counts out)",
+        description="Run the hardware-emulation bridge for one robot of a running `omnitwin serve`: it publishes "
+                    "encoder counts on omnitwin/<id>/hw/counts, takes D/A voltages on omnitwin/<id>/hw/dac and "
+                    "sends the drives' torques to the server on omnitwin/<id>/plant/torque.",
+    )
+    p.add_argument("--robot", default="robot0", help="robot id (default: robot0)")
+    p.add_argument("--connect", action="append", metavar="ENDPOINT",
+                   help="Zenoh endpoint to connect to, repeatable (default: tcp/127.0.0.1:7447)")
+    p.add_argument("--listen", action="append", metavar="ENDPOINT", help="Zenoh endpoint to listen on, repeatable")
+    p.add_argument("--zenoh-config", type=Path, metavar="JSON5", help="a Zenoh config file (endpoints above override)")
+    p.add_argument("--board", type=Path, metavar="TOML", help="board parameters (default: the prototype's)")
+    p.add_argument("--watchdog", type=int, default=5, metavar="N",
+                   help="periods without voltages before the D/A goes to 0 V and the drives brake (default: 5)")
+    p.add_argument("--dac-timeout", type=float, metavar="S",
+                   help="wall seconds to wait for a controller's voltages (default: half a period)")
+    p.add_argument("--lockstep-timeout", type=float, default=1.0, metavar="S",
+                   help="the same when the server runs in lockstep (default: 1)")
+    p.add_argument("--period", type=float, metavar="S", help="sampling period (default: the server's)")
+    p.add_argument("--params", type=Path, metavar="TOML", help="plant parameters (default: the server's)")
+    p.add_argument("--info-timeout", type=float, default=10.0, metavar="S",
+                   help="how long to wait for the server at start (default: 10)")
+    p.set_defaults(func=bridge)
+
+
+def bridge(args: argparse.Namespace) -> int:
+    from twin.bridge import Bridge, BridgeConfig, BridgeError
+    from twin.hardware import BoardParams
+    from twin.protocol import ProtocolError
+    from twin.session import SessionError
+
+    try:
+        board = BoardParams() if args.board is None else BoardParams.from_toml(args.board)
+    except (OSError, ValueError) as exc:
+        raise CommandError(str(exc)) from None
+    if args.watchdog < 1:
+        raise CommandError(f"--watchdog must be at least 1 period, got {args.watchdog}")
+    for name in ("dac_timeout", "lockstep_timeout", "period", "info_timeout"):
+        value = getattr(args, name)
+        if value is not None and not value > 0:
+            raise CommandError(f"--{name.replace('_', '-')} must be positive, got {value}")
+    try:
+        config = BridgeConfig(
+            robot=args.robot, connect=tuple(args.connect or (() if args.listen else ("tcp/127.0.0.1:7447",))),
+            listen=tuple(args.listen or ()), config_file=args.zenoh_config, board=board, watchdog=args.watchdog,
+            dac_timeout=args.dac_timeout, lockstep_timeout=args.lockstep_timeout, period=args.period,
+            params=load_params(args.params), info_timeout=args.info_timeout,
+        )
+        done = threading.Event()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda *_: done.set())
+        with Bridge(config):
+            while not done.wait(0.5):
+                pass
+    except (BridgeError, SessionError, ProtocolError, ParameterError) as exc:
+        raise CommandError(str(exc)) from None
+    return 0
