@@ -45,11 +45,28 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_model_options(t)
     add_gain_options(t)
     c = p.add_argument_group("clock")
-    c.add_argument("--rate", type=float, default=1.0, metavar="R",
-                   help="real-time factor, simulated s per wall s; 0 = as fast as possible (default: 1)")
+    c.add_argument("--rate", type=float, metavar="R",
+                   help="real-time factor, simulated s per wall s; 0 = as fast as possible (default: 1, 0 with "
+                        "--lockstep)")
     c.add_argument("--period", type=float, metavar="T", help="sampling period in seconds (default: the scenario's)")
     c.add_argument("--paused", action="store_true", help="start with the clock paused")
     c.add_argument("--duration", type=float, metavar="S", help="stop after this many simulated seconds")
+    h = p.add_argument_group("hardware mode (the interface board, emulated by `omnitwin bridge`)")
+    h.add_argument("--mode", default="ideal", choices=("ideal", "hardware"),
+                   help="ideal: full state feedback; hardware: the plant's torques come from a bridge per robot and "
+                        "the controller runs from encoder counts through it (default: ideal)")
+    h.add_argument("--lockstep", action="store_true",
+                   help="each period waits for the bridge instead of the wall clock: deterministic, as fast as "
+                        "possible")
+    h.add_argument("--external-controller", action="store_true",
+                   help="run no controller in the server: an external one writes omnitwin/<id>/hw/dac")
+    h.add_argument("--board", type=Path, metavar="TOML",
+                   help="board parameters the server's controller assumes (default: the prototype's)")
+    h.add_argument("--bridge-lost-after", type=int, default=5, metavar="N",
+                   help="missed periods in a row before a bridge counts as lost and the wheels are braked "
+                        "(default: 5)")
+    h.add_argument("--bridge-timeout", type=float, default=1.0, metavar="S",
+                   help="wall seconds a lockstep period waits for the bridge (default: 1)")
     v = p.add_argument_group("viewer")
     v.add_argument("--no-viewer", action="store_true", help="run headless, without the browser viewer")
     v.add_argument("--viewer-host", default="127.0.0.1", help="viewer address (default: 127.0.0.1)")
@@ -65,6 +82,8 @@ def _config(args: argparse.Namespace) -> Any:
 
     if args.robots < 1:
         raise CommandError(f"--robots must be at least 1, got {args.robots}")
+    if args.rate is None:
+        args.rate = 0.0 if args.lockstep else 1.0
     if not (math.isfinite(args.rate) and args.rate >= 0):
         raise CommandError(f"--rate must be a non-negative number, got {args.rate}")
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration >= 0):
@@ -73,12 +92,25 @@ def _config(args: argparse.Namespace) -> Any:
         raise CommandError(f"Zenoh config file not found: {args.zenoh_config}")
     listen = args.listen or ([] if args.zenoh_config else [DEFAULT_ENDPOINT])
     robot_ids = None if args.robot_ids is None else [r.strip() for r in args.robot_ids.split(",")]
+    if args.mode != "hardware" and (args.lockstep or args.external_controller or args.board is not None):
+        raise CommandError("--lockstep, --external-controller and --board need --mode hardware")
+    hardware = None
+    if args.mode == "hardware":
+        from twin.bridge import HardwareConfig
+        from twin.hardware import BoardParams
+
+        try:
+            board = BoardParams() if args.board is None else BoardParams.from_toml(args.board)
+            hardware = HardwareConfig(board, args.external_controller, args.bridge_lost_after, args.bridge_timeout)
+        except (OSError, ValueError) as exc:
+            raise CommandError(str(exc)) from None
     return ServerConfig(
         scenario=args.scenario, robots=args.robots, robot_ids=robot_ids, spacing=args.spacing, plant=args.plant,
         controller=args.controller, plant_params=load_params(args.params),
         controller_params=load_params(args.controller_params), kp=gains(args.kp, "kp"), kv=gains(args.kv, "kv"),
         period=args.period, substeps=args.substeps, rate=args.rate, paused=args.paused, duration=args.duration,
         listen=listen, connect=args.connect, zenoh_config=args.zenoh_config,
+        mode=args.mode, lockstep=args.lockstep, hardware=hardware,
     )
 
 
