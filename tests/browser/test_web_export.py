@@ -18,12 +18,12 @@ import numpy as np
 import pytest
 
 from twin.cli import main
-from twin.export import PLATFORM_COLOR
 
 pytestmark = pytest.mark.browser
 
 REPO = Path(__file__).resolve().parents[2]
 CHROMIUM = "/usr/bin/chromium"
+ROBOT_PARTS = ["/fleet/platform", "/fleet/caster1", "/fleet/caster2", "/fleet/wheels1", "/fleet/wheels2"]
 CHROMIUM_ARGS = [
     "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
     "--disable-background-networking", "--disable-component-update", "--disable-sync",
@@ -72,24 +72,26 @@ def browser(tmp_path_factory: pytest.TempPathFactory) -> Iterator[object]:
             context.close()
 
 
-def _platform_pixels(png: bytes) -> int:
-    """Pixels of the platform's orange (lit and shaded) in the canvas, away from the
-    top-left corner where the client shows its software-rendering notice."""
+def _robot_pixels(png: bytes) -> tuple[int, tuple[int, int, int, int]]:
+    """Dark pixels in the canvas (the platform's frame beams, the tyres, the motors: nothing
+    else in the scene is that dark), away from the client's software-rendering notice and its
+    playback bar; their count and bounding box (x0, y0, x1, y1)."""
     import io
 
     from PIL import Image
 
     a = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
-    r, g, b = a[..., 0], a[..., 1], a[..., 2]
-    orange = (r > 150) & (r - b > 90) & (r > g) & (g > b)
-    orange[:180, :340] = False
-    return int(orange.sum())
+    dark = (a[..., 0] < 100) & (a[..., 1] < 110) & (a[..., 2] < 120)
+    dark[:180, :340] = False
+    dark[-60:, :] = False
+    ys, xs = np.nonzero(dark)
+    if not len(xs):
+        return 0, (0, 0, 0, 0)
+    return int(dark.sum()), (int(xs.min()), int(ys.min()), int(xs.max()), int(ys.max()))
 
 
 @pytest.mark.timeout(120)
-def test_index_lists_the_run_and_the_static_client_shows_the_robot(
-        served: str, browser, web_dir: Path, tmp_path: Path) -> None:
-    assert PLATFORM_COLOR == (230, 120, 20)  # what _platform_pixels looks for
+def test_index_lists_the_run_and_the_static_client_shows_the_robot(served: str, browser, web_dir: Path) -> None:
     page = browser.new_page()
     loaded: list[str] = []
     page.on("console", lambda m: loaded.append(m.text) if "File loaded" in m.text else None)
@@ -101,20 +103,24 @@ def test_index_lists_the_run_and_the_static_client_shows_the_robot(
 
     link.click()
     page.wait_for_url(re.compile(r"client/index\.html\?playbackPath="))
+    page.wait_for_function(
+        "(names) => window.__viserMutable && names.every(n => window.__viserMutable.nodeRefFromName[n])",
+        arg=ROBOT_PARTS, timeout=60_000)
+    assert loaded, "the static client said it loaded the .viser file"
     deadline = time.monotonic() + 60
-    pixels = 0
+    pixels, box = 0, (0, 0, 0, 0)
     while time.monotonic() < deadline:
         page.wait_for_timeout(2000)
-        if loaded:
-            shot = page.screenshot()
-            pixels = _platform_pixels(shot)
-            if pixels > 5000:
-                break
-    assert loaded, "the static client never loaded the .viser file"
+        shot = page.screenshot()
+        pixels, box = _robot_pixels(shot)
+        if pixels > 500:
+            break
     artifacts = REPO / "artifacts"
     artifacts.mkdir(exist_ok=True)
     (artifacts / "web_export_table3.png").write_bytes(shot)
-    assert pixels > 5000, f"only {pixels} platform pixels in view (screenshot in artifacts/)"
+    assert pixels > 500, f"only {pixels} robot pixels in view (screenshot in artifacts/)"
+    width, height = box[2] - box[0], box[3] - box[1]
+    assert 0 < width < 700 and 0 < height < 500, f"the dark pixels are not one robot: box {box}"
     page.close()
 
 
