@@ -1,6 +1,7 @@
 """Several servers on one Zenoh network: two ``omnitwin serve`` processes with disjoint robot
-ids linked through a router, one client that sees both fleets, ``omnitwin ls`` listing them,
-and a killed server's robots gone from the listing within seconds.
+ids linked through a router (one in hardware mode with a real ``omnitwin bridge``), one
+client that sees both fleets, ``omnitwin ls`` listing them and the bridge, and a killed
+server's robots gone from the listing within seconds.
 
 The router is a Zenoh session in router mode in the test process (this machine has no zenohd
 binary; it runs the same Zenoh library as the eclipse/zenoh image of docker/compose.yaml),
@@ -69,7 +70,7 @@ def router() -> Iterator[str]:
     raise AssertionError("no free port for the router")
 
 
-def serve(ids: list[str], router: str | None) -> tuple[subprocess.Popen, str]:
+def serve(ids: list[str], router: str | None, *extra: str) -> tuple[subprocess.Popen, str]:
     """``omnitwin serve`` for ``ids`` listening on a free loopback port (linked to the router,
     if any); returns the process and its endpoint."""
     for _ in range(5):
@@ -77,7 +78,7 @@ def serve(ids: list[str], router: str | None) -> tuple[subprocess.Popen, str]:
         link = ["--connect", router] if router else []
         proc = subprocess.Popen(
             [sys.executable, "-m", "twin", "serve", "--no-viewer", "--listen", listen, *link,
-             "--robot-ids", ",".join(ids)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+             "--robot-ids", ",".join(ids), *extra], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         assert proc.stdout is not None
         line = proc.stdout.readline()
         if "listening on" in line:
@@ -115,8 +116,11 @@ def stop(proc: subprocess.Popen) -> None:
 
 
 def test_two_servers_one_client_and_ls(router: str) -> None:
-    a, _ = serve(FLEET_A, router)
+    a, where_a = serve(FLEET_A, router, "--mode", "hardware")
     b, _ = serve(FLEET_B, router)
+    # a0's hardware bridge, linked as in docker/compose.yaml: to the router and to its server
+    bridge = subprocess.Popen([sys.executable, "-m", "twin", "bridge", "--robot", "a0", "--connect", router,
+                               "--connect", where_a], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         seen: dict[str, int] = {}
         with open_session(connect=router, mode="client") as client:
@@ -132,12 +136,13 @@ def test_two_servers_one_client_and_ls(router: str) -> None:
             fleets = {tuple(json.loads(r.ok.payload.to_bytes())["fleet"])
                       for r in client.get("omnitwin/*/info", timeout=5) if r.ok is not None}
             assert fleets == {tuple(FLEET_A), tuple(FLEET_B)}
-            # the hardware bridge's token is listed beside its robot
-            token = client.liveliness().declare_token("omnitwin/a0/bridge/alive")
-            listing = ls_until(lambda v: len(v["robots"]) == 5 and v["bridges"], router,
-                               what="ls listing five robots and a bridge")
-            token.undeclare()
             sub.undeclare()
+        # the bridge's liveliness token is listed beside its robot, and its health check passes
+        listing = ls_until(lambda v: len(v["robots"]) == 5 and v["bridges"], router,
+                           what="ls listing five robots and a bridge")
+        health = subprocess.run([sys.executable, "-m", "twin", "health", "--connect", router, "--bridge", "a0"],
+                                capture_output=True, text=True, timeout=30)
+        assert health.returncode == 0 and "bridge of a0 is live" in health.stdout
         assert [r["robot"] for r in listing["robots"]] == sorted([*FLEET_A, *FLEET_B])
         servers = {r["robot"]: r["server"] for r in listing["robots"]}
         assert servers["a0"] == servers["a1"] != servers["b0"] == servers["b1"] == servers["b2"]
@@ -155,6 +160,7 @@ def test_two_servers_one_client_and_ls(router: str) -> None:
         assert gone_after < 10
         assert [r["clock"] for r in after["robots"]] == ["running", "running"]
     finally:
+        stop(bridge)
         stop(a)
         stop(b)
 
