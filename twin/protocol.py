@@ -687,6 +687,8 @@ STATE_SCHEMA: dict[str, Any] = _object(
         **{name: {**spec, "description": text} for name, (spec, text) in _STATE_SCALARS.items()},
         **{name: {"type": "array", "items": {"type": ["number", "null"]}, "minItems": n, "maxItems": n,
                   "description": text} for name, (n, text) in STATE_ARRAYS.items()},
+        "replay": {"type": "boolean", "description": "true when omnitwin replay publishes a recorded state "
+                                                     "(a live server leaves it out)"},
     },
     required=[*_STATE_SCALARS, *STATE_ARRAYS],
     description="omnitwin/<id>/state: one robot at one tick. A non-finite number (a diverged run) is sent as null.",
