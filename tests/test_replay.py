@@ -89,6 +89,11 @@ def test_replay_publishes_the_recorded_states_on_their_keys(recorded: Path) -> N
     recorded_states = [r.data for r in open_recording(recorded).states()]
     assert {key for key, _ in got} == {"omnitwin/robot0/state"}
     assert [s["seq"] for _, s in got] == list(range(101)), "every state once, in order"
+    import jsonschema
+
+    from twin.protocol import STATE_SCHEMA
+
+    jsonschema.validate(got[0][1], STATE_SCHEMA)  # the replay flag is part of the state's schema
     for (_, replayed), original in zip(got, recorded_states):
         assert replayed.pop("replay") is True
         assert replayed == original
