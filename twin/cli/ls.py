@@ -68,7 +68,8 @@ def ls(args: argparse.Namespace) -> int:
     for rid in listing.robots:
         i = info.get(rid, {})
         rows.append({"robot": rid, "bridge": rid in listing.bridges, "server": _server_label(i.get("fleet", [rid])),
-                     "clock": i.get("clock"), "t": i.get("t"), "mode": i.get("mode"), "scenario": i.get("scenario")})
+                     "clock": i.get("clock"), "t": i.get("t"), "mode": "replay" if i.get("replay") else i.get("mode"),
+                     "scenario": i.get("scenario")})
     orphans = [b for b in listing.bridges if b not in listing.robots]
     if args.json:
         print(json.dumps({"robots": rows, "bridges": listing.bridges, "bridges_without_robot": orphans}, indent=1))
