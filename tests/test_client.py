@@ -74,7 +74,7 @@ def test_subscriptions_by_callback_and_by_stream(server):
         with pytest.raises(TwinClientError, match="closed"):
             stream.get(timeout=1)
     empty = StateStream(4)
-    with pytest.raises(TwinClientError, match="no state received within 0.05 s"):
+    with pytest.raises(TwinClientError, match=r"no state received within 0\.05 s"):
         empty.get(timeout=0.05)
 
 

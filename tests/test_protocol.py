@@ -166,7 +166,7 @@ def test_bad_commands_are_refused_with_a_clear_message(verb, payload, message):
 
 
 def test_raw_bytes_errors_name_the_verb():
-    with pytest.raises(ProtocolError, match="^gains: payload is not valid JSON"):
+    with pytest.raises(ProtocolError, match=r"^gains: payload is not valid JSON"):
         decode_command("gains", b"{kp: 1}")
 
 

@@ -134,8 +134,8 @@ def test_a_zenoh_config_file_sets_the_endpoints(tmp_path: Path):
     port = free_port()
     conf = tmp_path / "zenoh.json5"
     conf.write_text(
-        '{ mode: "peer", listen: { endpoints: ["%s"] },\n'
-        '  scouting: { multicast: { enabled: false }, gossip: { enabled: false } } }' % endpoint(port)
+        f'{{ mode: "peer", listen: {{ endpoints: ["{endpoint(port)}"] }},\n'
+        '  scouting: { multicast: { enabled: false }, gossip: { enabled: false } } }'
     )
     served = Served("--zenoh-config", str(conf), "--rate", "0", "--paused")
     try:

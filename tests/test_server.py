@@ -47,20 +47,21 @@ def test_state_arrives_at_the_period_on_a_plain_zenoh_subscriber():
             z.declare_subscriber("omnitwin/**/state", lambda s: received.append(
                 (str(s.key_expr), str(s.encoding), s.payload.to_bytes(), time.monotonic())))
             wait_for(lambda: received, what="a first state")
+            t0 = time.monotonic()
             time.sleep(2.5)
-            window = [r for r in received if r[3] >= received[0][3] + 0.25]  # after the first quarter second
-    states = [protocol.State.from_json(r[2]) for r in window]
-    span = window[-1][3] - window[0][3]
-    assert all(r[0] == "omnitwin/robot0/state" and r[1] == "application/json" for r in window)
-    assert abs(len(window) - 1 - span / T) <= 3  # one message per period, to within a few
+            arrived = sum(1 for r in received if t0 < r[3] <= t0 + 2.5)
+    assert abs(arrived - 2.5 / T) <= 0.1 * 2.5 / T  # 125 messages in 2.5 s, give or take the network's bunching
+    assert all(r[0] == "omnitwin/robot0/state" and r[1] == "application/json" for r in received)
+    states = [protocol.State.from_json(r[2]) for r in received]
     ks = [s.k for s in states]
     assert ks == list(range(ks[0], ks[0] + len(ks)))  # every instant, none skipped or repeated
     assert [s.seq for s in states] == list(range(states[0].seq, states[0].seq + len(states)))
     assert all(abs(s.t - s.k * T) < 1e-12 for s in states)
-    sim_rate = (states[-1].t - states[0].t) / (states[-1].wall - states[0].wall)
-    assert abs(sim_rate - 1.0) < 0.05  # simulated time keeps pace with the wall clock
+    walls = np.array([s.wall for s in states])  # when the server's loop took each tick
+    ticks = (walls - walls[0]) / T - np.arange(len(walls))
+    assert np.median(np.abs(ticks)) < 0.1  # one tick per period of the wall clock, on a fixed grid
     assert all(s.running and s.clock == "running" and s.mode == "ideal" and s.dropped == 0 for s in states)
-    for raw in (window[0][2], window[-1][2]):
+    for raw in (received[0][2], received[-1][2]):
         jsonschema.validate(json.loads(raw), protocol.STATE_SCHEMA)
 
 
@@ -88,7 +89,7 @@ def test_a_fleet_of_100_publishes_every_robot_every_tick():
         ks = sorted({s.k for s in seen[rid] if k0 <= s.k <= k0 + 50})
         assert ks == list(range(k0, k0 + 51)), rid  # every robot, every instant of the step
         assert all(s.dropped == 0 for s in seen[rid])
-        last = [s for s in seen[rid] if s.k == k0 + 50][0]
+        last = next(s for s in seen[rid] if s.k == k0 + 50)
         cols = int(np.ceil(np.sqrt(100)))
         assert last.xd[0] == pytest.approx(2.0 * (i % cols) + seen["robot0"][-1].xd[0], abs=1e-9)
         assert last.xd[1] == pytest.approx(2.0 * (i // cols) + seen["robot0"][-1].xd[1], abs=1e-9)
@@ -170,6 +171,71 @@ def test_a_gain_change_is_in_effect_from_the_next_step():
         np.testing.assert_allclose(plant.state[:8], np.r_[nxt.q, nxt.xv], rtol=0, atol=1e-12)
 
 
+class _VirtualTime:
+    """A stand-in for the ``time`` module and the loop's wake event: sleeping advances a virtual
+    monotonic clock at once, so an hour of ticks runs in a second, exactly."""
+
+    def __init__(self) -> None:
+        self.now = 1000.0
+
+    def monotonic(self) -> float:
+        return self.now
+
+    def time(self) -> float:
+        return self.now
+
+    def wait(self, timeout: float) -> bool:  # the wake event: nobody wakes the loop
+        self.now += timeout
+        return False
+
+    def set(self) -> None:
+        pass
+
+    def clear(self) -> None:
+        pass
+
+
+def _scheduled(monkeypatch, work: list[float], **config) -> tuple[TwinServer, np.ndarray]:
+    """Run the server's scheduler on virtual time; tick i takes ``work[i]`` seconds. Tick starts."""
+    clock = _VirtualTime()
+    monkeypatch.setattr("twin.server.time", clock)
+    server = _local(**config)
+    server._wake = clock
+    starts: list[float] = []
+
+    def tick(late: float) -> None:
+        starts.append(clock.now)
+        clock.now += work[len(starts) - 1]
+        if len(starts) == len(work):
+            server._stopping = True
+
+    server._tick = tick
+    server._schedule()
+    return server, np.array(starts) - starts[0]
+
+
+def test_deadlines_are_absolute_so_an_hour_of_ticks_does_not_drift(monkeypatch):
+    rng = np.random.default_rng(4)
+    hour = round(3600 / T)
+    server, starts = _scheduled(monkeypatch, list(rng.uniform(0.0, 0.9 * T, hour)), rate=1.0)
+    assert len(starts) == hour and server._overruns == 0
+    assert np.max(np.abs(starts - np.arange(hour) * T)) < 1e-6  # tick k starts at k T after an hour
+
+
+def test_a_late_tick_is_an_overrun_caught_up_on_the_same_grid(monkeypatch):
+    work = [0.001] * 50 + [0.07] + [0.001] * 50  # one tick takes 3.5 periods
+    server, starts = _scheduled(monkeypatch, work, rate=1.0)
+    assert server._overruns == 3 and server._skipped == 0  # the long tick and the two caught up behind it
+    np.testing.assert_allclose(starts[60:], np.arange(60, 101) * T, atol=1e-9)  # back on the grid
+
+
+def test_a_loop_too_far_behind_gives_up_the_missed_slots(monkeypatch):
+    work = [0.001] * 10 + [0.5] + [0.001] * 10  # half a second behind: more than max_lag
+    server, starts = _scheduled(monkeypatch, work, rate=1.0, max_lag=0.25)
+    assert server._skipped == 24 and server._overruns == 1
+    np.testing.assert_allclose(np.diff(starts[12:]), T, atol=1e-9)  # a new grid from there
+
+
 def test_rate_changes_the_pace_of_the_shared_clock():
     with running_server(scenario="table3", rate=1.0) as server, _client(server) as client:
         reply = client.rate(5.0)
@@ -189,18 +255,20 @@ def test_trajectory_starts_from_the_robots_pose_or_in_the_world_frame():
     with running_server(scenario="table3", rate=0.0, paused=True) as server, _client(server) as client:
         client.step(100)
         pose = client.info()
-        state = client.subscribe().get(timeout=2)
+        held = client.subscribe()
+        state = wait_for(lambda: [s for s in held.drain() if s.k == pose["k"]], what="k = 100")[-1]
         reply = client.trajectory("line", length=2.0, direction=0.0)
         assert reply["trajectory"]["frame"] == "robot" and reply["trajectory"]["t0"] == pytest.approx(2.0)
         assert reply["trajectory"]["origin"] == pytest.approx(list(state.q[:3]))
         stream = client.subscribe()
-        after = wait_for(lambda: [s for s in stream.drain() if s.k == pose["k"]], what="state")[-1]
-        assert after.xd == pytest.approx(state.q[:3], abs=1e-12)  # starts where the robot is
-        assert after.e == pytest.approx((0.0, 0.0, 0.0), abs=1e-12)
+        anchored = wait_for(lambda: [s for s in stream.drain() if s.xd == pytest.approx(state.q[:3], abs=1e-12)],
+                            what="the desired pose at the robot's pose")[-1]  # starts where the robot is
+        assert anchored.k == pose["k"] and anchored.e == pytest.approx((0.0, 0.0, 0.0), abs=1e-12)
         world = client.trajectory("circle", frame="world", x0=1.0, y0=2.0)
         assert world["trajectory"]["origin"] == pytest.approx([1.0, 2.0, 0.0])
-        after = wait_for(lambda: [s for s in stream.drain() if s.xd[0] == pytest.approx(1.0)], what="world")[-1]
-        assert after.xd == pytest.approx((1.0, 2.0, 0.0), abs=1e-12)
+        after = wait_for(lambda: [s for s in stream.drain() if s.xd == pytest.approx((1.0, 2.0, 0.0), abs=1e-12)],
+                         what="the circle's start in the world frame")[-1]
+        assert after.k == pose["k"]
         assert client.info()["trajectory"]["name"] == "circle"
 
 
@@ -356,7 +424,7 @@ def test_observers_see_every_tick_and_a_raising_one_is_removed():
         server.submit("robot0", "step", {"n": 30}).result(5)
         wait_for(lambda: any(s.k == 30 for s in seen), what="k = 30")
         assert server.running and calls["bad"] == 1
-    snap = [s for s in seen if s.k == 30][0]
+    snap = next(s for s in seen if s.k == 30)
     assert snap.robot_ids == ("robot0",) and snap.sample.q.shape == (1, 5) and snap.sample.xd.shape == (1, 3)
     assert snap.t == pytest.approx(30 * T) and not snap.sample.q.flags.writeable
     ks = [s.k for s in seen]
