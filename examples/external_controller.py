@@ -57,16 +57,15 @@ def main(argv: list[str] | None = None) -> int:
         program = BoardController(PrototypeController(rac, BoardParams(), period, q0))
         board = BoardClient(twin.session, args.robot, source="examples/external_controller.py")
         try:
-            if args.resume:
-                twin.resume()
-            periods = round(args.duration / period)
             errors = []
-            for _ in range(periods):
+            for n in range(round(args.duration / period)):
                 counts = board.next(args.timeout)
                 if counts is None:
                     print(f"external_controller: no counts within {args.timeout:g} s; is the bridge running?",
                           file=sys.stderr)
                     return 1
+                if n == 0 and args.resume:  # the bridge is there and we hear it: start the clock
+                    twin.resume()
                 desired = path.sample(counts.t)
                 volts = program.step(counts, desired.position, desired.velocity, desired.acceleration)
                 board.write(counts.seq, volts)

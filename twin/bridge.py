@@ -59,7 +59,7 @@ from twin.protocol import (
     state_key,
     torque_key,
 )
-from twin.session import open_session
+from twin.session import SessionError, open_session
 
 __all__ = [
     "BoardClient",
@@ -235,8 +235,7 @@ class Bridge:
         cfg = self.config
         # A client session reaches every controller the server's peer session routes for; a peer
         # would see only the peers it links to directly (scouting is off).
-        mode = "peer" if cfg.listen else "client"
-        self._session = open_session(cfg.listen or None, cfg.connect or None, cfg.config_file, mode=mode)
+        self._session = self._open(cfg)
         try:
             period, params = cfg.period, cfg.params
             if period is None or params is None:
@@ -262,6 +261,22 @@ class Bridge:
         self._thread.start()
         self.log(f"up (boot {self.core.boot}, T = {period * 1e3:g} ms, watchdog {cfg.watchdog} periods)")
         return self
+
+    @staticmethod
+    def _open(cfg: BridgeConfig) -> zenoh.Session:
+        """The bridge's session, retried until the server's endpoint answers (for ``info_timeout`` s)."""
+        mode = "peer" if cfg.listen else "client"
+        deadline = time.monotonic() + cfg.info_timeout
+        while True:
+            try:
+                return open_session(cfg.listen or None, cfg.connect or None, cfg.config_file, mode=mode)
+            except SessionError as exc:
+                if "Unable to connect" not in str(exc):
+                    raise
+                if time.monotonic() >= deadline:
+                    raise BridgeError(f"no server answers on {', '.join(cfg.connect)} within {cfg.info_timeout:g} s; "
+                                      "start `omnitwin serve --mode hardware` first, or pass --connect") from None
+                time.sleep(0.2)
 
     def stop(self) -> None:
         """Stop serving, withdraw the token, close the session."""
@@ -545,6 +560,7 @@ class Supervisor:
     missed the deadline), whether its liveliness token is held, and the true wheel rates w (4,)
     [rad/s]; it returns the torques to hold and sets ``status``:
 
+    - ``none``: no period has passed yet;
     - ``ok`` / ``hold`` / ``watchdog``: the bridge answered in time (its own status);
     - ``late``: it missed this period's deadline: no torque (coast), never a stale one;
     - ``lost``: the token is gone, or ``lost_after`` periods in a row were missed: a fault; the
@@ -558,7 +574,7 @@ class Supervisor:
             raise ValueError(f"lost_after must be a positive number of periods, got {lost_after!r}")
         self.board = board or BoardParams()
         self.lost_after = lost_after
-        self.status = "lost"
+        self.status = "none"  # no period yet
         self.missed = 0
         self.faults = 0
         self._in_a_row = 0

@@ -61,12 +61,18 @@ def bridge(args: argparse.Namespace) -> int:
             dac_timeout=args.dac_timeout, lockstep_timeout=args.lockstep_timeout, period=args.period,
             params=load_params(args.params), info_timeout=args.info_timeout,
         )
-        done = threading.Event()
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda *_: done.set())
-        with Bridge(config):
+        bridge_ = Bridge(config)
+    except (ProtocolError, ParameterError) as exc:
+        raise CommandError(str(exc)) from None
+    done = threading.Event()
+    previous = {sig: signal.signal(sig, lambda *_: done.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        with bridge_:
             while not done.wait(0.5):
                 pass
-    except (BridgeError, SessionError, ProtocolError, ParameterError) as exc:
+    except (BridgeError, SessionError) as exc:
         raise CommandError(str(exc)) from None
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     return 0
