@@ -197,3 +197,38 @@ def test_step_from_another_thread_waits_for_its_ticks(recorded: Path) -> None:
         thread.start()
         thread.join(10)
         assert results and results[0]["ok"] and player.played == 50
+
+
+@pytest.mark.timeout(60)
+def test_keys_in_a_terminal_pause_resume_and_quit(recorded: Path) -> None:
+    import os
+    import pty
+
+    master, slave = pty.openpty()
+    where = f"tcp/127.0.0.1:{free_port()}"
+    proc = subprocess.Popen([sys.executable, "-m", "twin", "replay", str(recorded), "--paused", "--loop",
+                             "--no-viewer", "--listen", where], stdin=slave, stdout=slave, stderr=slave)
+    os.close(slave)
+    try:
+        import select
+
+        out = b""
+        deadline = time.monotonic() + 20
+        while b"space: pause" not in out and time.monotonic() < deadline:  # it is up and reading keys
+            if select.select([master], [], [], 0.5)[0]:
+                out += os.read(master, 1024)
+        assert b"space: pause" in out, out
+        with open_session(connect=where, mode="client") as z:
+            assert query(z, "omnitwin/robot0/info")["clock"] == "paused"
+            os.write(master, b" ")
+            wait_for(lambda: query(z, "omnitwin/robot0/info")["clock"] == "running", 5, "space resumes")
+            os.write(master, b"+")
+            wait_for(lambda: query(z, "omnitwin/robot0/info")["rate"] == 2.0, 5, "+ doubles the speed")
+            os.write(master, b" ")
+            wait_for(lambda: query(z, "omnitwin/robot0/info")["clock"] == "paused", 5, "space pauses")
+            os.write(master, b"q")
+            assert proc.wait(10) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        os.close(master)
