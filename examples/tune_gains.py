@@ -44,9 +44,10 @@ def main() -> int:
     parser.add_argument("--connect", default="tcp/127.0.0.1:7447", help="the twin's Zenoh endpoint")
     parser.add_argument("--robot", default="robot0")
     parser.add_argument("--seconds", type=float, default=5.0, help="simulated seconds per candidate")
+    parser.add_argument("--timeout", type=float, default=5.0, help="seconds to wait for the twin and each reply")
     args = parser.parse_args()
     try:
-        with TwinClient(connect=args.connect, robot=args.robot) as twin:
+        with TwinClient(connect=args.connect, robot=args.robot, timeout=args.timeout) as twin:
             before = twin.info()["gains"]
             print(f"{args.robot}: gains now Kp = {before['kp']}, Kv = {before['kv']}")
             results = []

@@ -45,5 +45,5 @@ def test_tune_gains_tries_candidates_and_keeps_the_best():
 
 
 def test_tune_gains_reports_a_missing_twin_clearly():
-    proc = _run("tune_gains.py", "--connect", "tcp/127.0.0.1:9")
+    proc = _run("tune_gains.py", "--connect", "tcp/127.0.0.1:9", "--timeout", "1")
     assert proc.returncode == 1 and "no twin serves robot 'robot0'" in proc.stdout
