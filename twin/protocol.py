@@ -672,7 +672,8 @@ _STATE_SCALARS: dict[str, tuple[dict[str, Any], str]] = {
     "lockstep": ({"type": "boolean"}, "hardware mode: each period waits for the bridge instead of the wall clock"),
     "resets": ({"type": "integer", "minimum": 0}, "resets of this robot since start (its wheel angles restart at 0)"),
     "bridge": ({"enum": ["none", "ok", "hold", "watchdog", "late", "lost"]},
-               "hardware mode: what the bridge did for the period that ended here ('none' in ideal mode): ok, hold "
+               "hardware mode: what the bridge did for the period that ended here ('none' in ideal mode and before "
+               "the first period): ok, hold "
                "(no voltages: no torque), watchdog (controller silent: braking), late (missed the deadline: no "
                "torque), lost (bridge gone: the server brakes the wheels)"),
     "fault": ({"type": "boolean"}, "hardware mode: the bridge is lost and the wheels are being braked to rest"),
