@@ -83,6 +83,13 @@ def test_malformed_counts_and_torques_are_refused():
         TorqueMessage.from_json(json.dumps({**torque, "u": [0, 0, "x", 0]}))
 
 
+def test_docs_hold_the_hw_schemas_and_describe_hardware_mode():
+    docs = (ROOT / "docs" / "protocol.md").read_text()
+    assert protocol.hw_schemas_markdown() in docs
+    for key in ("hw/counts", "hw/dac", "plant/torque", "bridge/alive", "--lockstep", "--external-controller"):
+        assert key in docs
+
+
 # -- the bridge's logic -------------------------------------------------------------------------
 
 
