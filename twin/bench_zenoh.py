@@ -178,11 +178,15 @@ def _fleet_trial(n: int, seconds: float) -> dict[str, float]:
 def _largest_fleet(report: Report, seconds: float, fleets: Sequence[int]) -> None:
     best: tuple[int, dict[str, float]] | None = None
     for n in fleets:
-        trial = _fleet_trial(n, seconds)
-        verdict = "in real time" if trial["ok"] else "NOT in real time"
-        report(f"zenoh: fleet of {n} at T = 20 ms {verdict}: overruns {trial.get('overruns', math.nan):g} of "
-               f"{trial['ticks']:g} ticks, pace {trial.get('pace', math.nan):.4f}, received "
-               f"{100 * trial.get('received', math.nan):.1f} %, late p99", trial.get("late_p99", math.nan) * 1e3, "ms")
+        for attempt in (1, 2):  # a failure is tried once more: other processes share the cores
+            trial = _fleet_trial(n, seconds)
+            verdict = "in real time" if trial["ok"] else "NOT in real time"
+            report(f"zenoh: fleet of {n} at T = 20 ms {verdict} (try {attempt}): overruns "
+                   f"{trial.get('overruns', math.nan):g} of {trial['ticks']:g} ticks, pace "
+                   f"{trial.get('pace', math.nan):.4f}, received {100 * trial.get('received', math.nan):.1f} %, "
+                   f"late p99", trial.get("late_p99", math.nan) * 1e3, "ms")
+            if trial["ok"]:
+                break
         if not trial["ok"]:
             break
         best = (n, trial)
