@@ -4,7 +4,6 @@ with the robot in view."""
 
 from __future__ import annotations
 
-import os
 import re
 import shutil
 import signal
@@ -17,18 +16,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.browser.conftest import ARTIFACTS, SCENE_PARTS
 from twin.cli import main
 
-pytestmark = pytest.mark.browser
-
 REPO = Path(__file__).resolve().parents[2]
-CHROMIUM = "/usr/bin/chromium"
-ROBOT_PARTS = ["/fleet/platform", "/fleet/caster1", "/fleet/caster2", "/fleet/wheels1", "/fleet/wheels2"]
-CHROMIUM_ARGS = [
-    "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-    "--disable-background-networking", "--disable-component-update", "--disable-sync",
-    "--enable-unsafe-swiftshader",
-]
 
 
 @pytest.fixture(scope="module")
@@ -56,22 +47,6 @@ def served(web_dir: Path) -> Iterator[str]:
         assert proc.wait(timeout=10) == 0, "omnitwin web stops cleanly on SIGTERM"
 
 
-@pytest.fixture(scope="module")
-def browser(tmp_path_factory: pytest.TempPathFactory) -> Iterator[object]:
-    if not os.path.exists(CHROMIUM):
-        pytest.fail(f"{CHROMIUM} is missing: scripts/setup.sh installs Debian's chromium")
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        context = p.chromium.launch_persistent_context(
-            str(tmp_path_factory.mktemp("chromium-profile")), executable_path=CHROMIUM, headless=True,
-            args=CHROMIUM_ARGS, viewport={"width": 1000, "height": 700})
-        try:
-            yield context
-        finally:
-            context.close()
-
-
 def _robot_pixels(png: bytes) -> tuple[int, tuple[int, int, int, int]]:
     """Dark pixels in the canvas (the platform's frame beams, the tyres, the motors: nothing
     else in the scene is that dark), away from the client's software-rendering notice and its
@@ -91,8 +66,8 @@ def _robot_pixels(png: bytes) -> tuple[int, tuple[int, int, int, int]]:
 
 
 @pytest.mark.timeout(120)
-def test_index_lists_the_run_and_the_static_client_shows_the_robot(served: str, browser, web_dir: Path) -> None:
-    page = browser.new_page()
+def test_index_lists_the_run_and_the_static_client_shows_the_robot(served: str, chromium, web_dir: Path) -> None:
+    page = chromium.new_page()
     loaded: list[str] = []
     page.on("console", lambda m: loaded.append(m.text) if "File loaded" in m.text else None)
     page.goto(served)
@@ -105,7 +80,7 @@ def test_index_lists_the_run_and_the_static_client_shows_the_robot(served: str, 
     page.wait_for_url(re.compile(r"client/index\.html\?playbackPath="))
     page.wait_for_function(
         "(names) => window.__viserMutable && names.every(n => window.__viserMutable.nodeRefFromName[n])",
-        arg=ROBOT_PARTS, timeout=60_000)
+        arg=list(SCENE_PARTS), timeout=60_000)
     assert loaded, "the static client said it loaded the .viser file"
     deadline = time.monotonic() + 60
     pixels, box = 0, (0, 0, 0, 0)
@@ -115,9 +90,8 @@ def test_index_lists_the_run_and_the_static_client_shows_the_robot(served: str, 
         pixels, box = _robot_pixels(shot)
         if pixels > 500:
             break
-    artifacts = REPO / "artifacts"
-    artifacts.mkdir(exist_ok=True)
-    (artifacts / "web_export_table3.png").write_bytes(shot)
+    ARTIFACTS.mkdir(exist_ok=True)
+    (ARTIFACTS / "web_export_table3.png").write_bytes(shot)
     assert pixels > 500, f"only {pixels} robot pixels in view (screenshot in artifacts/)"
     width, height = box[2] - box[0], box[3] - box[1]
     assert 0 < width < 700 and 0 < height < 500, f"the dark pixels are not one robot: box {box}"
@@ -125,7 +99,7 @@ def test_index_lists_the_run_and_the_static_client_shows_the_robot(served: str, 
 
 
 @pytest.mark.timeout(60)
-def test_index_explains_an_empty_folder(browser, tmp_path: Path) -> None:
+def test_index_explains_an_empty_folder(chromium, tmp_path: Path) -> None:
     root = tmp_path / "web"
     root.mkdir()
     shutil.copy(REPO / "web" / "index.html", root / "index.html")
@@ -134,7 +108,7 @@ def test_index_explains_an_empty_folder(browser, tmp_path: Path) -> None:
     try:
         assert proc.stdout is not None
         url = re.search(r"http://\S+/", proc.stdout.readline()).group(0)
-        page = browser.new_page()
+        page = chromium.new_page()
         page.goto(url)
         status = page.locator("#status")
         status.wait_for()
