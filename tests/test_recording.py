@@ -27,7 +27,7 @@ def table2_recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def test_simulate_record_holds_every_step_in_order(table2_recording: Path) -> None:
     with open(table2_recording, "rb") as fh:
-        reader = make_reader(fh)
+        reader = make_reader(fh, validate_crcs=True)
         summary = reader.get_summary()
         messages = [(ch.topic, msg.sequence, msg.log_time, json.loads(msg.data))
                     for _, ch, msg in reader.iter_messages(log_time_order=False)]
@@ -302,3 +302,17 @@ def test_serve_record_holds_every_tick_and_every_command(tmp_path: Path) -> None
     assert schemas["omnitwin/r1/hw/dac"] == HW_SCHEMAS["hw/dac"] and schemas["omnitwin/r0/state"] == STATE_SCHEMA
     ks = [data["k"] for topic, _, data in messages if topic == "omnitwin/r0/state"]
     assert ks == sorted(ks) and 40 in ks, "the clock's instants in order, the step of 40 periods among them"
+
+
+def test_a_failing_disk_is_reported_and_never_raises_in_the_producer(tmp_path: Path) -> None:
+    def encode(snap: SimpleNamespace):
+        if snap.seq == 3:
+            raise OSError(28, "No space left on device")
+        yield "omnitwin/a/state", {"seq": snap.seq}, snap.seq
+
+    recorder = Recorder(RecordingWriter(tmp_path / "full.mcap"), encode)
+    for k in range(10):
+        recorder.observe(SimpleNamespace(seq=k, t=0.0))  # never raises, whatever the writer does
+    recorder.close()
+    assert isinstance(recorder.error, OSError) and "No space" in str(recorder.error)
+    assert [r.sequence for r in open_recording(tmp_path / "full.mcap").records()] == [0, 1, 2]

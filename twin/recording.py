@@ -22,6 +22,7 @@ every snapshot and writes on its own thread, so the loop never waits on the disk
 from __future__ import annotations
 
 import json
+import logging
 import math
 import os
 import queue
@@ -54,6 +55,8 @@ __all__ = [
     "run_from_recording",
     "write_run",
 ]
+
+log = logging.getLogger("twin.recording")
 
 MAGIC = b"\x89MCAP0\r\n"  # first and last 8 bytes of every MCAP file
 METADATA_NAME = "omnitwin"
@@ -536,6 +539,7 @@ class Recorder:
                     self.writer.write(key, message, stamp, sequence)
             except Exception as exc:  # a full disk: stop writing, keep the loop alive, report it
                 self.error = exc
+                log.error("recording to %s failed, nothing more is written: %s", self.writer.path, exc)
 
     def close(self, timeout: float | None = None) -> None:
         """Write what is queued (after calling ``on_close``, if set), then close the file."""
