@@ -172,9 +172,10 @@ def test_supervisor_late_then_lost_brakes_and_recovers():
 
 @contextlib.contextmanager
 def bridge_process(endpoint: str, *args: str) -> Iterator[subprocess.Popen]:
-    """``omnitwin bridge`` for robot0 as a subprocess, stopped with SIGTERM (or already killed)."""
-    proc = subprocess.Popen([sys.executable, "-m", "twin", "bridge", "--robot", "robot0", "--connect", endpoint,
-                             *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    """``omnitwin bridge`` (for robot0 unless ``--robot`` is given) as a subprocess, stopped with SIGTERM."""
+    robot = [] if "--robot" in args else ["--robot", "robot0"]
+    proc = subprocess.Popen([sys.executable, "-m", "twin", "bridge", *robot, "--connect", endpoint, *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         yield proc
     finally:
@@ -241,6 +242,30 @@ def test_table3_in_hardware_mode_tracks_the_path_deterministically():
     assert np.abs(e).max(axis=0)[:2].max() < 0.025  # on a path of 0.5 m radius
     assert diff.max() < 0.01  # within 1 cm / 10 mrad of full state feedback
     assert diff.max() > 1e-5  # and not the ideal run: the encoders' quantization is there
+
+
+@pytest.mark.timeout(60)
+def test_a_fleet_in_hardware_mode_keeps_real_time():
+    """Two robots, a bridge each, the wall clock at T = 20 ms: the server's controller answers each
+    robot's counts at its next tick and the bridges' torques arrive within the period."""
+    config = ServerConfig(scenario="table3", mode="hardware", rate=1.0, paused=True, robots=2, spacing=2.0)
+    with running_server(config) as server, bridge_process(server.config.listen[0]), \
+            bridge_process(server.config.listen[0], "--robot", "robot1"):
+        wait_for(lambda: all(server.info(r)["hardware"]["bridge_ready"] for r in server.robot_ids), 20,
+                 what="both bridges")
+        rec = Recorder(server)
+        server.submit("robot0", "resume").result(5)
+        wait_for(lambda: rec.k() >= 150, 20, what="3 s")
+        server.submit("robot0", "pause").result(5)
+    wall = rec.snaps[-1].wall - rec.snaps[0].wall
+    assert abs(wall / ((rec.snaps[-1].k - rec.snaps[0].k) * T) - 1) < 0.05  # real time
+    for i in range(2):
+        status = [s.bridge[i] for s in rec.snaps]
+        assert set(status) <= {"ok", "hold", "late"} and status.count("ok") >= 0.9 * len(status)
+        assert not any(s.fault[i] for s in rec.snaps)
+        assert np.abs(rec.snaps[-1].sample.e[i]).max() < 0.01
+    print(f"\nfleet of 2 in real time: {len(rec.snaps)} periods in {wall:.2f} s, bridge statuses "
+          f"{[{v: [s.bridge[i] for s in rec.snaps].count(v) for v in ('ok', 'hold', 'late')} for i in range(2)]}")
 
 
 @pytest.mark.timeout(90)

@@ -172,7 +172,7 @@ class BridgeConfig:
 
     ``period`` and ``params`` (the plant's Table 1 values, for the wheels' inertia) come from
     the server's ``info`` unless given. ``dac_timeout`` is how long the bridge waits for a
-    controller's voltages after publishing counts [wall s] (default half a period), and
+    controller's voltages after publishing counts [wall s] (default 1.2 wall periods), and
     ``lockstep_timeout`` the same when the server runs in lockstep. The bridge's session is a
     Zenoh client of the server it connects to (so controllers connected to the same server
     reach it through the server); with ``listen`` endpoints it is a peer instead.
@@ -311,7 +311,9 @@ class Bridge:
             return self.config.lockstep_timeout
         if self.config.dac_timeout is not None:
             return self.config.dac_timeout
-        return 0.5 * state.period / state.rate if state.rate > 0 else 0.5 * state.period
+        # The server's own controller answers counts k at its next tick, a wall period later, and the
+        # server waits for the torque until half a period into that tick: a hold must come before.
+        return 1.2 * state.period / state.rate if state.rate > 0 else 1.2 * state.period
 
     def _loop(self) -> None:
         core = self.core

@@ -28,7 +28,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--watchdog", type=int, default=5, metavar="N",
                    help="periods without voltages before the D/A goes to 0 V and the drives brake (default: 5)")
     p.add_argument("--dac-timeout", type=float, metavar="S",
-                   help="wall seconds to wait for a controller's voltages (default: half a period)")
+                   help="wall seconds to wait for a controller's voltages (default: 1.2 wall periods)")
     p.add_argument("--lockstep-timeout", type=float, default=1.0, metavar="S",
                    help="the same when the server runs in lockstep (default: 1)")
     p.add_argument("--period", type=float, metavar="S", help="sampling period (default: the server's)")
