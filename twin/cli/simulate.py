@@ -36,6 +36,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     r = sub.add_parser("reproduce", help="reproduce the paper's Section 6 runs as CSVs and figures")
     r.add_argument("--out", type=Path, default=Path("out/reproduce"), help="output folder (default: out/reproduce)")
+    r.add_argument("--web-runs", type=Path, default=Path("web/runs"), metavar="DIR",
+                   help="where the runs are exported as viser recordings for `omnitwin web` (default: web/runs)")
+    r.add_argument("--no-web", action="store_true", help="skip the viser recordings")
     add_model_options(r)
     r.set_defaults(func=reproduce)
 
@@ -107,6 +110,11 @@ def reproduce(args: argparse.Namespace) -> int:
         if name == "table2":
             reference = {"Eq 36: -(pi/60) t exp(-t)": -(math.pi / 60) * run.t * np.exp(-run.t)}
         write_output(out / errors, "figure", plotting.plot_errors, run, title=scenario.description, reference=reference)
+        if not args.no_web:
+            from twin.export import export_run
+
+            write_output(args.web_runs / f"{name}.viser", "viser recording", export_run, run, params,
+                         title=scenario.description)
         if name == "table3":
             write_output(out / "fig14_table3_topviews.png", "figure", plotting.plot_topviews, run, params,
                    times=(0.5, 15, 30, 45, 59.5), title="casters around 0, 15, 30, 45 and 60 s")
