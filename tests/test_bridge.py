@@ -18,7 +18,7 @@ import pytest
 from tests.serving import free_port, running_server, wait_for
 from twin import hardware as hw
 from twin import protocol, sim
-from twin.bridge import BoardClient, BoardController, BridgeCore, HardwareConfig, Supervisor
+from twin.bridge import BoardClient, BoardController, Bridge, BridgeConfig, BridgeCore, HardwareConfig, Supervisor
 from twin.cli import main
 from twin.params import RobotParams
 from twin.protocol import CountsMessage, DacMessage, ProtocolError, TorqueMessage
@@ -377,6 +377,21 @@ def test_the_external_controller_example_drives_the_twin_through_the_bridge_alon
         snap = server.latest()
     assert snap.k >= 500 and snap.bridge == ("ok",) and snap.missed == (0,)
     assert np.abs(snap.sample.e[0]).max() < 2e-3  # the twin's true error, not the example's estimate
+
+
+def test_a_failing_bridge_stops_instead_of_holding_a_dead_token():
+    with running_server(ServerConfig(scenario="table3", rate=0.0, paused=True)) as server:
+        logs: list[str] = []
+        bridge = Bridge(BridgeConfig(connect=(server.config.listen[0],)), log=logs.append).start()
+        try:
+            def broken(state):
+                raise RuntimeError("a bug")
+
+            bridge.core.on_state = broken
+            wait_for(lambda: not bridge.running, 10, what="the bridge to stop")
+            assert isinstance(bridge.error, RuntimeError) and "internal error" in logs[-1]
+        finally:
+            bridge.stop()
 
 
 # -- command-line errors ------------------------------------------------------------------------------

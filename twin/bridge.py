@@ -32,6 +32,7 @@ import secrets
 import sys
 import threading
 import time
+import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -224,6 +225,7 @@ class Bridge:
         self.log = log or (lambda text: print(f"omnitwin bridge {config.robot}: {text}", file=sys.stderr, flush=True))
         self.core: BridgeCore | None = None
         self.invalid = 0  # malformed messages received
+        self.error: Exception | None = None
         self._events: queue.Queue[tuple[str, bytes]] = queue.Queue()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -315,7 +317,19 @@ class Bridge:
         # server waits for the torque until half a period into that tick: a hold must come before.
         return 1.2 * state.period / state.rate if state.rate > 0 else 1.2 * state.period
 
+    @property
+    def running(self) -> bool:
+        """True while the bridge's thread serves (False after :meth:`stop` or a failure, see ``error``)."""
+        return self._thread is not None and self._thread.is_alive()
+
     def _loop(self) -> None:
+        try:
+            self._serve()
+        except Exception as exc:  # a bug: say so, and let the process end rather than hold a dead token
+            self.error = exc
+            self.log(f"stopped by an internal error: {exc!r}\n{traceback.format_exc()}")
+
+    def _serve(self) -> None:
         core = self.core
         assert core is not None
         deadline = None

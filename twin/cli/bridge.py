@@ -68,8 +68,10 @@ def bridge(args: argparse.Namespace) -> int:
     previous = {sig: signal.signal(sig, lambda *_: done.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         with bridge_:
-            while not done.wait(0.5):
+            while not done.wait(0.5) and bridge_.running:
                 pass
+            if bridge_.error is not None:
+                return 1
     except (BridgeError, SessionError) as exc:
         raise CommandError(str(exc)) from None
     finally:
