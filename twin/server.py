@@ -18,8 +18,8 @@ Threads and who owns what:
   (:mod:`twin.protocol`), queue it, and a small reply pool waits for the loop's answer
   (with a timeout) and sends it. A rejected command changes nothing.
 - the **publisher thread** takes the snapshots the loop hands it through a bounded backlog
-  (the loop never waits for it), encodes every robot's state to JSON (about 5 us per robot
-  with msgspec, off the loop) and puts it with congestion control BLOCK. So a message is
+  (the loop never waits for it), encodes every robot's state to JSON (5-10 us per robot
+  with msgspec, measured; off the loop) and puts it with congestion control BLOCK. So a message is
   lost in one place only, visibly: when the publisher falls behind (a slow network or a
   stuck subscriber: Zenoh closes a link that blocks for 5 s), the backlog drops its oldest
   ticks and counts them in ``dropped``. Zenoh's DROP policy was tried and rejected: it lost
