@@ -1,3 +1,4 @@
+import json
 import subprocess
 import sys
 
@@ -47,8 +48,9 @@ def test_bad_parameter_file_names_the_field(tmp_path, capsys):
 def test_reproduce_writes_the_section_6_figures(tmp_path):
     web = tmp_path / "web"
     assert main(["reproduce", "--out", str(tmp_path), "--web-runs", str(web)]) == 0
-    for name in ("table2.viser", "table3.viser", "index.json"):
-        assert (web / name).stat().st_size > 1000, name
+    for name in ("table2.viser", "table3.viser"):
+        assert (web / name).stat().st_size > 10_000, name
+    assert {r["file"] for r in json.loads((web / "index.json").read_text())["runs"]} == {"table2.viser", "table3.viser"}
     for name in ("table2.csv", "table3.csv", "fig10_table2_motion.png", "fig11_table2_errors.png",
                  "fig12_table3_motion.png", "fig13_table3_errors.png", "fig14_table3_topviews.png"):
         assert (tmp_path / name).stat().st_size > 1000, name
