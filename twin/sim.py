@@ -74,12 +74,23 @@ def _rk4(f: Callable[[Any], Any], y: Any, h: float, n: int, single: bool) -> Any
             k3 = f([a + 0.5 * h * b for a, b in zip(y, k2)])
             k4 = f([a + h * b for a, b in zip(y, k3)])
             y = [a + h / 6.0 * (b + 2.0 * (c + d) + e) for a, b, c, d, e in zip(y, k1, k2, k3, k4)]
-        else:
+        else:  # the same sums, in place: one stage buffer, k2 becomes the result
             k1 = np.array(f(y))
-            k2 = np.array(f(y + (0.5 * h) * k1))
-            k3 = np.array(f(y + (0.5 * h) * k2))
-            k4 = np.array(f(y + h * k3))
-            y = y + (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
+            stage = y + (0.5 * h) * k1
+            k2 = np.array(f(stage))
+            np.multiply(k2, 0.5 * h, out=stage)
+            stage += y
+            k3 = np.array(f(stage))
+            np.multiply(k3, h, out=stage)
+            stage += y
+            k4 = np.array(f(stage))
+            k2 += k3
+            k2 *= 2.0
+            k2 += k1
+            k2 += k4
+            k2 *= h / 6.0
+            k2 += y
+            y = k2
     return y
 
 
