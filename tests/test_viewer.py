@@ -233,3 +233,136 @@ def test_scene_and_plots_follow_a_simulation_stepping_in_a_thread(viser_server):
     assert np.all(np.diff(t) > 0)
     assert np.all(np.isfinite(e_x))
     assert scene.trails["actual"].segments > 0
+
+
+# -- the viewer on a real twin server (in-process, no Zenoh: the browser tests use Zenoh) ----
+
+
+@pytest.fixture
+def served():
+    """A running TwinServer (three robots on a grid) and its Viewer on a free port."""
+    from twin.server import ServerConfig, TwinServer
+    from twin.viewer import Viewer, ViewerConfig
+
+    server = TwinServer(ServerConfig(scenario="table3", robots=3, spacing=2.0, zenoh=False)).start()
+    try:
+        viewer = Viewer(server, ViewerConfig(port=free_port(), info_interval=0.2)).start()
+        try:
+            yield server, viewer
+        finally:
+            viewer.stop()
+    finally:
+        server.stop()
+
+
+def wait_for(predicate, timeout: float = 5.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.02)
+    return predicate()
+
+
+def test_viewer_config_is_checked():
+    from twin.viewer import ViewerConfig
+
+    for bad in ({"scene_rate": 0}, {"plot_rate": float("nan")}, {"port": -1}, {"trail_length": -5}):
+        with pytest.raises(ValueError):
+            ViewerConfig(**bad)
+
+
+@pytest.mark.timeout(30)
+def test_viewer_draws_the_fleet_where_the_server_has_it(served):
+    server, viewer = served
+    assert viewer.url.startswith("http://127.0.0.1:")
+    assert wait_for(lambda: viewer.updates > 3)
+    assert viewer.scene.platform.batched_positions.shape == (3, 3)
+
+    def close() -> bool:
+        drawn = viewer.scene.platform.batched_positions[:, :2]
+        return bool(np.abs(drawn - server.latest().sample.q[:, :2]).max() < 0.02)
+
+    assert wait_for(close), "the drawn platforms lag the server by more than 2 cm"
+    # The robots sit on a 2 m grid: robot2 starts at (0, 2).
+    assert viewer.scene.platform.batched_positions[2, 1] == pytest.approx(2.0, abs=0.1)
+    assert wait_for(lambda: len(viewer.plots.history) > 10)
+    viewer.stop()
+    assert viewer.observe not in server._observers
+
+
+@pytest.mark.timeout(30)
+def test_panel_shows_changes_made_through_the_command_path(served):
+    """What a Zenoh client changes (same submit path) shows in the panel within an info poll."""
+    server, viewer = served
+    panel = viewer.panel
+    assert server.submit("robot0", "gains", {"kp": [4.0, 1.69, 1.69], "kv": [4.0, 2.6, 2.6]}).result(5)["ok"]
+    assert wait_for(lambda: panel.kp[0].value == 4.0 and panel.kv[0].value == 4.0)
+    assert panel.loop_text[0].content == "ω_n = 2 rad/s, ζ = 1"
+    assert server.submit("robot0", "params", {"plant": {"m": 30.0, "k1": 3.0}}).result(5)["ok"]
+    assert wait_for(lambda: panel.params["plant"]["m"].value == 30.0 and panel.k[0].value == 3.0)
+    assert panel.params["controller"]["m"].value == 22.0
+    assert server.submit("robot0", "model", {"plant": "exact"}).result(5)["ok"]
+    assert wait_for(lambda: panel.models["plant"].value == "exact")
+    assert panel.models["controller"].value == "paper" and not panel.models["plant"].disabled
+    reply = server.submit("robot0", "trajectory", {"name": "circle", "radius": 0.3}).result(5)
+    assert reply["ok"]
+    assert wait_for(lambda: panel.trajectory.value == "circle")
+    assert panel.trajectory_inputs["radius"].value == 0.3
+    assert set(panel.trajectory_inputs) == set(sim.trajectory.parameters("circle"))
+    assert server.submit("robot0", "rate", {"factor": 2.0}).result(5)["ok"]
+    assert wait_for(lambda: panel.rate.value == 2.0)
+    assert "ideal" in panel.mode_text.content and panel.mode.disabled
+
+
+@pytest.mark.timeout(30)
+def test_panel_buttons_send_commands_for_the_selected_robot(served):
+    server, viewer = served
+    panel = viewer.panel
+    panel.robot.value = "robot2"  # as if picked in the GUI
+    assert panel.robot_id == "robot2" and viewer.scene.label.text == "robot2"
+    assert wait_for(lambda: panel._info.get("robot") == "robot2")
+    before = server.info("robot2")["plant"]["params"]
+    panel.payload.value = 10.0
+    panel.add_payload.value = True  # a click
+    assert wait_for(lambda: server.info("robot2")["plant"]["params"]["m"] == before["m"] + 10.0)
+    after = server.info("robot2")
+    assert after["plant"]["params"]["I"] == pytest.approx(before["I"] + payload_inertia(10.0))
+    assert after["controller"]["params"]["m"] == before["m"]  # a mismatched controller
+    assert server.info("robot0")["plant"]["params"]["m"] == before["m"]  # the others are untouched
+    panel.copy_plant.value = True
+    assert wait_for(lambda: server.info("robot2")["controller"]["params"] == server.info("robot2")["plant"]["params"])
+    # Trajectory: pick it, set a parameter, track it.
+    panel.trajectory.value = "spin"
+    panel._fill_trajectory_inputs("spin", None)
+    panel.trajectory_inputs["rate"].value = -0.2
+    panel.apply_trajectory.value = True
+    assert wait_for(lambda: server.info("robot2")["trajectory"]["name"] == "spin")
+    assert server.info("robot2")["trajectory"]["rate"] == -0.2
+    # Clock buttons act on the shared clock.
+    panel.pause.value = True
+    assert wait_for(lambda: not server.latest().running)
+    t = server.latest().t
+    panel.step_n.value = 5
+    panel.step.value = True
+    assert wait_for(lambda: server.latest().t == pytest.approx(t + 5 * server.period))
+    panel.play.value = True
+    assert wait_for(lambda: server.latest().running)
+
+
+@pytest.mark.timeout(30)
+def test_a_refused_command_is_reported_and_changes_nothing(served):
+    server, viewer = served
+    panel = viewer.panel
+    before = server.info("robot0")["gains"]
+    future = panel._send(None, "gains", {"kp": [-1.0, 1.0, 1.0]})
+    assert future is not None and not future.result(5)["ok"]
+    assert wait_for(lambda: panel.last_error is not None)
+    assert "must be positive" in panel.last_error
+    assert server.info("robot0")["gains"] == before
+    panel.trajectory.value = "waypoints"
+    panel._fill_trajectory_inputs("waypoints", None)
+    panel.trajectory_inputs["points"].value = "[[0, 0, 0]"  # not JSON
+    panel.apply_trajectory.value = True
+    assert "points" in panel.last_error
+    assert server.info("robot0")["trajectory"]["name"] == "table3"

@@ -97,14 +97,29 @@ def live_twin() -> Iterator[LiveTwin]:
         server.stop()  # type: ignore[attr-defined]
 
 
-def open_viewer(context: object, url: str, timeout: float = 45.0) -> object:
-    """A new page on the viewer, returned once the robot's parts are mounted in three.js."""
+def open_viewer(context: object, url: str, timeout: float = 45.0, size: tuple[int, int] = (960, 640),
+                close_notice: bool = True) -> object:
+    """A new page of ``size`` pixels on the viewer, returned once the robot's parts are mounted
+    in three.js. Small pages render faster on SwiftShader; screenshots ask for a bigger one.
+    ``close_notice`` closes the client's software-WebGL notice (needed before clicking)."""
     page = context.new_page()  # type: ignore[attr-defined]
+    page.set_viewport_size({"width": size[0], "height": size[1]})
     page.goto(url)
     page.wait_for_function(
         "(names) => window.__viserMutable && names.every(n => window.__viserMutable.nodeRefFromName[n])",
         arg=list(SCENE_PARTS), timeout=timeout * 1000,
     )
+    # The client's notice about software WebGL (shown a few frames in) covers part of the
+    # panels and takes the clicks meant for them: close it.
+    if not close_notice:
+        return page
+    notice = page.locator("#webgl-software-rendering")
+    try:
+        notice.wait_for(timeout=10000)
+    except Exception:  # no notice (hardware WebGL): nothing to close
+        return page
+    notice.locator(".mantine-Notification-closeButton").click()
+    notice.wait_for(state="detached", timeout=10000)
     return page
 
 

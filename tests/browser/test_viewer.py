@@ -30,6 +30,9 @@ MESHES_JS = """(names) => names.map((n) => {
 })"""
 
 
+FRAMES_JS = "() => new Promise((done) => requestAnimationFrame(() => requestAnimationFrame(done)))"
+
+
 @pytest.fixture(scope="module")
 def page(chromium, live_twin):
     page = open_viewer(chromium, live_twin.url)
@@ -120,18 +123,32 @@ def test_a_zenoh_client_change_shows_in_the_page(page, client):
     client.gains(kp=1.69)
 
 
+def test_camera_follow_keeps_the_robot_in_view(page, live_twin):
+    page.get_by_role("tab", name="Run").click()
+    page.get_by_text("Camera follow").click()
+    viewer, server = live_twin.viewer, live_twin.server
+
+    def looking_at_robot() -> bool:
+        target = np.append(server.latest().sample.q[0, :2], 0.3)
+        return any(np.linalg.norm(c.camera.look_at - target) < 0.1 for c in viewer.server.get_clients().values())
+
+    wait_until(looking_at_robot, timeout=15.0, what="a client camera looking at the robot")
+    time.sleep(1.0)  # the robot moves on; the camera goes with it
+    wait_until(looking_at_robot, timeout=5.0, what="the camera to keep following")
+    page.get_by_text("Camera follow").click()
+
+
 def test_a_late_client_gets_the_whole_scene_and_a_screenshot_is_not_blank(chromium, live_twin):
     from PIL import Image
 
-    time.sleep(1.0)  # trails and plots have filled a little
-    late = open_viewer(chromium, live_twin.url)
+    late = open_viewer(chromium, live_twin.url, size=(1280, 800))  # the twin has run for a while
     try:
         names = late.evaluate("() => Object.keys(window.__viserMutable.nodeRefFromName)")
         assert any(n.startswith("/trails/actual/") for n in names), "the late client has no trail"
         assert "/fleet/ghost" in names
         late.get_by_text(re.compile(r"t = +\d+\.\d\d s")).first.wait_for(timeout=15000)
         late.get_by_text("Tracking error (Eq 33)").first.wait_for(timeout=15000)
-        time.sleep(2.0)  # a few SwiftShader frames
+        late.evaluate(FRAMES_JS)  # let the charts and the scene draw
         ARTIFACTS.mkdir(exist_ok=True)
         path = ARTIFACTS / "viewer.png"
         png = late.screenshot(path=str(path))
@@ -146,3 +163,39 @@ def test_a_late_client_gets_the_whole_scene_and_a_screenshot_is_not_blank(chromi
     coloured = int((saturation > 60).sum())
     assert coloured > 200, f"no robot or trail colours in view ({coloured} coloured pixels)"
     assert path.stat().st_size > 10_000
+
+
+def test_three_clients_follow_the_twin_and_the_loop_keeps_stepping(chromium, page, live_twin):
+    """Three pages on one viewer (this module's and two more) all get the scene and a moving
+    status line, and the loop keeps stepping. The loop's lateness with one client and with
+    three is printed (numbers only; scripts/viewer_jitter.py measures it properly)."""
+    server, viewer = live_twin.server, live_twin.viewer
+    late: list[float] = []
+
+    def record(snap) -> None:
+        if snap.running:
+            late.append(snap.late)
+
+    server.add_observer(record)
+    others = []
+    try:
+        time.sleep(2.0)
+        one = np.array(late) * 1e3
+        others = [open_viewer(chromium, live_twin.url, close_notice=False) for _ in range(2)]
+        wait_until(lambda: len(viewer.server.get_clients()) == 3, what="three viewer clients")
+        late.clear()
+        t0 = server.latest().t
+        time.sleep(2.0)
+        three = np.array(late) * 1e3
+        pattern = re.compile(r"t = +(\d+\.\d\d) s")
+        for p in (page, *others):
+            wait_until(lambda p=p: float(pattern.search(p.get_by_text(pattern).first.inner_text()).group(1)) > t0,
+                       timeout=15.0, what="every page's status to show the twin's time moving on")
+        assert server.latest().t > t0 + 1.0 and server.running
+    finally:
+        server.remove_observer(record)
+        for p in others:
+            p.close()
+    for name, ms in (("one client", one), ("three clients", three)):
+        print(f"\nloop lateness [ms] with {name}: p50 {np.percentile(ms, 50):.3f} p99 {np.percentile(ms, 99):.3f} "
+              f"max {ms.max():.3f} ({len(ms)} ticks)")

@@ -91,6 +91,7 @@ class Viewer:
         self._thread: threading.Thread | None = None
         self._follow = False
         self._errors: set[str] = set()
+        self._observer = self.observe  # one bound method, so the twin can remove it by identity
 
     @property
     def url(self) -> str:
@@ -123,7 +124,7 @@ class Viewer:
             raise
         self._thread = threading.Thread(target=self._run, name="omnitwin-viewer", daemon=True)
         self._thread.start()
-        self.twin.add_observer(self.observe)
+        self.twin.add_observer(self._observer)
         return self
 
     def stop(self) -> None:
@@ -131,7 +132,7 @@ class Viewer:
         self._stopped.set()
         remove = getattr(self.twin, "remove_observer", None)
         if remove is not None:
-            remove(self.observe)
+            remove(self._observer)
         self._wake.set()
         if self._thread is not None:
             self._thread.join(timeout=5.0)
@@ -203,7 +204,8 @@ class Viewer:
                         last_info = now
                     if snapshot is not None and now - last_status >= 0.25:
                         self.panel.show_status(float(snapshot.t), bool(snapshot.running), str(snapshot.mode),
-                                               int(snapshot.overruns), getattr(snapshot, "rate", None))
+                                               int(snapshot.overruns), getattr(snapshot, "rate", None),
+                                               self._bridge_note(snapshot))
                         last_status = now
                 self.server.flush()
             except Exception as exc:  # keep showing: report each distinct failure once
@@ -212,6 +214,19 @@ class Viewer:
                     self._errors.add(key)
                     print(f"omnitwin viewer: {key}", file=sys.stderr)
                     traceback.print_exc(file=sys.stderr)
+
+    def _bridge_note(self, snapshot: Any) -> str:
+        """The selected robot's bridge status in hardware mode, else nothing."""
+        assert self.panel is not None
+        bridge = getattr(snapshot, "bridge", None)
+        if not bridge:
+            return ""
+        i = self.panel.selected
+        fault = getattr(snapshot, "fault", None)
+        note = f"bridge {bridge[i]}"
+        if fault and fault[i]:
+            note += f" ({fault[i]})"
+        return note
 
     def _drain_plots(self) -> None:
         assert self.plots is not None and self.panel is not None

@@ -5,7 +5,8 @@ the panel never touches the simulation. It shows what the server reports instead
 typed: :meth:`ControlPanel.apply_info` sets every control from the robot's ``info`` (called
 when a command is answered and every half second), so a change made by a Zenoh client shows
 here too. A control the user moved in the last second is left alone, so a slider does not
-jump back under the pointer while its command is on the way.
+jump back under the pointer while its command is on the way; a parameter or trajectory input
+keeps what was typed until its Apply button is pressed or the server's value changes.
 
 Controls: robot selector (a fleet), clock (play, pause, step, reset, real-time factor),
 view (camera follow, frames, trails), trajectory (every one of :mod:`twin.trajectory`, with
@@ -29,11 +30,13 @@ import viser
 
 from twin import trajectory as trajectories
 from twin.control import GainError, Gains
+from twin.dynamics import MODELS
 from twin.params import RobotParams
 
 __all__ = ["PAYLOAD_FOOTPRINT", "Backend", "ControlPanel", "payload_inertia"]
 
 AXES = ("x", "y", "phi")
+MODES = ("ideal", "hardware")
 HOLD_AFTER_EDIT = 1.0  # seconds a control the user moved is not overwritten from info
 PAYLOAD_FOOTPRINT = (1.1, 0.6)
 """A payload is drawn as a uniform slab over the platform's footprint (Section 5.1) [m]."""
@@ -76,6 +79,7 @@ class ControlPanel:
         self._refresh_wanted = True
         self._info: dict[str, Any] = {}
         self._trajectory_seen: dict[str, Any] | None = None
+        self._seen_params: dict[str, dict[str, float]] = {}
         self.last_error: str | None = None
         gui = server.gui
         self.status = gui.add_markdown("connecting...")
@@ -124,10 +128,10 @@ class ControlPanel:
         self.clear.on_click(lambda e: self.on_view("clear_trails", True))
 
     def _build_mode(self, gui: viser.GuiApi) -> None:
-        self.mode_folder = gui.add_folder("Feedback mode", visible=False)
-        with self.mode_folder:
-            self.mode = gui.add_dropdown("Feedback", ["ideal"], initial_value="ideal",
-                                         hint="ideal: full state; hardware: the emulated interface board")
+        with gui.add_folder("Feedback"):
+            self.mode_text = gui.add_markdown("mode: ideal (full state feedback)")
+            self.mode = gui.add_dropdown("Mode", list(MODES), initial_value="ideal", disabled=True,
+                                         hint="chosen when the server starts (omnitwin serve --mode)")
         self.mode.on_update(lambda e: self._edit(e, "mode", "mode", {"mode": self.mode.value}))
 
     def _build_trajectory(self, gui: viser.GuiApi) -> None:
@@ -201,8 +205,11 @@ class ControlPanel:
         self.models: dict[str, Any] = {}
         for side in ("plant", "controller"):
             with gui.add_folder(side.capitalize()):
-                self.models[side] = gui.add_dropdown("Model", ["paper"], initial_value="paper", disabled=True,
-                                                     hint="the dynamic model (the server picks it at start)")
+                self.models[side] = gui.add_dropdown(
+                    "Model", sorted(MODELS), initial_value="paper",
+                    hint="paper: Eqs 28 and 32; exact: the first-principles plant (every robot)")
+                self.models[side].on_update(lambda e, side=side: self._edit(
+                    e, f"model.{side}", "model", {side: self.models[side].value}))
                 if side == "plant":
                     self.payload = gui.add_number("Payload [kg]", 10.0, min=0.0, step=0.5,
                                                   hint="a slab over the platform's footprint, plant only")
@@ -280,7 +287,7 @@ class ControlPanel:
         self._send(event, "trajectory", payload)
 
     def _send_params(self, event: Any, side: str) -> None:
-        current = self._info.get(side, {}).get("params", {})
+        current = self.backend.info(self.robot_id).get(side, {}).get("params", {})
         changed = {name: float(h.value) for name, h in self.params[side].items()
                    if not math.isclose(float(h.value), float(current.get(name, math.nan)), rel_tol=1e-12)}
         if changed:
@@ -288,19 +295,20 @@ class ControlPanel:
 
     def _send_payload(self, event: Any) -> None:
         mass = float(self.payload.value)
-        current = self._info.get("plant", {}).get("params")
+        current = self.backend.info(self.robot_id).get("plant", {}).get("params")
         if current is None or mass <= 0:
             return
         self._send(event, "params", {"plant": {"m": current["m"] + mass, "I": current["I"] + payload_inertia(mass)}})
 
     def _send_match(self, event: Any) -> None:
-        plant = self._info.get("plant", {}).get("params")
+        plant = self.backend.info(self.robot_id).get("plant", {}).get("params")
         if plant:
             self._send(event, "params", {"controller": dict(plant)})
 
     def _select(self, event: Any) -> None:
         self.selected = self.robot_ids.index(self.robot.value)
         self._trajectory_seen = None
+        self._seen_params = {}
         self._edited.clear()
         self._refresh_wanted = True
         self.on_select(self.selected)
@@ -318,6 +326,7 @@ class ControlPanel:
     def apply_info(self, info: dict[str, Any]) -> None:
         """Set every control from the selected robot's ``info``."""
         self._info = info
+        verbs = info.get("verbs", ())
         if self._fresh("rate") and "rate" in info:
             self.rate.value = min(max(float(info["rate"]), self.rate.min), self.rate.max)
         gains = info.get("gains", {})
@@ -328,23 +337,26 @@ class ControlPanel:
             self._show_loop()
         for side in ("plant", "controller"):
             part = info.get(side, {})
-            if "model" in part:
+            self.models[side].disabled = "model" not in verbs
+            if "model" in part and self._fresh(f"model.{side}"):
                 self.models[side].options = sorted({*self.models[side].options, part["model"]})
                 self.models[side].value = part["model"]
+            seen = self._seen_params.setdefault(side, {})
             for name, value in part.get("params", {}).items():
-                if name in self.params[side]:
+                # Only a value the server changed: an input being edited keeps its text until "Apply".
+                if name in self.params[side] and seen.get(name) != value:
                     self.params[side][name].value = float(value)
+                    seen[name] = value
         plant = info.get("plant", {}).get("params", {})
         for i, handle in enumerate(self.k, start=1):
             if self._fresh(f"k{i}") and f"k{i}" in plant:
                 handle.value = min(max(float(plant[f"k{i}"]), handle.min), handle.max)
-        modes = list(info.get("modes", [info.get("mode", "ideal")]))
-        if "mode" in info and info["mode"] not in modes:
-            modes.append(info["mode"])
-        self.mode_folder.visible = len(modes) > 1 and "mode" in info.get("verbs", ())
-        if self._fresh("mode") and "mode" in info:
-            self.mode.options = modes
-            self.mode.value = info["mode"]
+        mode = str(info.get("mode", "ideal"))
+        self.mode.disabled = "mode" not in verbs
+        if self._fresh("mode"):
+            self.mode.options = sorted({*MODES, mode})
+            self.mode.value = mode
+        self.mode_text.content = self._describe_mode(info)
         traj = info.get("trajectory")
         if isinstance(traj, dict) and traj != self._trajectory_seen and traj.get("name") in trajectories.TRAJECTORIES:
             self._trajectory_seen = traj
@@ -353,9 +365,25 @@ class ControlPanel:
             if traj.get("frame") in ("robot", "world"):
                 self.frame.value = traj["frame"]
 
-    def show_status(self, t: float, running: bool, mode: str, overruns: int, rate: float | None = None) -> None:
-        """The status line: simulated time, clock, mode, overruns."""
+    @staticmethod
+    def _describe_mode(info: dict[str, Any]) -> str:
+        mode = info.get("mode", "ideal")
+        if mode == "ideal":
+            return "mode **ideal**: the controller reads the plant's state (full state feedback)"
+        text = f"mode **{mode}**: the controller runs from encoder counts through the interface board"
+        hardware = info.get("hardware")
+        if isinstance(hardware, dict):
+            ready = "ready" if hardware.get("bridge_ready") else "not connected"
+            external = ", external controller" if hardware.get("external_controller") else ""
+            lockstep = ", lockstep" if hardware.get("lockstep") else ""
+            text += f" · bridge {ready}{external}{lockstep}"
+        return text
+
+    def show_status(self, t: float, running: bool, mode: str, overruns: int, rate: float | None = None,
+                    note: str = "") -> None:
+        """The status line: simulated time, clock, real-time factor, mode, overruns, a note."""
         clock = "running" if running else "paused"
         factor = "" if rate is None else (" · as fast as possible" if rate == 0 else f" · ×{rate:g}")
-        self.status.content = (f"**{self.robot_id}** · t = {t:8.2f} s · {clock}{factor} · mode {mode} · "
+        extra = f" · {note}" if note else ""
+        self.status.content = (f"**{self.robot_id}** · t = {t:.2f} s · {clock}{factor} · mode {mode}{extra} · "
                                f"overruns {overruns}")

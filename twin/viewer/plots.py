@@ -76,6 +76,12 @@ def _series(label: str, colour: str) -> uplot.Series:
     return uplot.Series(label=label, stroke=colour, width=1.5)
 
 
+def _dots(label: str, colour: str) -> uplot.Series:
+    """Points without a line: a wrapped angle jumping from pi to -pi draws no false stroke."""
+    return uplot.Series(label=label, stroke=colour, fill=colour, width=0,
+                        points=uplot.Series_Points(show=True, size=2.5, width=0, fill=colour))
+
+
 class LivePlots:
     """Three uPlot charts, fed from a :class:`PlotHistory`, added where ``gui`` adds now
     (inside ``with folder:`` or ``with tab:`` to place them)."""
@@ -105,8 +111,8 @@ class LivePlots:
         )
         self.casters = gui.add_uplot(
             (empty,) * 3,
-            (uplot.Series(label="t [s]"), _series("phi1 - phi [rad]", _PALETTE[0]),
-             _series("phi2 - phi [rad]", _PALETTE[1])),
+            (uplot.Series(label="t [s]"), _dots("phi1 - phi [rad]", _PALETTE[0]),
+             _dots("phi2 - phi [rad]", _PALETTE[1])),
             title="Caster angles relative to the platform",
             scales={"x": x_scale, "y": uplot.Scale(auto=False, range=(-math.pi, math.pi))},
             axes=(time_axis, uplot.Axis(label="rad", size=60)),
