@@ -9,7 +9,15 @@ The model layers are pure NumPy and know nothing of networking or viewing:
   first-principles model beside them;
 - :mod:`twin.control` resolved acceleration control (Eqs 33-35);
 - :mod:`twin.trajectory` desired trajectories, the paper's and a small library;
-- :mod:`twin.sim` the sampled-data simulator and the paper's scenarios.
+- :mod:`twin.sim` the sampled-data simulator and the paper's scenarios;
+- :mod:`twin.hardware` the prototype's interface board (Eqs 37-49): D/A, drives, encoders,
+  dead reckoning.
+
+Around them, the service: :mod:`twin.protocol` (the Zenoh key space and its messages),
+:mod:`twin.server` (the real-time loop), :mod:`twin.client`, :mod:`twin.bridge` (the
+emulated board as a process of its own), :mod:`twin.viewer` (the browser scene),
+:mod:`twin.recording` and :mod:`twin.replay` (MCAP), :mod:`twin.export` (viser recordings
+for the web), and :mod:`twin.cli`.
 """
 
 from importlib.metadata import PackageNotFoundError, version
