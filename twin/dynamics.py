@@ -130,19 +130,18 @@ class Model:
 
 
 def solve_symmetric3(m00, m01, m02, m11, m12, m22, b0, b1, b2) -> tuple:
-    """Solve a symmetric 3x3 system by cofactors, per component (floats or arrays)."""
-    c00 = m11 * m22 - m12 * m12
-    c01 = m02 * m12 - m01 * m22
-    c02 = m01 * m12 - m02 * m11
-    c11 = m00 * m22 - m02 * m02
-    c12 = m01 * m02 - m00 * m12
-    c22 = m00 * m11 - m01 * m01
-    inv_det = 1.0 / (m00 * c00 + m01 * c01 + m02 * c02)
-    return (
-        (c00 * b0 + c01 * b1 + c02 * b2) * inv_det,
-        (c01 * b0 + c11 * b1 + c12 * b2) * inv_det,
-        (c02 * b0 + c12 * b1 + c22 * b2) * inv_det,
-    )
+    """Solve a symmetric positive definite 3x3 system (a mass matrix) by LDL^T elimination,
+    per component (floats or arrays)."""
+    r0 = 1.0 / m00
+    l10, l20 = m01 * r0, m02 * r0
+    d1 = m11 - l10 * m01
+    e12 = m12 - l10 * m02  # d1 l21
+    r1 = 1.0 / d1
+    l21 = e12 * r1
+    y1 = b1 - l10 * b0
+    x2 = (b2 - l20 * b0 - l21 * y1) / (m22 - l20 * m02 - l21 * e12)
+    x1 = (y1 - e12 * x2) * r1
+    return (b0 - m01 * x1 - m02 * x2) * r0, x1, x2
 
 
 class PaperModel(Model):
