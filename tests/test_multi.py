@@ -21,6 +21,7 @@ from collections.abc import Iterator
 import pytest
 import zenoh
 
+from twin.client import TwinClient
 from twin.session import open_session
 
 pytestmark = pytest.mark.timeout(120)
@@ -137,6 +138,10 @@ def test_two_servers_one_client_and_ls(router: str) -> None:
                       for r in client.get("omnitwin/*/info", timeout=5) if r.ok is not None}
             assert fleets == {tuple(FLEET_A), tuple(FLEET_B)}
             sub.undeclare()
+        # the client library reaches a robot of either server through the router alone
+        for rid in ("a1", "b2"):
+            with TwinClient(connect=router, robot=rid, timeout=10) as twin:
+                assert twin.info()["robot"] == rid
         # the bridge's liveliness token is listed beside its robot, and its health check passes
         listing = ls_until(lambda v: len(v["robots"]) == 5 and v["bridges"], router,
                            what="ls listing five robots and a bridge")

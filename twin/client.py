@@ -106,8 +106,11 @@ class TwinClient:
     ----------
     connect : the server's endpoint(s), e.g. ``tcp/127.0.0.1:7447``.
     robot : the robot id the commands go to (``robot0`` by default).
-    listen : endpoints this client also listens on (rarely needed).
+    listen : endpoints this client also listens on (rarely needed; makes it a peer).
     config_file : a Zenoh JSON5 config file instead of the defaults.
+    mode : Zenoh ``"client"`` or ``"peer"``. By default a client that only connects is a Zenoh
+        client: it then reaches every robot that the node it connects to routes, a server or
+        a router in front of several servers; a peer would see only the peers it links to.
     timeout : seconds a command waits for its reply, and :meth:`wait_for_robot` for the server.
     wait : wait at construction until the robot's liveliness token is seen (so the first
         command finds its queryable); :class:`TwinClientError` if it is not within ``timeout``.
@@ -120,6 +123,7 @@ class TwinClient:
         *,
         listen: str | Sequence[str] | None = None,
         config_file: str | Path | None = None,
+        mode: str | None = None,
         timeout: float = 5.0,
         wait: bool = True,
     ) -> None:
@@ -128,8 +132,12 @@ class TwinClient:
         self.timeout = float(timeout)
         self._subscriptions: list[Subscription] = []
         try:
-            self.session = open_session(listen=listen, connect=self.connect, config_file=config_file)
+            mode = mode or ("peer" if listen else "client")
+            self.session = open_session(listen=listen, connect=self.connect, config_file=config_file, mode=mode)
         except SessionError as exc:
+            if mode == "client" and "Unable to connect" in str(exc):
+                raise TwinClientError(f"no twin serves robot {self.robot!r}: nothing answers at "
+                                      f"{', '.join(self.connect)} (is `omnitwin serve` running?)") from None
             raise TwinClientError(str(exc)) from None
         try:
             if wait:
