@@ -144,6 +144,31 @@ def solve_symmetric3(m00, m01, m02, m11, m12, m22, b0, b1, b2) -> tuple:
     return (b0 - m01 * x1 - m02 * x2) * r0, x1, x2
 
 
+class _PaperCaster(NamedTuple):
+    """Constants of one caster in the paper's model (floats, or arrays of the fleet's shape)."""
+
+    arm: Any  # position of the steering axis along the platform's X axis: L1 or -L2 [m]
+    s_inv: Any  # 1 / s [1/m]
+    muX: Any  # effective mass along Xi at the steering axis, m + 2 Iw / r^2 [kg]
+    muY: Any  # effective mass along Yi, (I + m sg^2 + 2 Iw d^2 / r^2) / s^2 [kg]
+    dmu: Any  # muY - muX [kg]
+    tX: Any  # k / r: drive force along Xi per unit of (u_r + u_l) [1/m]
+    tY: Any  # k d / (r s): drive force along Yi per unit of (u_r - u_l) [1/m]
+    uX: Any  # 1 / (2 tX) [m]
+    uY: Any  # 1 / (2 tY) [m]
+    shareY: Any  # the axis's force along the platform's Y per unit of its acceleration aY (Eq 30) [kg]
+    shareT: Any  # the same per unit of phi'' (Eq 30) [kg m]
+
+
+def _paper_caster(p: Any, arm, other_arm, sign, m, I, Iw, r, d, s, sg, k) -> _PaperCaster:
+    muX = m + 2 * Iw / r**2
+    muY = (I + m * sg**2 + 2 * Iw * d**2 / r**2) / s**2
+    tX, tY = k / r, k * d / (r * s)
+    L = p.L1 + p.L2
+    return _PaperCaster(arm, 1 / s, muX, muY, muY - muX, tX, tY, 0.5 / tX, 0.5 / tY, p.m * other_arm / L,
+                        sign * p.I / L)
+
+
 class PaperModel(Model):
     """The paper's dynamic model: direct Eq 28, inverse Eq 32 with E* of Eq 30.
 
@@ -157,87 +182,75 @@ class PaperModel(Model):
     name = "paper"
 
     def _prepare(self, p: Any) -> None:
-        self.muX1 = p.m1 + 2 * p.Iw1 / p.r1**2
-        self.muX2 = p.m2 + 2 * p.Iw2 / p.r2**2
-        self.muY1 = (p.I1 + p.m1 * p.sg1**2 + 2 * p.Iw1 * p.d1**2 / p.r1**2) / p.s1**2
-        self.muY2 = (p.I2 + p.m2 * p.sg2**2 + 2 * p.Iw2 * p.d2**2 / p.r2**2) / p.s2**2
-        self.tX1 = p.k1 / p.r1
-        self.tX2 = p.k2 / p.r2
-        self.tY1 = p.k1 * p.d1 / (p.r1 * p.s1)
-        self.tY2 = p.k2 * p.d2 / (p.r2 * p.s2)
+        self.c1 = _paper_caster(p, p.L1, p.L2, 1.0, p.m1, p.I1, p.Iw1, p.r1, p.d1, p.s1, p.sg1, p.k1)
+        self.c2 = _paper_caster(p, -p.L2, p.L1, -1.0, p.m2, p.I2, p.Iw2, p.r2, p.d2, p.s2, p.sg2, p.k2)
+        self.trace = 2 * p.m + self.c1.muX + self.c1.muY + self.c2.muX + self.c2.muY  # m00 + m11
+        self.half_m = 0.5 * p.m
 
-    def _frame_rates(self, f: tuple, wz: Any) -> tuple:
-        """The velocity-product part of each caster-frame acceleration (Eq 25, F' and B*' terms).
+    @staticmethod
+    def _caster_terms(k: _PaperCaster, c, n, vX, vY, cp, sp, w2, ur, ul) -> tuple:
+        """One caster's part of the equations of motion, platform frame.
 
-        Returns (g1, h1, g2, h2, AX1, AY1, AX2, AY2): g_i, h_i are the components of the
-        platform's X axis along Xi and Yi; AX_i, AY_i what the caster-frame acceleration is
-        when the platform's acceleration is zero.
+        c, n: cos/sin phi_i; vX, vY: its steering axis's velocity along Xi, Yi [m/s]; cp, sp:
+        cos/sin phi; w2 = phi'^2 [1/s^2]; ur, ul: its wheel torques [N m]. Returns (FX, FY, S01,
+        S11): the force on the platform at zero platform acceleration along the platform's X and
+        Y axes [N], and diag(muX, muY) turned into the platform frame, [[S00, S01], [S01, S11]]
+        with S00 + S11 = muX + muY [kg].
         """
-        p = self.p
-        cp, sp, c1, n1, vX1, vY1, c2, n2, vX2, vY2 = f
-        g1, h1 = c1 * cp + n1 * sp, c1 * sp - n1 * cp
-        g2, h2 = c2 * cp + n2 * sp, c2 * sp - n2 * cp
-        w2 = wz * wz
-        om1, om2 = vY1 / p.s1, vY2 / p.s2
-        return (
-            g1, h1, g2, h2,
-            om1 * vY1 - p.L1 * w2 * g1, -om1 * vX1 - p.L1 * w2 * h1,
-            om2 * vY2 + p.L2 * w2 * g2, -om2 * vX2 + p.L2 * w2 * h2,
-        )
+        g, h = c * cp + n * sp, c * sp - n * cp  # the platform's X axis along Xi and Yi
+        om = vY * k.s_inv  # phi_i' (Eq 4)
+        aw2 = k.arm * w2
+        # Caster-frame force on the platform at zero platform acceleration (Eqs 19, 21): the drive
+        # minus mu times the axis's caster-frame acceleration, AX = om vY - arm wz^2 g and
+        # AY = -(om vX + arm wz^2 h) (Eq 25).
+        FX = k.tX * (ur + ul) - k.muX * (om * vY - aw2 * g)
+        FY = k.tY * (ur - ul) + k.muY * (om * vX + aw2 * h)
+        return g * FX + h * FY, g * FY - h * FX, k.dmu * g * h, k.muX + k.dmu * (g * g)
 
     def accelerations_from_frame(self, xp, f, wz, ur1, ul1, ur2, ul2):
-        p = self.p
-        c1, n1, c2, n2 = f[2], f[3], f[6], f[7]
-        g1, h1, g2, h2, AX1, AY1, AX2, AY2 = self._frame_rates(f, wz)
-        muX1, muY1, muX2, muY2 = self.muX1, self.muY1, self.muX2, self.muY2
-        # Caster-frame forces on the platform at zero platform acceleration (Eqs 19, 21).
-        FX1 = self.tX1 * (ur1 + ul1) - muX1 * AX1
-        FY1 = self.tY1 * (ur1 - ul1) - muY1 * AY1
-        FX2 = self.tX2 * (ur2 + ul2) - muX2 * AX2
-        FY2 = self.tY2 * (ur2 - ul2) - muY2 * AY2
-        # Right-hand side E f (Eq 20), the moment from the platform's Y axis at each arm.
-        b0 = c1 * FX1 - n1 * FY1 + c2 * FX2 - n2 * FY2
-        b1 = n1 * FX1 + c1 * FY1 + n2 * FX2 + c2 * FY2
-        b2 = p.L1 * (g1 * FY1 - h1 * FX1) - p.L2 * (g2 * FY2 - h2 * FX2)
-        # Mass matrix M + E Dinv (R^-1 Iw A^-1 + C F) B* (the bracket of Eq 28), symmetric.
-        q1x, q1y = -muX1 * h1, muY1 * g1  # W_1 Y expressed in caster-1 components
-        q2x, q2y = -muX2 * h2, muY2 * g2
-        dX = muX1 - muY1
-        eX = muX2 - muY2
-        m00 = p.m + muY1 + dX * c1 * c1 + muY2 + eX * c2 * c2
-        m01 = dX * c1 * n1 + eX * c2 * n2
-        m11 = p.m + muX1 + muX2 - dX * c1 * c1 - eX * c2 * c2
-        m02 = p.L1 * (c1 * q1x - n1 * q1y) - p.L2 * (c2 * q2x - n2 * q2y)
-        m12 = p.L1 * (n1 * q1x + c1 * q1y) - p.L2 * (n2 * q2x + c2 * q2y)
-        m22 = p.I + p.L1 * p.L1 * (muX1 * h1 * h1 + muY1 * g1 * g1) + p.L2 * p.L2 * (
-            muX2 * h2 * h2 + muY2 * g2 * g2
+        # Eq 28 solved in the platform frame, for the platform's acceleration along its own X and
+        # Y axes and phi''. With P_i = [[g, -h, -arm h], [h, g, arm g]] taking that frame's
+        # velocity to steering axis i's in caster frame i, the mass matrix of Eq 28 is
+        # diag(m, m, I) + sum_i P_i^T diag(muX, muY) P_i, and b = sum_i P_i^T F_i (Eq 20).
+        p, cp, sp = self.p, f[0], f[1]
+        w2 = wz * wz
+        FX1, FY1, S01_1, S11_1 = self._caster_terms(self.c1, f[2], f[3], f[4], f[5], cp, sp, w2, ur1, ul1)
+        FX2, FY2, S01_2, S11_2 = self._caster_terms(self.c2, f[6], f[7], f[8], f[9], cp, sp, w2, ur2, ul2)
+        m11 = p.m + S11_1 + S11_2
+        a1, a2 = p.L1 * S11_1, p.L2 * S11_2
+        aX, aY, az = solve_symmetric3(
+            self.trace - m11, S01_1 + S01_2, p.L1 * S01_1 - p.L2 * S01_2, m11, a1 - a2, p.I + p.L1 * a1 + p.L2 * a2,
+            FX1 + FX2, FY1 + FY2, p.L1 * FY1 - p.L2 * FY2,
         )
-        return solve_symmetric3(m00, m01, m02, m11, m12, m22, b0, b1, b2)
+        return cp * aX - sp * aY, sp * aX + cp * aY, az
+
+    @staticmethod
+    def _caster_torques(k: _PaperCaster, c, n, vX, vY, cp, sp, w2, aX, aY, az, fX) -> tuple:
+        """One caster's wheel torques (u_r, u_l) for the platform acceleration aX, aY (platform
+        frame), az = phi''; fX is the pin force along the platform's X axis (Eq 29)."""
+        g, h = c * cp + n * sp, c * sp - n * cp  # the platform's X axis along Xi and Yi
+        om = vY * k.s_inv  # phi_i' (Eq 4)
+        # The steering axis's acceleration along the platform's X and Y, then caster frame (Eq 25).
+        sX, sY = aX - k.arm * w2, aY + k.arm * az
+        AX = g * sX - h * sY + om * vY
+        AY = h * sX + g * sY - om * vX
+        fY = k.shareY * aY + k.shareT * az  # the axis's force on the platform along Y (Eq 30)
+        # Drive needed along Xi and Yi (Eq 31) and the torques (Eqs 26, 32).
+        total = (g * fX - h * fY + k.muX * AX) * k.uX  # (u_r + u_l) / 2
+        diff = (h * fX + g * fY + k.muY * AY) * k.uY  # (u_r - u_l) / 2
+        return total + diff, total - diff
 
     def torques_from_frame(self, xp, f, wz, ax, ay, az):
-        p = self.p
-        cp, sp, c1, n1, c2, n2 = f[0], f[1], f[2], f[3], f[6], f[7]
-        g1, h1, g2, h2, AX1, AY1, AX2, AY2 = self._frame_rates(f, wz)
-        # Caster-frame accelerations of the steering axes (Eq 25).
-        AX1 = AX1 + c1 * ax + n1 * ay - p.L1 * h1 * az
-        AY1 = AY1 - n1 * ax + c1 * ay + p.L1 * g1 * az
-        AX2 = AX2 + c2 * ax + n2 * ay + p.L2 * h2 * az
-        AY2 = AY2 - n2 * ax + c2 * ay - p.L2 * g2 * az
-        # Steering-axis forces f = E* M xv' (Eq 30).
-        L = p.L1 + p.L2
-        half = 0.5 * (p.L1 - p.L2)
-        Fx, Fy, Tz = p.m * ax, p.m * ay, p.I * az
-        acc, asc, ass = half * cp * cp, half * sp * cp, half * sp * sp
-        f1x = ((p.L2 + acc) * Fx + asc * Fy - sp * Tz) / L
-        f1y = (asc * Fx + (p.L2 + ass) * Fy + cp * Tz) / L
-        f2x = ((p.L1 - acc) * Fx - asc * Fy + sp * Tz) / L
-        f2y = (-asc * Fx + (p.L1 - ass) * Fy - cp * Tz) / L
-        # Driving forces needed in each caster frame (Eq 31), then torques (Eq 26 / 32).
-        sum1 = (c1 * f1x + n1 * f1y + self.muX1 * AX1) / self.tX1
-        dif1 = (c1 * f1y - n1 * f1x + self.muY1 * AY1) / self.tY1
-        sum2 = (c2 * f2x + n2 * f2y + self.muX2 * AX2) / self.tX2
-        dif2 = (c2 * f2y - n2 * f2x + self.muY2 * AY2) / self.tY2
-        return (0.5 * (sum1 + dif1), 0.5 * (sum1 - dif1), 0.5 * (sum2 + dif2), 0.5 * (sum2 - dif2))
+        # Eq 32 in the platform frame. The steering-axis forces f = E* M xv' (Eq 30) there are
+        # m aX / 2 along X at both axes (Eq 29) and, along Y, the shares of m aY and I phi''
+        # that balance the platform (Eq 20).
+        cp, sp = f[0], f[1]
+        aX, aY = cp * ax + sp * ay, cp * ay - sp * ax
+        fX = self.half_m * aX
+        w2 = wz * wz
+        ur1, ul1 = self._caster_torques(self.c1, f[2], f[3], f[4], f[5], cp, sp, w2, aX, aY, az, fX)
+        ur2, ul2 = self._caster_torques(self.c2, f[6], f[7], f[8], f[9], cp, sp, w2, aX, aY, az, fX)
+        return ur1, ul1, ur2, ul2
 
 
 # The paper's matrices, literally (batched over the leading shape of the angles). These are
