@@ -76,6 +76,7 @@ class Model:
             if not all(isinstance(p, RobotParams) for p in self.params):
                 raise TypeError("params must be a RobotParams or a sequence of RobotParams")
             self.p = kinematics.stack_params(self.params)
+        self._inv_s1, self._inv_s2 = 1 / self.p.s1, 1 / self.p.s2  # for phi_i' = vY_i / s_i (Eq 4)
         self._prepare(self.p)
 
     def _prepare(self, p: Any) -> None:
@@ -93,11 +94,12 @@ class Model:
         ``state`` = (x, y, phi, phi1, phi2, x', y', phi', theta_r1, theta_l1, theta_r2,
         theta_l2), theta being the wheels' integrated angles. Returns the 12 derivatives.
         """
+        p = self.p
         _, _, phi, phi1, phi2, vx, vy, wz = state[:8]
-        f = caster_frame_velocities(xp, self.p, phi, phi1, phi2, vx, vy, wz)
+        f = caster_frame_velocities(xp, p, phi, phi1, phi2, vx, vy, wz)
         ax, ay, az = self.accelerations_from_frame(xp, f, wz, *u)
-        wheels = kinematics.wheel_rates_from_frame(self.p, f[4], f[5], f[8], f[9])
-        return (vx, vy, wz, f[5] / self.p.s1, f[9] / self.p.s2, ax, ay, az, *wheels)
+        wheels = kinematics.wheel_rates_from_frame(p, f[4], f[5], f[8], f[9])
+        return (vx, vy, wz, f[5] * self._inv_s1, f[9] * self._inv_s2, ax, ay, az, *wheels)
 
     def _inputs(self, q: np.ndarray, xv: np.ndarray, other: np.ndarray, name: str):
         q = np.asarray(q, dtype=float)

@@ -82,10 +82,9 @@ def caster_frame_velocities(xp: ModuleType, p: Any, phi, phi1, phi2, vx, vy, wz)
     caster's cos/sin phi_i, and the components of steering axis i's velocity along Xi and Yi.
     """
     cp, sp = xp.cos(phi), xp.sin(phi)
-    v1x = vx - p.L1 * sp * wz
-    v1y = vy + p.L1 * cp * wz
-    v2x = vx + p.L2 * sp * wz
-    v2y = vy - p.L2 * cp * wz
+    sw, cw = sp * wz, cp * wz
+    v1x, v1y = vx - p.L1 * sw, vy + p.L1 * cw
+    v2x, v2y = vx + p.L2 * sw, vy - p.L2 * cw
     c1, n1 = xp.cos(phi1), xp.sin(phi1)
     c2, n2 = xp.cos(phi2), xp.sin(phi2)
     return (
@@ -99,7 +98,8 @@ def wheel_rates_from_frame(p: Any, vX1, vY1, vX2, vY2) -> tuple:
     """Wheel rates (Eq 3 applied to Eq 8, i.e. Eq 9) from caster-frame axis velocities."""
     a1 = p.d1 / p.s1 * vY1
     a2 = p.d2 / p.s2 * vY2
-    return ((vX1 + a1) / p.r1, (vX1 - a1) / p.r1, (vX2 + a2) / p.r2, (vX2 - a2) / p.r2)
+    i1, i2 = 1 / p.r1, 1 / p.r2
+    return ((vX1 + a1) * i1, (vX1 - a1) * i1, (vX2 + a2) * i2, (vX2 - a2) * i2)
 
 
 def _unpack(params: Any, q: np.ndarray, xv: np.ndarray):
