@@ -114,9 +114,13 @@ class ResolvedAccelerationController:
 
     def compute(
         self, xp: ModuleType, state: Sequence[Any], xd: Sequence[Any], xvd: Sequence[Any], xad: Sequence[Any],
-        kp: Sequence[Any], kv: Sequence[Any],
+        kp: Sequence[Any], kv: Sequence[Any], frame: tuple | None = None,
     ) -> tuple[tuple, tuple]:
-        """The control law on per-component values; returns (u (4 components), e (3 components))."""
+        """The control law on per-component values; returns (u (4 components), e (3 components)).
+
+        ``frame``: :func:`~twin.kinematics.caster_frame_velocities` at this state for steering
+        axes at the model's L1, L2, if the caller has it already (a plant of the same geometry).
+        """
         x, y, phi, phi1, phi2, vx, vy, wz = state[:8]
         e = (xd[0] - x, xd[1] - y, xd[2] - phi)  # Eq 33
         a = (
@@ -124,5 +128,6 @@ class ResolvedAccelerationController:
             xad[1] + kv[1] * (xvd[1] - vy) + kp[1] * e[1],
             xad[2] + kv[2] * (xvd[2] - wz) + kp[2] * e[2],
         )
-        f = caster_frame_velocities(xp, self.model.p, phi, phi1, phi2, vx, vy, wz)
-        return self.model.torques_from_frame(xp, f, wz, *a), e  # Eq 35
+        if frame is None:
+            frame = caster_frame_velocities(xp, self.model.p, phi, phi1, phi2, vx, vy, wz)
+        return self.model.torques_from_frame(xp, frame, wz, *a), e  # Eq 35

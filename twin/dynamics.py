@@ -88,15 +88,17 @@ class Model:
     def torques_from_frame(self, xp: ModuleType, f: tuple, wz: Any, ax, ay, az) -> tuple:
         raise NotImplementedError
 
-    def rates(self, xp: ModuleType, state: Sequence[Any], u: Sequence[Any]) -> tuple:
+    def rates(self, xp: ModuleType, state: Sequence[Any], u: Sequence[Any], frame: tuple | None = None) -> tuple:
         """Time derivative of the plant state, per component.
 
         ``state`` = (x, y, phi, phi1, phi2, x', y', phi', theta_r1, theta_l1, theta_r2,
         theta_l2), theta being the wheels' integrated angles. Returns the 12 derivatives.
+        ``frame``: :func:`~twin.kinematics.caster_frame_velocities` at this state with this
+        model's parameters, if the caller has it already.
         """
         p = self.p
         _, _, phi, phi1, phi2, vx, vy, wz = state[:8]
-        f = caster_frame_velocities(xp, p, phi, phi1, phi2, vx, vy, wz)
+        f = caster_frame_velocities(xp, p, phi, phi1, phi2, vx, vy, wz) if frame is None else frame
         ax, ay, az = self.accelerations_from_frame(xp, f, wz, *u)
         wheels = kinematics.wheel_rates_from_frame(p, f[4], f[5], f[8], f[9])
         return (vx, vy, wz, f[5] * self._inv_s1, f[9] * self._inv_s2, ax, ay, az, *wheels)

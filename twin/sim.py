@@ -65,17 +65,18 @@ class Sample(NamedTuple):
     e: np.ndarray
 
 
-def _rk4(f: Callable[[Any], Any], y: Any, h: float, n: int, single: bool) -> Any:
-    """n classic RK4 steps of size h; y a list of floats (one robot) or a (12, N) array."""
-    for _ in range(n):
+def _rk4(f: Callable[[Any], Any], y: Any, h: float, n: int, single: bool, first: Any = None) -> Any:
+    """n classic RK4 steps of size h; y a list of floats (one robot) or a (12, N) array;
+    ``first`` is f(y), if the caller has it already."""
+    for i in range(n):
         if single:
-            k1 = f(y)
+            k1 = f(y) if i or first is None else first
             k2 = f([a + 0.5 * h * b for a, b in zip(y, k1)])
             k3 = f([a + 0.5 * h * b for a, b in zip(y, k2)])
             k4 = f([a + h * b for a, b in zip(y, k3)])
             y = [a + h / 6.0 * (b + 2.0 * (c + d) + e) for a, b, c, d, e in zip(y, k1, k2, k3, k4)]
         else:  # the same sums, in place: one stage buffer, k2 becomes the result
-            k1 = np.array(f(y))
+            k1 = np.array(f(y) if i or first is None else first)
             stage = y + (0.5 * h) * k1
             k2 = np.array(f(stage))
             np.multiply(k2, 0.5 * h, out=stage)
@@ -135,6 +136,8 @@ class Simulation:
         self.k = 0
         self._cached: tuple | None = None
         self._gain_cache: tuple | None = None
+        self._frame: tuple | None = None
+        self._geometry: tuple | None = None
         self._desired: dict[int, tuple[int, np.ndarray]] = {}
         self.reset(q0, xv0)
         self.set_trajectory(trajectory)
@@ -171,6 +174,7 @@ class Simulation:
         y[8:, idx] = 0.0
         self._y = y[:, 0].tolist() if self.single else y
         self._cached = None
+        self._frame = None
 
     def restart(self, q0: np.ndarray | None = None, xv0: np.ndarray | None = None) -> None:
         """Back to t = 0 with every robot at q0, xv0."""
@@ -241,17 +245,36 @@ class Simulation:
             if self._gain_cache is None or self._gain_cache[0] is not gains:
                 self._gain_cache = (gains, self.controller.gain_components())
             kp, kv = self._gain_cache[1]
-            u, e = self.controller.compute(xp, self._y, xd, xvd, xad, kp, kv)
+            frame = self._plant_frame() if self._same_geometry() else None
+            u, e = self.controller.compute(xp, self._y, xd, xvd, xad, kp, kv, frame)
             self._cached = (self.k, u, e, xd, xvd, xad)
         return self._cached
+
+    def _plant_frame(self) -> tuple:
+        """The plant's caster frames (caster_frame_velocities) at the current instant, computed
+        once and shared by the controller (when its model has the plant's L1, L2), the first RK4
+        stage and :meth:`row`."""
+        p = self.plant.p
+        cached = self._frame
+        if cached is None or cached[0] != self.k or cached[1] is not p:
+            cached = self._frame = (self.k, p, caster_frame_velocities(math if self.single else np, p, *self._y[2:8]))
+        return cached[2]
+
+    def _same_geometry(self) -> bool:
+        """Whether the controller's model puts the steering axes where the plant has them."""
+        a, b = self.plant.p, self.controller.model.p
+        cached = self._geometry
+        if cached is None or cached[0] is not a or cached[1] is not b:
+            same = a is b or (np.array_equal(a.L1, b.L1) and np.array_equal(a.L2, b.L2))
+            cached = self._geometry = (a, b, same)
+        return cached[2]
 
     def row(self) -> list:
         """The current instant as one flat list in :class:`Sample` order (after k), per component:
         t, q (5), xv (3), theta (4), w (4), u (4), xd, xvd, xad, e (3 each)."""
         _, u, e, xd, xvd, xad = self._output()
         y = self._y
-        xp = math if self.single else np
-        f = caster_frame_velocities(xp, self.plant.p, *y[2:8])
+        f = self._plant_frame()
         w = wheel_rates_from_frame(self.plant.p, f[4], f[5], f[8], f[9])
         return [self.t, *y[:8], *y[8:12], *w, *u, *xd, *xvd, *xad, *e]
 
@@ -269,8 +292,10 @@ class Simulation:
         """Integrate one period with torques u held (per component), bypassing the controller."""
         u = tuple(u)
         xp = math if self.single else np
-        self._y = _rk4(lambda y: self.plant.rates(xp, y, u), self._y, self.period / self.substeps, self.substeps,
-                       self.single)
+        plant = self.plant
+        first = plant.rates(xp, self._y, u, self._plant_frame())
+        self._y = _rk4(lambda y: plant.rates(xp, y, u), self._y, self.period / self.substeps, self.substeps,
+                       self.single, first)
         self.k += 1
         self._cached = None
 
