@@ -67,7 +67,7 @@ PARTS = ("platform", "caster1", "caster2", "wheel1", "wheel2", "ghost")
 """The names :func:`build` returns and :func:`write` writes (``<name>.glb``)."""
 
 _COLOURS = {
-    "platform_body": (110, 140, 175, 80),
+    "platform_body": (110, 140, 175, 56),
     "platform_frame": (55, 65, 80, 255),
     "heading": (235, 200, 40, 255),
     "caster1": (230, 120, 40, 255),

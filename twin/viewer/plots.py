@@ -78,7 +78,7 @@ def _series(label: str, colour: str) -> uplot.Series:
 
 def _dots(label: str, colour: str) -> uplot.Series:
     """Points without a line: a wrapped angle jumping from pi to -pi draws no false stroke."""
-    return uplot.Series(label=label, stroke=colour, fill=colour, width=0,
+    return uplot.Series(label=label, stroke=colour, width=0,
                         points=uplot.Series_Points(show=True, size=2.5, width=0, fill=colour))
 
 

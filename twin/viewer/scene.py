@@ -273,9 +273,9 @@ class FleetScene:
         )
         self.frames = scene.add_frame("/fleet/frames", show_axes=False, visible=False)
         self.platform_frames = scene.add_batched_axes("/fleet/frames/platform", ident, origin,
-                                                      axes_length=0.3, axes_radius=0.01)
+                                                      axes_length=0.25, axes_radius=0.006)
         self.caster_frames = scene.add_batched_axes("/fleet/frames/casters", np.tile(ident, (2, 1)),
-                                                    np.tile(origin, (2, 1)), axes_length=0.15, axes_radius=0.006)
+                                                    np.tile(origin, (2, 1)), axes_length=0.15, axes_radius=0.005)
         top = assets.platform_underside(self.reference) + assets.PLATFORM_SIZE[2]
         self._frame_height = top + 0.01
         self.label = scene.add_label("/fleet/selected", self.labels[0], position=(0.0, 0.0, top + 0.15))
