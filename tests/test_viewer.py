@@ -320,7 +320,8 @@ def test_panel_buttons_send_commands_for_the_selected_robot(served):
     server, viewer = served
     panel = viewer.panel
     panel.robot.value = "robot2"  # as if picked in the GUI
-    assert panel.robot_id == "robot2" and viewer.scene.label.text == "robot2"
+    assert panel.robot_id == "robot2"
+    assert wait_for(lambda: viewer.scene.label.text == "robot2" and viewer.scene.selected == 2)
     assert wait_for(lambda: panel._info.get("robot") == "robot2")
     before = server.info("robot2")["plant"]["params"]
     panel.payload.value = 10.0
@@ -366,3 +367,49 @@ def test_a_refused_command_is_reported_and_changes_nothing(served):
     panel.apply_trajectory.value = True
     assert "points" in panel.last_error
     assert server.info("robot0")["trajectory"]["name"] == "table3"
+
+
+def test_a_large_fleet_trails_only_the_selected_robot(viser_server):
+    from twin.viewer.scene import TRAIL_ALL_UP_TO
+
+    n = TRAIL_ALL_UP_TO + 4
+    scene = FleetScene(viser_server, [RobotParams()] * n, [f"r{i}" for i in range(n)])
+    q = np.zeros((n, 5))
+    for k in range(3):
+        q[:, 0] = 0.01 * k
+        scene.update(0.2 * k, q, np.zeros((n, 4)), q[:, :3])
+    assert scene.trails["actual"].segments == 2  # one robot, two segments
+    scene.select(3)  # another robot: its trail starts afresh
+    assert scene.trails["actual"].segments == 0
+
+
+@pytest.mark.timeout(60)
+def test_omnitwin_serve_starts_the_viewer_and_prints_its_url():
+    """`omnitwin serve` as a user runs it (free ports instead of 7447 and 8080): it prints the
+    viewer's URL, the URL serves viser's client, and SIGTERM stops both cleanly."""
+    import re
+    import signal
+    import subprocess
+    import sys
+    import urllib.request
+
+    port = free_port()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "twin", "serve", "--listen", f"tcp/127.0.0.1:{free_port()}", "--viewer-port", str(port)],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        assert proc.stdout is not None
+        url = None
+        deadline = time.monotonic() + 30
+        while url is None and time.monotonic() < deadline:
+            line = proc.stdout.readline()
+            assert line, "omnitwin serve exited early"
+            match = re.search(r"viewer on (http://127\.0\.0\.1:(\d+))", line)
+            if match:
+                url, printed_port = match.group(1), int(match.group(2))
+        assert url is not None and printed_port == port
+        with urllib.request.urlopen(url, timeout=10) as reply:
+            assert reply.status == 200 and b"Viser" in reply.read()
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=15) == 0

@@ -10,6 +10,7 @@ client that connects late is sent the whole current scene.
 from __future__ import annotations
 
 import math
+import queue
 import sys
 import threading
 import time
@@ -92,6 +93,7 @@ class Viewer:
         self._follow = False
         self._errors: set[str] = set()
         self._observer = self.observe  # one bound method, so the twin can remove it by identity
+        self._actions: queue.SimpleQueue[Callable[[], None]] = queue.SimpleQueue()  # GUI -> thread
 
     @property
     def url(self) -> str:
@@ -159,11 +161,21 @@ class Viewer:
     # -- the viewer's thread ------------------------------------------------------------
 
     def _select(self, index: int) -> None:
-        assert self.scene is not None and self.plots is not None
-        self.scene.select(index)
-        self.plots.clear()
+        """From a GUI callback: hand the change to the viewer's thread, which owns the scene."""
+        self._actions.put(lambda: self._apply_select(index))
+        self._wake.set()
 
     def _view(self, name: str, value: Any) -> None:
+        self._actions.put(lambda: self._apply_view(name, value))
+        self._wake.set()
+
+    def _apply_select(self, index: int) -> None:
+        assert self.scene is not None and self.plots is not None
+        self.scene.select(index)
+        self._pending.clear()
+        self.plots.clear()
+
+    def _apply_view(self, name: str, value: Any) -> None:
         assert self.scene is not None
         if name == "follow":
             self._follow = bool(value)
@@ -190,6 +202,8 @@ class Viewer:
             try:
                 assert self.server is not None and self.panel is not None and self.plots is not None
                 with self.server.atomic():
+                    while not self._actions.empty():
+                        self._actions.get_nowait()()
                     self._drain_plots()
                     snapshot = self._latest
                     if snapshot is not None and snapshot is not shown:

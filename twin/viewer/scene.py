@@ -20,7 +20,8 @@ whole fleet, so a fleet of a thousand costs as many messages per update as one r
 ``/fleet/selected``
     a label on the robot the GUI acts on.
 ``/trails/actual``, ``/trails/desired``, ``/trails/axis1``, ``/trails/axis2``
-    the paths of p, of the desired position and of both steering axes, bounded in length.
+    the paths of p, of the desired position and of both steering axes, bounded in length
+    (every robot's in a fleet of up to :data:`TRAIL_ALL_UP_TO`, else the selected robot's).
 
 The meshes come from :mod:`twin.assets` built with one reference set of parameters; a robot
 whose casters differ (s, d, r) gets its caster and wheels scaled per instance, and its
@@ -41,7 +42,13 @@ import viser
 from twin import assets
 from twin.params import RobotParams
 
-__all__ = ["FleetGeometry", "FleetPoses", "FleetScene", "Trail", "fleet_poses", "quat_mul", "quat_y", "quat_z"]
+__all__ = [
+    "TRAIL_ALL_UP_TO", "FleetGeometry", "FleetPoses", "FleetScene", "Trail", "fleet_poses", "quat_mul", "quat_y",
+    "quat_z",
+]
+
+TRAIL_ALL_UP_TO = 16
+"""Fleets up to this size trail every robot; larger ones trail the selected robot only."""
 
 TRAIL_COLOURS = {
     "actual": (30, 110, 230),
@@ -279,6 +286,9 @@ class FleetScene:
         top = assets.platform_underside(self.reference) + assets.PLATFORM_SIZE[2]
         self._frame_height = top + 0.01
         self.label = scene.add_label("/fleet/selected", self.labels[0], position=(0.0, 0.0, top + 0.15))
+        # A small fleet trails every robot; a large one only the selected robot (the segments
+        # of a thousand robots every tenth of a second would swamp the clients).
+        self.trail_all = n <= TRAIL_ALL_UP_TO
         self.trails_root = scene.add_frame("/trails", show_axes=False)
         chunk = 50
         chunks = max(1, int(np.ceil(trail_length / (trail_spacing * chunk))))
@@ -326,6 +336,8 @@ class FleetScene:
     def select(self, index: int) -> None:
         if not 0 <= index < len(self.labels):
             raise ValueError(f"robot index {index} out of range (fleet of {len(self.labels)})")
+        if index != self._selected and not self.trail_all:
+            self.clear_trails()
         self._selected = index
         self.label.text = self.labels[index]
 
@@ -377,7 +389,8 @@ class FleetScene:
         if self._last_trail_t is not None and t - self._last_trail_t < self.trail_spacing - 1e-9:
             return
         self._last_trail_t = t
-        self.trails["actual"].append(poses.platform_pos[:, :2])
-        self.trails["desired"].append(poses.ghost_pos[:, :2])
-        self.trails["axis1"].append(poses.axes[:, 0, :2])
-        self.trails["axis2"].append(poses.axes[:, 1, :2])
+        rows = slice(None) if self.trail_all else slice(self._selected, self._selected + 1)
+        self.trails["actual"].append(poses.platform_pos[rows, :2])
+        self.trails["desired"].append(poses.ghost_pos[rows, :2])
+        self.trails["axis1"].append(poses.axes[rows, 0, :2])
+        self.trails["axis2"].append(poses.axes[rows, 1, :2])
