@@ -65,6 +65,14 @@ class ViewerConfig:
             raise ValueError(f"viewer port must be 0-65535, got {self.port!r}")
 
 
+def _framing(infos: list[dict[str, Any]]) -> tuple[np.ndarray, float]:
+    """Where the camera looks first (the middle of the fleet's start poses) and from how far [m]."""
+    starts = np.array([i["initial"]["q0"][:2] for i in infos if "initial" in i] or [[0.0, 0.0]])
+    centre = starts.mean(axis=0)
+    spread = float(np.max(np.linalg.norm(starts - centre, axis=1)))
+    return np.array([centre[0], centre[1], 0.1]), max(3.0, 1.6 * spread + 3.0)
+
+
 def _params(info: dict[str, Any]) -> RobotParams:
     return RobotParams.from_dict(info.get("plant", {}).get("params", {}))
 
@@ -97,12 +105,15 @@ class Viewer:
 
     @property
     def url(self) -> str:
+        """The viewer's address, e.g. ``http://127.0.0.1:8080`` (viser may move off a taken port)."""
         if self.server is None:
             raise RuntimeError("the viewer is not started")
         return f"http://{self.server.get_host()}:{self.server.get_port()}"
 
     def start(self) -> Viewer:
         """Open the viser server, build the scene and GUI, start following the twin."""
+        if self.server is not None:
+            raise RuntimeError("this viewer was already started")
         ids = list(self.twin.robot_ids)
         infos = [self.twin.info(rid) for rid in ids]
         cfg = self.config
@@ -110,8 +121,9 @@ class Viewer:
         try:
             server = self.server
             server.gui.configure_theme(control_width="large", dark_mode=False)
-            server.initial_camera.position = (-1.7, -2.1, 1.5)
-            server.initial_camera.look_at = (0.0, 0.0, 0.2)
+            centre, distance = _framing(infos)
+            server.initial_camera.position = centre + distance * np.array([-0.55, -0.68, 0.48])
+            server.initial_camera.look_at = centre
             self.scene = FleetScene(server, [_params(i) for i in infos], ids, trail_length=cfg.trail_length)
             self.panel = ControlPanel(server, self.twin, on_select=self._select, on_view=self._view)
             period = float(infos[0].get("period", 0.02))

@@ -308,15 +308,6 @@ class FleetScene:
             wheel = np.stack([r[:, i], np.ones(len(r)), r[:, i]], axis=-1)
             wheels.batched_scales = np.repeat(wheel, 2, axis=0).astype(np.float32)
 
-    def set_params(self, params: Sequence[RobotParams]) -> None:
-        """New plant parameters (one per robot): the frames move, casters and wheels rescale."""
-        geometry = FleetGeometry.from_params(params)
-        if len(geometry) != len(self.geometry):
-            raise ValueError(f"need parameters for {len(self.geometry)} robots, got {len(geometry)}")
-        if not all(np.array_equal(a, b) for a, b in zip(geometry.__dict__.values(), self.geometry.__dict__.values())):
-            self.geometry = geometry
-            self._scales()
-
     def set_robot_params(self, index: int, params: RobotParams) -> None:
         """New plant parameters for robot ``index`` alone."""
         rows = FleetGeometry.from_params([params])
@@ -334,6 +325,7 @@ class FleetScene:
         return self._selected
 
     def select(self, index: int) -> None:
+        """Make robot ``index`` the selected one (labelled; a large fleet trails it alone)."""
         if not 0 <= index < len(self.labels):
             raise ValueError(f"robot index {index} out of range (fleet of {len(self.labels)})")
         if index != self._selected and not self.trail_all:
@@ -342,12 +334,15 @@ class FleetScene:
         self.label.text = self.labels[index]
 
     def show_frames(self, visible: bool) -> None:
+        """Show or hide the platform frames (drawn on the platform's top) and caster frames (on the ground)."""
         self.frames.visible = visible
 
     def show_trails(self, visible: bool) -> None:
+        """Show or hide every trail (they keep growing while hidden)."""
         self.trails_root.visible = visible
 
     def clear_trails(self) -> None:
+        """Forget every trail."""
         for trail in self.trails.values():
             trail.clear()
         self._last_trail_t = None
