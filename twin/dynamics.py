@@ -24,7 +24,9 @@ and the kinetic energy.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
+from dataclasses import dataclass, fields
 from types import ModuleType
 from typing import Any, NamedTuple
 
@@ -148,7 +150,8 @@ def solve_symmetric3(m00, m01, m02, m11, m12, m22, b0, b1, b2) -> tuple:
     return (b0 - m01 * x1 - m02 * x2) * r0, x1, x2
 
 
-class _PaperCaster(NamedTuple):
+@dataclass(frozen=True, slots=True)
+class _PaperCaster:
     """Constants of one caster in the paper's model (floats, or arrays of the fleet's shape)."""
 
     arm: Any  # position of the steering axis along the platform's X axis: L1 or -L2 [m]
@@ -162,6 +165,25 @@ class _PaperCaster(NamedTuple):
     uY: Any  # 1 / (2 tY) [m]
     shareY: Any  # the axis's force along the platform's Y per unit of its acceleration aY (Eq 30) [kg]
     shareT: Any  # the same per unit of phi'' (Eq 30) [kg m]
+
+
+@dataclass(frozen=True, slots=True)
+class _PaperPlatform:
+    """Platform constants of the paper's model (floats, or arrays of the fleet's shape)."""
+
+    m: Any  # platform mass [kg]
+    I: Any  # its inertia [kg m^2]
+    L1: Any  # c.g. to steering axis 1 [m]
+    L2: Any  # c.g. to steering axis 2 [m]
+    trace: Any  # m00 + m11 of the platform-frame mass matrix, 2 m + sum_i (muX_i + muY_i) [kg]
+    half_m: Any  # m / 2 [kg]
+
+
+def _operands(constants: Any) -> Any:
+    """The same constants with each float as a 0-d array, for the fleet path: NumPy applies a
+    0-d array to an array without converting a Python float on every operation (on 1000
+    robots, a product by a float costs 0.58 us, by a 0-d array 0.43 us)."""
+    return type(constants)(*(np.asarray(getattr(constants, f.name), dtype=float) for f in fields(constants)))
 
 
 def _paper_caster(p: Any, arm, other_arm, sign, m, I, Iw, r, d, s, sg, k) -> _PaperCaster:
@@ -186,10 +208,11 @@ class PaperModel(Model):
     name = "paper"
 
     def _prepare(self, p: Any) -> None:
-        self.c1 = _paper_caster(p, p.L1, p.L2, 1.0, p.m1, p.I1, p.Iw1, p.r1, p.d1, p.s1, p.sg1, p.k1)
-        self.c2 = _paper_caster(p, -p.L2, p.L1, -1.0, p.m2, p.I2, p.Iw2, p.r2, p.d2, p.s2, p.sg2, p.k2)
-        self.trace = 2 * p.m + self.c1.muX + self.c1.muY + self.c2.muX + self.c2.muY  # m00 + m11
-        self.half_m = 0.5 * p.m
+        c1 = _paper_caster(p, p.L1, p.L2, 1.0, p.m1, p.I1, p.Iw1, p.r1, p.d1, p.s1, p.sg1, p.k1)
+        c2 = _paper_caster(p, -p.L2, p.L1, -1.0, p.m2, p.I2, p.Iw2, p.r2, p.d2, p.s2, p.sg2, p.k2)
+        platform = _PaperPlatform(p.m, p.I, p.L1, p.L2, 2 * p.m + c1.muX + c1.muY + c2.muX + c2.muY, 0.5 * p.m)
+        # (platform, caster 1, caster 2) for the kernels, by math namespace.
+        self._constants = {math: (platform, c1, c2), np: tuple(map(_operands, (platform, c1, c2)))}
 
     @staticmethod
     def _caster_terms(k: _PaperCaster, c, n, vX, vY, cp, sp, w2, ur, ul) -> tuple:
@@ -216,14 +239,15 @@ class PaperModel(Model):
         # Y axes and phi''. With P_i = [[g, -h, -arm h], [h, g, arm g]] taking that frame's
         # velocity to steering axis i's in caster frame i, the mass matrix of Eq 28 is
         # diag(m, m, I) + sum_i P_i^T diag(muX, muY) P_i, and b = sum_i P_i^T F_i (Eq 20).
-        p, cp, sp = self.p, f[0], f[1]
+        p, c1, c2 = self._constants[xp]
+        cp, sp = f[0], f[1]
         w2 = wz * wz
-        FX1, FY1, S01_1, S11_1 = self._caster_terms(self.c1, f[2], f[3], f[4], f[5], cp, sp, w2, ur1, ul1)
-        FX2, FY2, S01_2, S11_2 = self._caster_terms(self.c2, f[6], f[7], f[8], f[9], cp, sp, w2, ur2, ul2)
+        FX1, FY1, S01_1, S11_1 = self._caster_terms(c1, f[2], f[3], f[4], f[5], cp, sp, w2, ur1, ul1)
+        FX2, FY2, S01_2, S11_2 = self._caster_terms(c2, f[6], f[7], f[8], f[9], cp, sp, w2, ur2, ul2)
         m11 = p.m + S11_1 + S11_2
         a1, a2 = p.L1 * S11_1, p.L2 * S11_2
         aX, aY, az = solve_symmetric3(
-            self.trace - m11, S01_1 + S01_2, p.L1 * S01_1 - p.L2 * S01_2, m11, a1 - a2, p.I + p.L1 * a1 + p.L2 * a2,
+            p.trace - m11, S01_1 + S01_2, p.L1 * S01_1 - p.L2 * S01_2, m11, a1 - a2, p.I + p.L1 * a1 + p.L2 * a2,
             FX1 + FX2, FY1 + FY2, p.L1 * FY1 - p.L2 * FY2,
         )
         return cp * aX - sp * aY, sp * aX + cp * aY, az
@@ -248,12 +272,13 @@ class PaperModel(Model):
         # Eq 32 in the platform frame. The steering-axis forces f = E* M xv' (Eq 30) there are
         # m aX / 2 along X at both axes (Eq 29) and, along Y, the shares of m aY and I phi''
         # that balance the platform (Eq 20).
+        p, c1, c2 = self._constants[xp]
         cp, sp = f[0], f[1]
         aX, aY = cp * ax + sp * ay, cp * ay - sp * ax
-        fX = self.half_m * aX
+        fX = p.half_m * aX
         w2 = wz * wz
-        ur1, ul1 = self._caster_torques(self.c1, f[2], f[3], f[4], f[5], cp, sp, w2, aX, aY, az, fX)
-        ur2, ul2 = self._caster_torques(self.c2, f[6], f[7], f[8], f[9], cp, sp, w2, aX, aY, az, fX)
+        ur1, ul1 = self._caster_torques(c1, f[2], f[3], f[4], f[5], cp, sp, w2, aX, aY, az, fX)
+        ur2, ul2 = self._caster_torques(c2, f[6], f[7], f[8], f[9], cp, sp, w2, aX, aY, az, fX)
         return ur1, ul1, ur2, ul2
 
 
