@@ -484,7 +484,8 @@ class ConstraintForces(NamedTuple):
     lateral: np.ndarray
 
 
-class _Caster(NamedTuple):
+@dataclass(frozen=True, slots=True)
+class _Caster:
     """Constants of one caster assembly (floats, or arrays of the fleet's shape)."""
 
     arm: Any  # position of the steering axis along the platform's X axis: L1 or -L2 [m]
