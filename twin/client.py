@@ -132,12 +132,8 @@ class TwinClient:
         self.timeout = float(timeout)
         self._subscriptions: list[Subscription] = []
         try:
-            mode = mode or ("peer" if listen else "client")
-            self.session = open_session(listen=listen, connect=self.connect, config_file=config_file, mode=mode)
+            self.session = self._open(listen, config_file, mode or ("peer" if listen else "client"), wait)
         except SessionError as exc:
-            if mode == "client" and "Unable to connect" in str(exc):
-                raise TwinClientError(f"no twin serves robot {self.robot!r}: nothing answers at "
-                                      f"{', '.join(self.connect)} (is `omnitwin serve` running?)") from None
             raise TwinClientError(str(exc)) from None
         try:
             if wait:
@@ -186,6 +182,20 @@ class TwinClient:
                     f"no twin serves robot {self.robot!r} at {', '.join(self.connect)} (waited {timeout:g} s for "
                     f"{key}); is `omnitwin serve` running there?")
             time.sleep(0.05)
+
+    def _open(self, listen: Any, config_file: Any, mode: str, wait: bool) -> Any:
+        """Open the session; a Zenoh client, which needs its peer up, retries until the timeout."""
+        deadline = time.monotonic() + (self.timeout if wait else 0.0)
+        while True:
+            try:
+                return open_session(listen=listen, connect=self.connect, config_file=config_file, mode=mode)
+            except SessionError as exc:
+                if mode != "client" or "Unable to connect" not in str(exc):
+                    raise
+                if time.monotonic() >= deadline:
+                    raise TwinClientError(f"no twin serves robot {self.robot!r}: nothing answers at "
+                                          f"{', '.join(self.connect)} (is `omnitwin serve` running?)") from None
+                time.sleep(0.1)
 
     # -- state ------------------------------------------------------------------------------
 
