@@ -6,6 +6,7 @@ from scipy.integrate import solve_ivp
 
 from twin import sim
 from twin.dynamics import PaperModel
+from twin.params import RobotParams
 
 
 def _reference_run(scenario: str, duration: float) -> np.ndarray:
@@ -69,6 +70,33 @@ def test_fleet_with_its_own_trajectories_and_gains():
     lone = sim.Simulation(PaperModel(), sim.ResolvedAccelerationController(PaperModel(), sim.Gains(4.0, 4.0)),
                           sim.trajectory.make("spin"), np.zeros(5))
     assert np.allclose(run.q[:, 1], sim.run(lone, 2.0).q, atol=1e-13)
+
+
+@pytest.mark.parametrize("n_robots", [None, 3])
+@pytest.mark.parametrize("controller_params", [RobotParams(), RobotParams(L1=0.5, L2=0.35)])
+def test_torques_are_the_controllers_whether_or_not_it_shares_the_plants_frames(n_robots, controller_params):
+    """The simulator hands the plant's caster frames to the controller only when the
+    controller's model has the plant's L1, L2; either way u is what the controller computes
+    on its own from the sampled state (Eq 35)."""
+    s = sim.build("table3", controller_params=controller_params, n_robots=n_robots)
+    s.step(7)
+    now = s.observe()
+    alone = s.controller.command(now.q, now.xv, now.xd, now.xvd, now.xad)
+    assert np.array_equal(now.u, alone)  # with L1, L2 apart, the plant's frames give other torques
+
+
+def test_a_replaced_plant_moves_by_its_own_frames():
+    """Caster frames cached at an instant belong to the plant that made them: after the plant
+    is replaced, advance integrates the new plant even without invalidate()."""
+    s = sim.build("table3")
+    s.step(5)
+    u = tuple(s.observe().u.tolist())  # the old plant's frames are now cached for this instant
+    y = s.state
+    s.plant = PaperModel(RobotParams(L1=0.5, L2=0.35))
+    s.advance(u)
+    fresh = sim.Simulation(s.plant, s.controller, s.trajectories[0], y[:5], y[5:8])
+    fresh.advance(u)
+    assert np.array_equal(s.state[:8], fresh.state[:8])
 
 
 def test_time_is_an_integer_count_of_periods():
