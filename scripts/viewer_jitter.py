@@ -1,10 +1,11 @@
 """Step jitter of the twin's loop without and with three browser clients on the viewer.
 
 Runs a real TwinServer (table3, T = 20 ms, real time, Zenoh on a free loopback port), records
-every tick for SECONDS headless, then with the viewer and no client, then with three headless
-Chromium pages on it (Debian's chromium, SwiftShader WebGL), then the same with those Chromium
-processes at nice 19 (on a small machine the browsers' software rendering competes with the
-loop for the CPU; browsers on other machines would not), SECONDS each. Prints, per phase, the
+every tick for SECONDS headless; with the viewer and no client; with three plain websocket
+clients reading everything the viewer sends (its own cost, no rendering); with three headless
+Chromium pages (Debian's chromium, SwiftShader WebGL: on a small machine their software
+rendering competes with the loop for the CPU); and with those Chromium processes at nice 19
+(as if the browsers ran elsewhere), SECONDS each. Prints, per phase, the
 lateness of tick starts after their deadlines and the deviation of tick-to-tick intervals
 from T (p50, p99, max, in ms), and the overruns. Numbers only; nothing is asserted.
 
@@ -60,6 +61,45 @@ class Recorder:
         return np.array(self.rows)
 
 
+class SocketClients:
+    """``n`` plain websocket clients of the viewer, reading every message it sends (no rendering)."""
+
+    def __init__(self, url: str, n: int) -> None:
+        self.url = url.replace("http://", "ws://")
+        self.n = n
+        self.received = 0
+        self.bytes = 0
+        self._threads: list[threading.Thread] = []
+        self._sockets: list = []
+
+    def __enter__(self) -> SocketClients:
+        import viser
+        from websockets.sync.client import connect
+
+        for _ in range(self.n):
+            ws = connect(self.url, subprotocols=[f"viser-v{viser.__version__}"], max_size=None)
+            self._sockets.append(ws)
+            thread = threading.Thread(target=self._read, args=(ws,), daemon=True)
+            thread.start()
+            self._threads.append(thread)
+        return self
+
+    def _read(self, ws) -> None:
+        try:
+            for message in ws:
+                self.received += 1
+                self.bytes += len(message)
+        except Exception:  # closed
+            pass
+
+    def __exit__(self, *exc: object) -> None:
+        for ws in self._sockets:
+            ws.close()
+        for thread in self._threads:
+            thread.join(timeout=5)
+        self.bytes //= max(self.n, 1)
+
+
 def renice(profile: str, niceness: int) -> int:
     """Lower the priority of the Chromium processes started with user-data-dir ``profile``."""
     count = 0
@@ -70,7 +110,11 @@ def renice(profile: str, niceness: int) -> int:
             continue
         if b"chromium" in cmdline and profile.encode() in cmdline:
             count += 1
-            for tid in os.listdir(f"/proc/{pid}/task"):  # Linux niceness is per thread
+            try:  # Playwright starts Chromium in its own session, hence its own scheduler autogroup
+                Path(f"/proc/{pid}/autogroup").write_text(str(niceness))
+            except OSError:
+                pass
+            for tid in os.listdir(f"/proc/{pid}/task"):  # and Linux niceness is per thread
                 try:
                     os.setpriority(os.PRIO_PROCESS, int(tid), niceness)
                 except OSError:
@@ -103,6 +147,11 @@ def main(seconds: float, scene_rate: float) -> None:
         try:
             time.sleep(1.0)
             report("viewer, no client", recorder.take(seconds), server.period)
+            with SocketClients(viewer.url, 3) as sockets:
+                rows = recorder.take(seconds)
+            report("viewer, 3 websocket clients", rows, server.period)
+            print(f"(plain websocket clients, no rendering: the viewer's own cost; {sockets.received} messages "
+                  f"received, {sockets.bytes / seconds / 1e3:.0f} kB/s each)")
             with tempfile.TemporaryDirectory() as profile, sync_playwright() as p:
                 context = p.chromium.launch_persistent_context(
                     profile, executable_path="/usr/bin/chromium", headless=True, args=CHROMIUM_ARGS,
