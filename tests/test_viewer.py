@@ -413,3 +413,30 @@ def test_omnitwin_serve_starts_the_viewer_and_prints_its_url():
     finally:
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(timeout=15) == 0
+
+
+@pytest.mark.timeout(60)
+def test_the_panel_shows_hardware_mode_and_the_bridge():
+    """A server in hardware mode with a real bridge (twin.bridge on loopback Zenoh): the panel
+    says so, and the status line carries the bridge's state."""
+    from twin.bridge import Bridge, BridgeConfig
+    from twin.server import ServerConfig, TwinServer
+    from twin.viewer import Viewer, ViewerConfig
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    server = TwinServer(ServerConfig(scenario="table3", mode="hardware", listen=[endpoint])).start()
+    try:
+        bridge = Bridge(BridgeConfig(connect=(endpoint,)), log=lambda text: None).start()
+        try:
+            viewer = Viewer(server, ViewerConfig(port=free_port(), info_interval=0.2)).start()
+            try:
+                panel = viewer.panel
+                assert wait_for(lambda: "bridge ready" in panel.mode_text.content, timeout=20)
+                assert "mode **hardware**" in panel.mode_text.content and panel.mode.value == "hardware"
+                assert wait_for(lambda: "bridge ok" in panel.status.content, timeout=20), panel.status.content
+            finally:
+                viewer.stop()
+        finally:
+            bridge.stop()
+    finally:
+        server.stop()
