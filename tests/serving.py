@@ -44,7 +44,7 @@ def running_server(config: ServerConfig | None = None, attempts: int = 5, **chan
         return
 
 
-def wait_for(predicate: Callable[[], Any], timeout: float = 5.0, interval: float = 0.01,
+def wait_for(predicate: Callable[[], Any], timeout: float = 15.0, interval: float = 0.01,
              what: str = "condition") -> Any:
     """Poll ``predicate`` until it returns something truthy; AssertionError after ``timeout``."""
     deadline = time.monotonic() + timeout

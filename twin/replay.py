@@ -34,6 +34,7 @@ import numpy as np
 
 from twin import protocol
 from twin.recording import RecordingError, RecordingReader, key_kind, robot_of
+from twin.server import Observers
 
 __all__ = ["Player", "ReplayError", "Tick"]
 
@@ -79,7 +80,7 @@ class Player:
         self.period = float(rec.metadata.get("period", 0.02))
         self._keys = {f"omnitwin/{rid}/state": rid for rid in self.robot_ids}
         self._infos = self._initial_infos()
-        self._observers: tuple[Callable[[Any], None], ...] = ()
+        self._observers = Observers("replay observer")
         self._lock = threading.Lock()
         self._wake = threading.Event()
         self._paused = paused
@@ -211,12 +212,10 @@ class Player:
     def add_observer(self, fn: Callable[[Any], None]) -> None:
         """Call ``fn(snapshot)`` (a :class:`twin.server.Snapshot`) from the player's thread
         after every tick played; it must return at once."""
-        with self._lock:
-            self._observers = (*self._observers, fn)
+        self._observers.add(fn)
 
     def remove_observer(self, fn: Callable[[Any], None]) -> None:
-        with self._lock:
-            self._observers = tuple(o for o in self._observers if o is not fn)
+        self._observers.remove(fn)
 
     # -- playing --------------------------------------------------------------------------
 
@@ -315,15 +314,8 @@ class Player:
         self.played += 1
         if self._publish is not None:
             self._publish(tick)
-        observers = self._observers
-        if observers and len(tick.states) == len(self.robot_ids):
-            snapshot = self.snapshot(tick)
-            for fn in observers:
-                try:
-                    fn(snapshot)
-                except Exception:
-                    log.exception("replay observer %r raised; it is removed", fn)
-                    self.remove_observer(fn)
+        if self._observers and len(tick.states) == len(self.robot_ids):
+            self._observers.notify(self.snapshot(tick))
 
     def snapshot(self, tick: Tick) -> Any:
         """A tick as the server's :class:`twin.server.Snapshot` (every robot, in order)."""

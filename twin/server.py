@@ -46,7 +46,7 @@ import platform
 import queue
 import threading
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
@@ -63,7 +63,7 @@ from twin.session import DEFAULT_ENDPOINT, SessionError, open_session
 if TYPE_CHECKING:
     from twin.bridge import HardwareConfig, HardwareMode
 
-__all__ = ["ServerConfig", "ServerError", "Snapshot", "TwinServer", "encode_snapshot"]
+__all__ = ["Observers", "ServerConfig", "ServerError", "Snapshot", "TwinServer", "encode_snapshot"]
 
 log = logging.getLogger("twin.server")
 
@@ -348,6 +348,42 @@ def encode_snapshot(snap: Snapshot, dropped: int = 0) -> list[bytes]:
     )
 
 
+class Observers:
+    """Callbacks called from one thread (the loop's), added and removed from any other.
+
+    The list is copy-on-write, so adding or removing never waits for a round of calls; a
+    callback that raises is logged and removed, and never stops the caller.
+    """
+
+    def __init__(self, what: str) -> None:
+        self._what = what
+        self._fns: tuple[Callable[..., None], ...] = ()
+        self._lock = threading.Lock()
+
+    def add(self, fn: Callable[..., None]) -> None:
+        with self._lock:
+            self._fns = (*self._fns, fn)
+
+    def remove(self, fn: Callable[..., None]) -> None:
+        """Stop calling ``fn`` (compared with ==, so a bound method passed again matches)."""
+        with self._lock:
+            self._fns = tuple(o for o in self._fns if o != fn)
+
+    def __iter__(self) -> Iterator[Callable[..., None]]:
+        return iter(self._fns)
+
+    def __bool__(self) -> bool:
+        return bool(self._fns)
+
+    def notify(self, *args: Any) -> None:
+        for fn in self._fns:
+            try:
+                fn(*args)
+            except Exception:
+                log.exception("%s %r raised; it is removed", self._what, fn)
+                self.remove(fn)
+
+
 class TwinServer:
     """The twin as a service: see the module docstring. Use as a context manager, or call
     :meth:`start` and :meth:`stop`.
@@ -393,9 +429,8 @@ class TwinServer:
         self._done = threading.Event()
         self._stopping = False
         self._started = False
-        self._observers: tuple[Observer, ...] = ()
-        self._command_observers: tuple[CommandObserver, ...] = ()
-        self._observer_lock = threading.Lock()
+        self._observers = Observers("observer")
+        self._command_observers = Observers("command observer")
         self._latest: Snapshot | None = None
         self._lateness: collections.deque[float] = collections.deque(maxlen=100_000)
         self._work: collections.deque[float] = collections.deque(maxlen=100_000)
@@ -488,8 +523,7 @@ class TwinServer:
     def add_command_observer(self, fn: CommandObserver) -> None:
         """Call ``fn(robot_id, verb, payload, reply)`` when a command submitted from now on is
         answered (refused ones too), from the thread that answers it; it must return at once."""
-        with self._observer_lock:
-            self._command_observers = (*self._command_observers, fn)
+        self._command_observers.add(fn)
 
     @staticmethod
     def _command_done(fn: CommandObserver, robot_id: str, verb: str, payload: Any,
@@ -540,13 +574,11 @@ class TwinServer:
     def add_observer(self, fn: Observer) -> None:
         """Call ``fn(snapshot)`` from the loop thread after every tick. It must return at once
         (store the snapshot, wake its own thread); one that raises is logged and removed."""
-        with self._observer_lock:
-            self._observers = (*self._observers, fn)
+        self._observers.add(fn)
 
     def remove_observer(self, fn: Observer) -> None:
         """Stop calling ``fn``; no error if it is not an observer."""
-        with self._observer_lock:
-            self._observers = tuple(o for o in self._observers if o is not fn)
+        self._observers.remove(fn)
 
     def latest(self) -> Snapshot | None:
         """The last snapshot (None before the first tick)."""
@@ -677,12 +709,7 @@ class TwinServer:
         return snap
 
     def _notify(self, snapshot: Snapshot) -> None:
-        for fn in self._observers:
-            try:
-                fn(snapshot)
-            except Exception:
-                log.exception("observer %r raised; it is removed", fn)
-                self.remove_observer(fn)
+        self._observers.notify(snapshot)
 
     # -- commands, applied by the loop at a step boundary -----------------------------------
 
