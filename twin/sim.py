@@ -138,7 +138,7 @@ class Simulation:
         self._gain_cache: tuple | None = None
         self._frame: tuple | None = None
         self._geometry: tuple | None = None
-        self._desired: dict[int, tuple[int, np.ndarray]] = {}
+        self._desired: dict[int, tuple[int, np.ndarray, list]] = {}
         self.reset(q0, xv0)
         self.set_trajectory(trajectory)
 
@@ -214,12 +214,12 @@ class Simulation:
             entry = self._desired.get(id(tr))
             if entry is None or not (entry[0] <= k < entry[0] + DESIRED_BLOCK):
                 times = (k + np.arange(DESIRED_BLOCK)) * self.period
-                entry = (k, np.stack(tr.sample(times), axis=1))  # (BLOCK, 3 [pos, vel, acc], 3)
+                block = np.stack(tr.sample(times), axis=1)  # (BLOCK, 3 [pos, vel, acc], 3)
+                entry = (k, block, block.tolist() if self.single else [])  # floats for one robot
                 self._desired[id(tr)] = entry
-            blocks.append(entry[1][k - entry[0]])
+            blocks.append(entry[2 if self.single else 1][k - entry[0]])
         if len(blocks) == 1:
-            block = blocks[0]
-            return (block[0].tolist(), block[1].tolist(), block[2].tolist()) if self.single else block
+            return blocks[0]
         out = np.empty((3, 3, self.n_robots))
         for (_, idx), block in zip(self._groups, blocks):
             out[:, :, idx] = block[:, :, None]
