@@ -56,19 +56,15 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from collections import deque
-from collections.abc import Mapping
 from dataclasses import dataclass, fields
-from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
-import tomli_w
 
 from twin.control import ResolvedAccelerationController
 from twin.kinematics import platform_velocity
-from twin.params import ParameterError, RobotParams
+from twin.params import ParameterError, ParameterSet, RobotParams
 
 __all__ = [
     "WHEELS",
@@ -119,7 +115,7 @@ _NON_NEGATIVE = {"angle_noise", "voltage_noise", "count_latency", "dac_latency",
 
 
 @dataclass(frozen=True)
-class BoardParams:
+class BoardParams(ParameterSet):
     """The interface board and drives of the prototype (Section 5.2).
 
     From the paper: G' per wheel (Eq 37), the +-8 V D/A range, and the detecting restorative
@@ -141,6 +137,10 @@ class BoardParams:
       of angle zero, so its quantization error is symmetric;
     - no noise, no latency.
     """
+
+    _TABLE: ClassVar[str] = "board"
+    _KIND: ClassVar[str] = "board parameter"
+    _DESCRIPTIONS: ClassVar[dict[str, str]] = _DESCRIPTIONS
 
     G_r1: float = 0.8254
     G_l1: float = 0.8390
@@ -192,54 +192,11 @@ class BoardParams:
 
     # -- construction, like RobotParams ----------------------------------------------------
 
-    @staticmethod
-    def names() -> tuple[str, ...]:
-        """The field names."""
-        return tuple(f.name for f in fields(BoardParams))
-
-    @staticmethod
-    def describe(name: str) -> str:
-        """A one-line description of field ``name``, with its unit."""
-        if name not in _DESCRIPTIONS:
-            raise ParameterError(name, "unknown board parameter")
-        return _DESCRIPTIONS[name]
-
-    @classmethod
-    def from_dict(cls, values: Mapping[str, Any], base: BoardParams | None = None) -> BoardParams:
-        """Board parameters from a mapping of field names; missing fields keep ``base``."""
-        known = set(cls.names())
-        for key in values:
-            if key not in known:
-                raise ParameterError(str(key), f"unknown board parameter (known: {', '.join(cls.names())})")
-        return dataclasses.replace(base or cls(), **dict(values))
-
-    def replace(self, **changes: Any) -> BoardParams:
-        """A copy with some fields changed, validated like a new instance."""
-        return BoardParams.from_dict(changes, base=self)
-
     def to_dict(self) -> dict[str, Any]:
         """Every field by name (the drive curve as a list of [V, f(V)] pairs)."""
         out = dataclasses.asdict(self)
         out["drive_curve"] = [list(knot) for knot in self.drive_curve]
         return out
-
-    @classmethod
-    def from_toml(cls, path: str | Path) -> BoardParams:
-        """Read board parameters from a TOML file: a flat table, or a ``[board]`` table."""
-        path = Path(path)
-        try:
-            data = tomllib.loads(path.read_text())
-        except FileNotFoundError:
-            raise FileNotFoundError(f"board parameter file not found: {path}") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise ValueError(f"{path}: not valid TOML: {exc}") from None
-        if set(data) == {"board"} and isinstance(data["board"], dict):
-            data = data["board"]
-        return cls.from_dict(data)
-
-    def to_toml(self, path: str | Path) -> None:
-        """Write every field to a TOML file under a ``[board]`` table."""
-        Path(path).write_text(tomli_w.dumps({"board": self.to_dict()}))
 
     @classmethod
     def ideal(cls, **changes: Any) -> BoardParams:

@@ -13,11 +13,11 @@ import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import tomli_w
 
-__all__ = ["ParameterError", "RobotParams"]
+__all__ = ["ParameterError", "ParameterSet", "RobotParams"]
 
 
 class ParameterError(ValueError):
@@ -52,8 +52,67 @@ _DESCRIPTIONS = {
 }
 
 
+class ParameterSet:
+    """Names, descriptions, dict and TOML round trips for a frozen dataclass of parameters.
+
+    A subclass sets ``_TABLE`` (its TOML table), ``_KIND`` (what its errors call a field) and
+    ``_DESCRIPTIONS`` (a line per field, with its unit), and validates in ``__post_init__``.
+    """
+
+    _TABLE: ClassVar[str]
+    _KIND: ClassVar[str]
+    _DESCRIPTIONS: ClassVar[dict[str, str]]
+
+    @classmethod
+    def names(cls) -> tuple[str, ...]:
+        """The field names, in order."""
+        return tuple(f.name for f in fields(cls))  # type: ignore[arg-type]
+
+    @classmethod
+    def describe(cls, name: str) -> str:
+        """A one-line description of field ``name``, with its unit."""
+        if name not in cls._DESCRIPTIONS:
+            raise ParameterError(name, f"unknown {cls._KIND}")
+        return cls._DESCRIPTIONS[name]
+
+    @classmethod
+    def from_dict(cls, values: Mapping[str, Any], base: Any = None) -> Any:
+        """An instance from a mapping of field names; missing fields keep ``base`` (the defaults)."""
+        known = set(cls.names())
+        for key in values:
+            if key not in known:
+                raise ParameterError(str(key), f"unknown {cls._KIND} (known: {', '.join(cls.names())})")
+        return dataclasses.replace(base or cls(), **dict(values))  # type: ignore[type-var]
+
+    def replace(self, **changes: Any) -> Any:
+        """A copy with some fields changed, validated like a new instance."""
+        return type(self).from_dict(changes, base=self)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Every field by name."""
+        return dataclasses.asdict(self)  # type: ignore[call-overload]
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> Any:
+        """Read an instance from a TOML file: a flat table, or one table named ``_TABLE``."""
+        path = Path(path)
+        try:
+            data = tomllib.loads(path.read_text())
+        except FileNotFoundError:
+            raise FileNotFoundError(f"{cls._KIND} file not found: {path}") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise ValueError(f"{path}: not valid TOML: {exc}") from None
+        if set(data) == {cls._TABLE} and isinstance(data[cls._TABLE], dict):
+            data = data[cls._TABLE]
+        return cls.from_dict(data)
+
+    def to_toml(self, path: str | Path) -> None:
+        """Write every field to a TOML file under a ``[_TABLE]`` table."""
+        Path(path).write_text(tomli_w.dumps({self._TABLE: self.to_dict()}))
+
+
 @dataclass(frozen=True)
-class RobotParams:
+class RobotParams(ParameterSet):
     """Table 1's measured parameters; every field must be finite and positive.
 
     The defaults are the prototype's values. ``k1`` and ``k2`` multiply the commanded wheel
@@ -92,49 +151,6 @@ class RobotParams:
                 raise ParameterError(f.name, f"must be positive, got {value!r}")
             object.__setattr__(self, f.name, float(value))
 
-    @staticmethod
-    def names() -> tuple[str, ...]:
-        """The field names, in Table 1's order."""
-        return tuple(f.name for f in fields(RobotParams))
-
-    @staticmethod
-    def describe(name: str) -> str:
-        """A one-line description of field ``name``, with its unit."""
-        if name not in _DESCRIPTIONS:
-            raise ParameterError(name, "unknown parameter")
-        return _DESCRIPTIONS[name]
-
-    @classmethod
-    def from_dict(cls, values: Mapping[str, Any], base: RobotParams | None = None) -> RobotParams:
-        """Parameters from a mapping of field names; missing fields keep ``base`` (Table 1)."""
-        known = set(cls.names())
-        for key in values:
-            if key not in known:
-                raise ParameterError(str(key), f"unknown parameter (known: {', '.join(cls.names())})")
-        return dataclasses.replace(base or cls(), **dict(values))
-
-    def replace(self, **changes: float) -> RobotParams:
-        """A copy with some fields changed, validated like a new instance."""
-        return RobotParams.from_dict(changes, base=self)
-
-    def to_dict(self) -> dict[str, float]:
-        """Every field by name."""
-        return dataclasses.asdict(self)
-
-    @classmethod
-    def from_toml(cls, path: str | Path) -> RobotParams:
-        """Read parameters from a TOML file: a flat table, or a ``[robot]`` table."""
-        path = Path(path)
-        try:
-            data = tomllib.loads(path.read_text())
-        except FileNotFoundError:
-            raise FileNotFoundError(f"parameter file not found: {path}") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise ValueError(f"{path}: not valid TOML: {exc}") from None
-        if set(data) == {"robot"} and isinstance(data["robot"], dict):
-            data = data["robot"]
-        return cls.from_dict(data)
-
-    def to_toml(self, path: str | Path) -> None:
-        """Write every field to a TOML file under a ``[robot]`` table."""
-        Path(path).write_text(tomli_w.dumps({"robot": self.to_dict()}))
+    _TABLE: ClassVar[str] = "robot"
+    _KIND: ClassVar[str] = "parameter"
+    _DESCRIPTIONS: ClassVar[dict[str, str]] = _DESCRIPTIONS
