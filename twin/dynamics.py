@@ -541,6 +541,7 @@ class ExactModel(Model):
     def _prepare(self, p: Any) -> None:
         self.c1 = _caster_constants(p.L1, p.m1, p.I1, p.Iw1, p.r1, p.d1, p.s1, p.sg1, p.k1)
         self.c2 = _caster_constants(-p.L2, p.m2, p.I2, p.Iw2, p.r2, p.d2, p.s2, p.sg2, p.k2)
+        self._casters = {math: (self.c1, self.c2), np: (_operands(self.c1), _operands(self.c2))}  # by namespace
 
     @staticmethod
     def _inertia(k: _Caster, aX, aY, om, vX, vY) -> tuple:
@@ -566,15 +567,15 @@ class ExactModel(Model):
         w2 = wz * wz
         return g, h, -k.arm * h, k.arm * g, -k.arm * w2 * g, -k.arm * w2 * h
 
-    def _equations(self, f: tuple, wz: Any, ur1, ul1, ur2, ul2) -> tuple:
+    def _equations(self, xp: ModuleType, f: tuple, wz: Any, ur1, ul1, ur2, ul2) -> tuple:
         """M xv' = b with b = J^T K u - h, per component: (m00, m01, m02, m11, m12, m22, b0, b1, b2)."""
         p = self.p
+        c1, c2 = self._casters[xp]
         cp, sp = f[0], f[1]
         w2 = wz * wz
         m00, m01, m02, m11, m12, m22 = p.m, 0.0, 0.0, p.m, 0.0, p.I
         b0 = b1 = b2 = 0.0
-        for k, c, n, vX, vY, ur, ul in ((self.c1, f[2], f[3], f[4], f[5], ur1, ul1),
-                                        (self.c2, f[6], f[7], f[8], f[9], ur2, ul2)):
+        for k, c, n, vX, vY, ur, ul in ((c1, f[2], f[3], f[4], f[5], ur1, ul1), (c2, f[6], f[7], f[8], f[9], ur2, ul2)):
             zX, zY = k.arm * (n * cp - c * sp), k.arm * (c * cp + n * sp)  # as in _geometry
             QX, QY, _ = self._inertia(k, -zY * w2, zX * w2, vY / k.s, vX, vY)  # pin's centripetal
             # Caster-frame force left for the platform at xv' = 0: the drive minus the
@@ -597,7 +598,7 @@ class ExactModel(Model):
         return m00, m01, m02, m11, m12, m22, b0, b1, b2
 
     def accelerations_from_frame(self, xp, f, wz, ur1, ul1, ur2, ul2):
-        return solve_symmetric3(*self._equations(f, wz, ur1, ul1, ur2, ul2))
+        return solve_symmetric3(*self._equations(xp, f, wz, ur1, ul1, ur2, ul2))
 
     def torques_from_frame(self, xp, f, wz, ax, ay, az):
         p = self.p
@@ -608,8 +609,9 @@ class ExactModel(Model):
         L = p.L1 + p.L2
         fX = 0.5 * FX
         out = []
-        for k, c, n, vX, vY, fY in ((self.c1, f[2], f[3], f[4], f[5], (p.L2 * FY + Tz) / L),
-                                    (self.c2, f[6], f[7], f[8], f[9], (p.L1 * FY - Tz) / L)):
+        c1, c2 = self._casters[xp]
+        for k, c, n, vX, vY, fY in ((c1, f[2], f[3], f[4], f[5], (p.L2 * FY + Tz) / L),
+                                    (c2, f[6], f[7], f[8], f[9], (p.L1 * FY - Tz) / L)):
             g, h, zX, zY, aX0, aY0 = self._geometry(k, cp, sp, c, n, wz)
             aX = c * ax + n * ay + zX * az + aX0  # steering axis's acceleration in frame i
             aY = -n * ax + c * ay + zY * az + aY0
@@ -629,21 +631,21 @@ class ExactModel(Model):
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """M(q), shape (..., 3, 3) [kg, kg m, kg m^2]: symmetric positive definite."""
-        _, single, batch, f, wz = self._state(q, None)
-        m00, m01, m02, m11, m12, m22 = self._equations(f, wz, 0.0, 0.0, 0.0, 0.0)[:6]
+        xp, single, batch, f, wz = self._state(q, None)
+        m00, m01, m02, m11, m12, m22 = self._equations(xp, f, wz, 0.0, 0.0, 0.0, 0.0)[:6]
         rows = [assemble(r, single, batch) for r in ((m00, m01, m02), (m01, m11, m12), (m02, m12, m22))]
         return np.stack(rows, axis=-2)
 
     def bias(self, q: np.ndarray, xv: np.ndarray) -> np.ndarray:
         """h(q, xv), shape (..., 3) [N, N, N m]: the velocity-product terms."""
-        _, single, batch, f, wz = self._state(q, xv)
-        return -assemble(self._equations(f, wz, 0.0, 0.0, 0.0, 0.0)[6:], single, batch)
+        xp, single, batch, f, wz = self._state(q, xv)
+        return -assemble(self._equations(xp, f, wz, 0.0, 0.0, 0.0, 0.0)[6:], single, batch)
 
     def input_matrix(self, q: np.ndarray) -> np.ndarray:
         """J(q)^T K, shape (..., 3, 4) [1/m, 1/m, 1]: generalised force per unit wheel torque."""
-        _, single, batch, f, wz = self._state(q, None)  # at rest h = 0, so b = J^T K u
+        xp, single, batch, f, wz = self._state(q, None)  # at rest h = 0, so b = J^T K u
         units = np.eye(4)
-        cols = [assemble(self._equations(f, wz, *units[j])[6:], single, batch) for j in range(4)]
+        cols = [assemble(self._equations(xp, f, wz, *units[j])[6:], single, batch) for j in range(4)]
         return np.stack(cols, axis=-1)
 
     def kinetic_energy(self, q: np.ndarray, xv: np.ndarray) -> np.ndarray:
