@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import os
 import platform
-import socket
 import sys
 import tempfile
 import threading
@@ -24,21 +23,10 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _browser import CHROMIUM_ARGS, free_port
 
 from twin.server import ServerConfig, TwinServer
 from twin.viewer import Viewer, ViewerConfig
-
-CHROMIUM_ARGS = [
-    "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-    "--disable-background-networking", "--disable-component-update", "--disable-sync",
-    "--enable-unsafe-swiftshader",
-]
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 class Recorder:

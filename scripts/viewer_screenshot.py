@@ -8,29 +8,17 @@ Serves table3 at four times real time until t = 50 s, pauses, shows the frames a
 
 from __future__ import annotations
 
-import socket
 import sys
 import tempfile
 import time
 from pathlib import Path
 
+from _browser import CHROMIUM_ARGS, free_port
+
 from twin.server import ServerConfig, TwinServer
 from twin.viewer import Viewer, ViewerConfig
 
 REPO = Path(__file__).resolve().parents[1]
-CHROMIUM_ARGS = [
-    "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-    "--disable-background-networking", "--disable-component-update", "--disable-sync",
-    "--enable-unsafe-swiftshader",
-]
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def main(out: Path) -> None:
     from playwright.sync_api import sync_playwright
 
