@@ -6,6 +6,8 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import socket
+import subprocess
+import sys
 import time
 from collections.abc import Callable, Iterator
 from typing import Any
@@ -55,3 +57,25 @@ def wait_for(predicate: Callable[[], Any], timeout: float = 15.0, interval: floa
         if time.monotonic() > deadline:
             raise AssertionError(f"timed out after {timeout} s waiting for {what}")
         time.sleep(interval)
+
+
+def start_process(argv: Callable[[int], list[str]], ready: str = "listening on",
+                  attempts: int = 5) -> tuple[subprocess.Popen, int]:
+    """``python -m twin *argv(port)`` on a free loopback port, retried while the port is taken.
+
+    Waits for its first output line; returns the process (stdout piped, stderr merged) and the
+    port once that line holds ``ready``. AssertionError if it fails to start for another reason.
+    """
+    for _ in range(attempts):
+        port = free_port()
+        proc = subprocess.Popen([sys.executable, "-m", "twin", *argv(port)], stdout=subprocess.PIPE,
+                                stderr=subprocess.STDOUT, text=True)
+        assert proc.stdout is not None
+        line = proc.stdout.readline()
+        if ready in line:
+            return proc, port
+        proc.wait(10)
+        rest = line + proc.stdout.read()
+        if "already in use" not in rest:
+            raise AssertionError(f"omnitwin {argv(port)[0]} did not start: {rest}")
+    raise AssertionError(f"no free port for omnitwin {argv(0)[0]}")

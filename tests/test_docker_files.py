@@ -12,7 +12,6 @@ from __future__ import annotations
 import json
 import shlex
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -21,6 +20,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from tests.serving import start_process
 from twin.cli import build_parser
 
 DOCKER = Path(__file__).resolve().parents[1] / "docker"
@@ -127,10 +127,6 @@ def test_compose_services_and_their_commands() -> None:
     assert test[0] == "CMD" and parses(test[1:]).command == "health"
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def local(argv: list[str], port: int) -> list[str]:
@@ -146,18 +142,8 @@ def test_the_images_commands_run_directly() -> None:
     entry = exec_form(instruction("ENTRYPOINT")[-1])
     cmd = exec_form(instruction("CMD")[-1])
     check = exec_form(instruction("HEALTHCHECK")[-1].partition("CMD ")[2])
-    for _ in range(5):
-        port = free_port()
-        argv = local(entry + cmd, port)
-        assert f"tcp/127.0.0.1:{port}" in argv
-        proc = subprocess.Popen([sys.executable, "-m", "twin", *argv[1:]], stdout=subprocess.PIPE,
-                                stderr=subprocess.STDOUT, text=True)
-        assert proc.stdout is not None
-        line = proc.stdout.readline()
-        if "listening on" in line:
-            break
-        proc.wait(10)
-        assert "already in use" in line + proc.stdout.read(), line
+    assert "tcp/127.0.0.1:7447" in local(entry + cmd, 7447)  # the image's command, moved to a local port
+    proc, port = start_process(lambda port: local(entry + cmd, port)[1:])
     try:
         health = [sys.executable, "-m", "twin", *local(check, port)[1:]]
         deadline = time.monotonic() + 20

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -21,6 +20,7 @@ from collections.abc import Iterator
 import pytest
 import zenoh
 
+from tests.serving import endpoint, free_port, start_process
 from twin.client import TwinClient
 from twin.session import open_session
 
@@ -30,10 +30,6 @@ FLEET_A = ["a0", "a1"]
 FLEET_B = ["b0", "b1", "b2"]
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def wait_for(predicate, timeout: float, what: str):
@@ -74,19 +70,10 @@ def router() -> Iterator[str]:
 def serve(ids: list[str], router: str | None, *extra: str) -> tuple[subprocess.Popen, str]:
     """``omnitwin serve`` for ``ids`` listening on a free loopback port (linked to the router,
     if any); returns the process and its endpoint."""
-    for _ in range(5):
-        listen = f"tcp/127.0.0.1:{free_port()}"
-        link = ["--connect", router] if router else []
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "twin", "serve", "--no-viewer", "--listen", listen, *link,
-             "--robot-ids", ",".join(ids), *extra], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        assert proc.stdout is not None
-        line = proc.stdout.readline()
-        if "listening on" in line:
-            return proc, listen
-        proc.wait(10)
-        assert "already in use" in line + proc.stdout.read(), line
-    raise AssertionError("no free port for omnitwin serve")
+    link = ["--connect", router] if router else []
+    proc, port = start_process(lambda port: ["serve", "--no-viewer", "--listen", endpoint(port), *link,
+                                             "--robot-ids", ",".join(ids), *extra])
+    return proc, endpoint(port)
 
 
 def ls(*connect: str) -> dict:

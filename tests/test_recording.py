@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
+from tests.serving import endpoint, start_process
 from twin import recording, sim
 from twin.cli import main
 from twin.recording import Recorder, RecordingError, RecordingWriter, open_recording
@@ -215,12 +216,6 @@ def test_simulated_states_have_the_protocol_shape(table2_recording: Path) -> Non
     assert rec.schemas["omnitwin/robot0/state"] == STATE_SCHEMA
 
 
-def _free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @pytest.mark.timeout(90)
@@ -229,24 +224,14 @@ def test_serve_record_holds_every_tick_and_every_command(tmp_path: Path) -> None
     records; read back with the mcap reader: every tick of every robot, in order, no gaps,
     each command with its reply, the info at start and stop."""
     import signal
-    import subprocess
-    import sys
 
     from twin.session import open_session
 
     path = tmp_path / "served.mcap"
-    for _ in range(5):
-        where = f"tcp/127.0.0.1:{_free_port()}"
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "twin", "serve", "--no-viewer", "--listen", where, "--robot-ids", "r0,r1,r2",
-             "--scenario", "table2", "--rate", "0", "--paused", "--record", str(path)],
-            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        assert proc.stdout is not None
-        line = proc.stdout.readline()
-        if "listening on" in line:
-            break
-        proc.wait(10)
-        assert "already in use" in line + proc.stdout.read(), line
+    proc, port = start_process(lambda port: [
+        "serve", "--no-viewer", "--listen", endpoint(port), "--robot-ids", "r0,r1,r2", "--scenario", "table2",
+        "--rate", "0", "--paused", "--record", str(path)])
+    where = endpoint(port)
     try:
         with open_session(connect=where, mode="client") as z:
             def ask(key: str, payload: bytes | None = None) -> dict:

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -14,17 +13,12 @@ from pathlib import Path
 
 import pytest
 
+from tests.serving import endpoint, free_port, start_process
 from twin.cli import main
 from twin.protocol import State
 from twin.recording import open_recording
 from twin.replay import Player, ReplayError
 from twin.session import open_session
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def wait_for(predicate, timeout: float = 10.0, what: str = "condition"):
@@ -46,18 +40,9 @@ def recorded(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def start_replay(path: Path, *extra: str) -> tuple[subprocess.Popen, str]:
     """``omnitwin replay`` as a subprocess on a free loopback port (retried if it is taken)."""
-    for _ in range(5):
-        where = f"tcp/127.0.0.1:{free_port()}"
-        proc = subprocess.Popen([sys.executable, "-m", "twin", "replay", str(path), "--no-viewer", "--listen", where,
-                                 *extra], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        assert proc.stdout is not None
-        line = proc.stdout.readline()
-        if "omnitwin replay:" in line:
-            return proc, where
-        proc.wait(10)
-        if "already in use" not in line + proc.stdout.read():
-            raise AssertionError(f"omnitwin replay did not start: {line}")
-    raise AssertionError("no free port for omnitwin replay")
+    proc, port = start_process(lambda port: ["replay", str(path), "--no-viewer", "--listen", endpoint(port), *extra],
+                               ready="omnitwin replay:")
+    return proc, endpoint(port)
 
 
 def query(session, key: str, payload: bytes | None = None) -> dict:
