@@ -63,19 +63,25 @@ def start_process(argv: Callable[[int], list[str]], ready: str = "listening on",
                   attempts: int = 5) -> tuple[subprocess.Popen, int]:
     """``python -m twin *argv(port)`` on a free loopback port, retried while the port is taken.
 
-    Waits for its first output line; returns the process (stdout piped, stderr merged) and the
-    port once that line holds ``ready``. AssertionError if it fails to start for another reason.
+    Reads its output (stdout piped, stderr merged) up to the line that holds ``ready``, and
+    returns the process and the port; lines before it (a log line, say) are passed over.
+    AssertionError if it fails to start for another reason.
     """
     for _ in range(attempts):
         port = free_port()
         proc = subprocess.Popen([sys.executable, "-m", "twin", *argv(port)], stdout=subprocess.PIPE,
                                 stderr=subprocess.STDOUT, text=True)
         assert proc.stdout is not None
-        line = proc.stdout.readline()
-        if ready in line:
-            return proc, port
+        seen = ""
+        for line in proc.stdout:
+            if ready in line:
+                return proc, port
+            seen += line
+            if "already in use" in line:
+                break
+        proc.kill()
         proc.wait(10)
-        rest = line + proc.stdout.read()
+        rest = seen + proc.stdout.read()
         if "already in use" not in rest:
             raise AssertionError(f"omnitwin {argv(port)[0]} did not start: {rest}")
     raise AssertionError(f"no free port for omnitwin {argv(0)[0]}")

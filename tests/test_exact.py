@@ -8,10 +8,11 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from tests.conftest import random_states
+from twin import dynamics as dyn
 from twin import kinematics as kin
 from twin import sim, trajectory
 from twin.control import Gains, ResolvedAccelerationController
-from twin.dynamics import MODELS, ExactModel, PaperModel, make_model
+from twin.dynamics import MODELS, ExactModel, PaperModel, _exact_inertia, make_model
 from twin.params import RobotParams
 
 
@@ -282,10 +283,10 @@ def test_newton_euler_check_sees_a_wrong_caster_mass(params, rng):
 # -- energy with u = 0 --------------------------------------------------------------------
 
 
-def _coast(plant, q0, xv0, seconds, period=0.01, substeps=2):
+def _coast(plant, q0, xv0, seconds, period=0.01, substeps=2, backend="auto"):
     """Integrate with zero torques by twin.sim's RK4; the kinetic energy every 10 periods."""
     s = sim.Simulation(plant, ResolvedAccelerationController(plant), trajectory.Table3(), q0, xv0,
-                       period=period, substeps=substeps)
+                       period=period, substeps=substeps, backend=backend)
     exact = ExactModel(plant.params)
     energies = [exact.kinetic_energy(q0, xv0)]
     for k in range(round(seconds / period)):
@@ -308,18 +309,16 @@ def test_kinetic_energy_is_conserved_with_zero_torques(params):
     assert np.abs(final[3:5] - q0[3:5]).max() > 2 * np.pi  # it did go somewhere
 
 
-class _MissingCoriolis(ExactModel):
-    """ExactModel without the c.g.'s Coriolis term along Yi: not a machine (energy leaks)."""
-
-    @staticmethod
-    def _inertia(k, aX, aY, om, vX, vY):
-        QX, QY, alpha = ExactModel._inertia(k, aX, aY, om, vX, vY)
-        return QX, QY - k.msg_s * om * vX, alpha  # m sg phi_i' vX / s
+def _missing_coriolis(k, aX, aY, om, vX, vY):
+    """The caster's inertia without the c.g.'s Coriolis term along Yi: not a machine (energy leaks)."""
+    QX, QY, alpha = _exact_inertia(k, aX, aY, om, vX, vY)
+    return QX, QY - k.msg_s * om * vX, alpha  # m sg phi_i' vX / s
 
 
-def test_energy_check_sees_a_missing_term(params):
+def test_energy_check_sees_a_missing_term(params, monkeypatch):
+    monkeypatch.setattr(dyn, "_exact_inertia", _missing_coriolis)  # the Python kernels read it at call time
     q0, xv0 = np.array([0.0, 0.0, 0.3, 2.0, -1.0]), np.array([0.3, -0.2, 0.6])
-    energies, _ = _coast(_MissingCoriolis(params), q0, xv0, 20.0)
+    energies, _ = _coast(ExactModel(params), q0, xv0, 20.0, backend="python")
     assert np.abs(energies / energies[0] - 1).max() > 1e-3
 
 

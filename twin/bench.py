@@ -65,21 +65,28 @@ def bench_model(report: Report, quick: bool = False) -> None:
     for substeps in (1, 2, 4):
         s = sim.build("table3", substeps=substeps)
         per_step = median_time(s.step, n // 10)
-        report(f"control step, one robot, {substeps} RK4 substep(s)", per_step * 1e6, "us")
+        report(f"control step, one robot, {substeps} RK4 substep(s), {s.backend} backend", per_step * 1e6, "us")
         report(f"  wall time per simulated second (MuJoCo: {MUJOCO_MS_PER_SIM_SECOND} ms)",
                per_step / s.period * 1e3, "ms")
+    s = sim.build("table3", backend="python")
+    per_step = median_time(s.step, n // 10)
+    report("control step, one robot, 1 RK4 substep(s), python backend", per_step * 1e6, "us")
+    report(f"  wall time per simulated second (MuJoCo: {MUJOCO_MS_PER_SIM_SECOND} ms)", per_step / s.period * 1e3,
+           "ms")
 
 
 def bench_fleet(report: Report, quick: bool = False, substeps: int = 1) -> None:
     """Fleets stepped as one batch: time per robot-step and the real-time factor."""
     sizes = FLEET_SIZES[:-1] if quick else FLEET_SIZES
-    for n_robots in sizes:
-        s = sim.build("table3", n_robots=n_robots, substeps=substeps)
+    runs = [(n_robots, "auto") for n_robots in sizes] + [(1000, "python")]
+    for n_robots, backend in runs:
+        s = sim.build("table3", n_robots=n_robots, substeps=substeps, backend=backend)
         steps = max(3, min(200, 20000 // n_robots))
         per_step = median_time(s.step, steps, repeat=5)
-        report(f"fleet of {n_robots}: per robot-step ({substeps} substep)", per_step / n_robots * 1e6, "us")
-        report(f"fleet of {n_robots}: simulated seconds per wall second", s.period / per_step, "x")
-        report(f"fleet of {n_robots}: wall time per robot per simulated second "
+        name = f"fleet of {n_robots}" + (", python backend" if backend == "python" else "")
+        report(f"{name}: per robot-step ({substeps} substep, {s.backend})", per_step / n_robots * 1e6, "us")
+        report(f"{name}: simulated seconds per wall second", s.period / per_step, "x")
+        report(f"{name}: wall time per robot per simulated second "
                f"(MuJoCo: {MUJOCO_MS_PER_SIM_SECOND * 1e3:g} us)", per_step / s.period / n_robots * 1e6, "us")
 
 

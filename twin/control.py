@@ -26,7 +26,7 @@ import numpy as np
 from twin.dynamics import Model, PaperModel
 from twin.kinematics import assemble, backend, caster_frame_velocities, components
 
-__all__ = ["GainError", "Gains", "ResolvedAccelerationController"]
+__all__ = ["GainError", "Gains", "ResolvedAccelerationController", "reference_acceleration"]
 
 
 class GainError(ValueError):
@@ -121,13 +121,20 @@ class ResolvedAccelerationController:
         ``frame``: :func:`~twin.kinematics.caster_frame_velocities` at this state for steering
         axes at the model's L1, L2, if the caller has it already (a plant of the same geometry).
         """
-        x, y, phi, phi1, phi2, vx, vy, wz = state[:8]
-        e = (xd[0] - x, xd[1] - y, xd[2] - phi)  # Eq 33
-        a = (
-            xad[0] + kv[0] * (xvd[0] - vx) + kp[0] * e[0],  # Eq 34
-            xad[1] + kv[1] * (xvd[1] - vy) + kp[1] * e[1],
-            xad[2] + kv[2] * (xvd[2] - wz) + kp[2] * e[2],
-        )
+        e, a = reference_acceleration(state, xd, xvd, xad, kp, kv)
         if frame is None:
-            frame = caster_frame_velocities(xp, self.model.p, phi, phi1, phi2, vx, vy, wz)
-        return self.model.torques_from_frame(xp, frame, wz, *a), e  # Eq 35
+            frame = caster_frame_velocities(xp, self.model.p, *state[2:8])
+        return self.model.torques_from_frame(xp, frame, state[7], *a), e  # Eq 35
+
+
+def reference_acceleration(state: Sequence[Any], xd: Sequence[Any], xvd: Sequence[Any], xad: Sequence[Any],
+                           kp: Sequence[Any], kv: Sequence[Any]) -> tuple[tuple, tuple]:
+    """(e, a*): the tracking error (Eq 33) and the acceleration to resolve (Eq 34), per
+    component, from the state (x, y, phi, phi1, phi2, x', y', phi', ...)."""
+    e = (xd[0] - state[0], xd[1] - state[1], xd[2] - state[2])  # Eq 33
+    a = (
+        xad[0] + kv[0] * (xvd[0] - state[5]) + kp[0] * e[0],  # Eq 34
+        xad[1] + kv[1] * (xvd[1] - state[6]) + kp[1] * e[1],
+        xad[2] + kv[2] * (xvd[2] - state[7]) + kp[2] * e[2],
+    )
+    return e, a

@@ -195,6 +195,14 @@ def _paper_caster(p: Any, arm, other_arm, sign, m, I, Iw, r, d, s, sg, k) -> _Pa
                         sign * p.I / L)
 
 
+def paper_constants(p: Any) -> tuple[_PaperPlatform, _PaperCaster, _PaperCaster]:
+    """The constants of the paper's model for parameters p: (platform, caster 1, caster 2)."""
+    c1 = _paper_caster(p, p.L1, p.L2, 1.0, p.m1, p.I1, p.Iw1, p.r1, p.d1, p.s1, p.sg1, p.k1)
+    c2 = _paper_caster(p, -p.L2, p.L1, -1.0, p.m2, p.I2, p.Iw2, p.r2, p.d2, p.s2, p.sg2, p.k2)
+    platform = _PaperPlatform(p.m, p.I, p.L1, p.L2, 2 * p.m + c1.muX + c1.muY + c2.muX + c2.muY, 0.5 * p.m)
+    return platform, c1, c2
+
+
 class PaperModel(Model):
     """The paper's dynamic model: direct Eq 28, inverse Eq 32 with E* of Eq 30.
 
@@ -208,78 +216,90 @@ class PaperModel(Model):
     name = "paper"
 
     def _prepare(self, p: Any) -> None:
-        c1 = _paper_caster(p, p.L1, p.L2, 1.0, p.m1, p.I1, p.Iw1, p.r1, p.d1, p.s1, p.sg1, p.k1)
-        c2 = _paper_caster(p, -p.L2, p.L1, -1.0, p.m2, p.I2, p.Iw2, p.r2, p.d2, p.s2, p.sg2, p.k2)
-        platform = _PaperPlatform(p.m, p.I, p.L1, p.L2, 2 * p.m + c1.muX + c1.muY + c2.muX + c2.muY, 0.5 * p.m)
-        # (platform, caster 1, caster 2) for the kernels, by math namespace.
-        self._constants = {math: (platform, c1, c2), np: tuple(map(_operands, (platform, c1, c2)))}
-
-    @staticmethod
-    def _caster_terms(k: _PaperCaster, c, n, vX, vY, cp, sp, w2, ur, ul) -> tuple:
-        """One caster's part of the equations of motion, platform frame.
-
-        c, n: cos/sin phi_i; vX, vY: its steering axis's velocity along Xi, Yi [m/s]; cp, sp:
-        cos/sin phi; w2 = phi'^2 [1/s^2]; ur, ul: its wheel torques [N m]. Returns (FX, FY, S01,
-        S11): the force on the platform at zero platform acceleration along the platform's X and
-        Y axes [N], and diag(muX, muY) turned into the platform frame, [[S00, S01], [S01, S11]]
-        with S00 + S11 = muX + muY [kg].
-        """
-        g, h = c * cp + n * sp, c * sp - n * cp  # the platform's X axis along Xi and Yi
-        om = vY * k.s_inv  # phi_i' (Eq 4)
-        aw2 = k.arm * w2
-        # Caster-frame force on the platform at zero platform acceleration (Eqs 19, 21): the drive
-        # minus mu times the axis's caster-frame acceleration, AX = om vY - arm wz^2 g and
-        # AY = -(om vX + arm wz^2 h) (Eq 25).
-        FX = k.tX * (ur + ul) - k.muX * (om * vY - aw2 * g)
-        FY = k.tY * (ur - ul) + k.muY * (om * vX + aw2 * h)
-        return g * FX + h * FY, g * FY - h * FX, k.dmu * g * h, k.muX + k.dmu * (g * g)
+        constants = paper_constants(p)  # (platform, caster 1, caster 2) for the kernels, by math namespace
+        self._constants = {math: constants, np: tuple(map(_operands, constants))}
 
     def accelerations_from_frame(self, xp, f, wz, ur1, ul1, ur2, ul2):
-        # Eq 28 solved in the platform frame, for the platform's acceleration along its own X and
-        # Y axes and phi''. With P_i = [[g, -h, -arm h], [h, g, arm g]] taking that frame's
-        # velocity to steering axis i's in caster frame i, the mass matrix of Eq 28 is
-        # diag(m, m, I) + sum_i P_i^T diag(muX, muY) P_i, and b = sum_i P_i^T F_i (Eq 20).
-        p, c1, c2 = self._constants[xp]
-        cp, sp = f[0], f[1]
-        w2 = wz * wz
-        FX1, FY1, S01_1, S11_1 = self._caster_terms(c1, f[2], f[3], f[4], f[5], cp, sp, w2, ur1, ul1)
-        FX2, FY2, S01_2, S11_2 = self._caster_terms(c2, f[6], f[7], f[8], f[9], cp, sp, w2, ur2, ul2)
-        m11 = p.m + S11_1 + S11_2
-        a1, a2 = p.L1 * S11_1, p.L2 * S11_2
-        aX, aY, az = solve_symmetric3(
-            p.trace - m11, S01_1 + S01_2, p.L1 * S01_1 - p.L2 * S01_2, m11, a1 - a2, p.I + p.L1 * a1 + p.L2 * a2,
-            FX1 + FX2, FY1 + FY2, p.L1 * FY1 - p.L2 * FY2,
-        )
-        return cp * aX - sp * aY, sp * aX + cp * aY, az
-
-    @staticmethod
-    def _caster_torques(k: _PaperCaster, c, n, vX, vY, cp, sp, w2, aX, aY, az, fX) -> tuple:
-        """One caster's wheel torques (u_r, u_l) for the platform acceleration aX, aY (platform
-        frame), az = phi''; fX is the pin force along the platform's X axis (Eq 29)."""
-        g, h = c * cp + n * sp, c * sp - n * cp  # the platform's X axis along Xi and Yi
-        om = vY * k.s_inv  # phi_i' (Eq 4)
-        # The steering axis's acceleration along the platform's X and Y, then caster frame (Eq 25).
-        sX, sY = aX - k.arm * w2, aY + k.arm * az
-        AX = g * sX - h * sY + om * vY
-        AY = h * sX + g * sY - om * vX
-        fY = k.shareY * aY + k.shareT * az  # the axis's force on the platform along Y (Eq 30)
-        # Drive needed along Xi and Yi (Eq 31) and the torques (Eqs 26, 32).
-        total = (g * fX - h * fY + k.muX * AX) * k.uX  # (u_r + u_l) / 2
-        diff = (h * fX + g * fY + k.muY * AY) * k.uY  # (u_r - u_l) / 2
-        return total + diff, total - diff
+        return paper_accelerations(*self._constants[xp], f, wz, ur1, ul1, ur2, ul2)
 
     def torques_from_frame(self, xp, f, wz, ax, ay, az):
-        # Eq 32 in the platform frame. The steering-axis forces f = E* M xv' (Eq 30) there are
-        # m aX / 2 along X at both axes (Eq 29) and, along Y, the shares of m aY and I phi''
-        # that balance the platform (Eq 20).
-        p, c1, c2 = self._constants[xp]
-        cp, sp = f[0], f[1]
-        aX, aY = cp * ax + sp * ay, cp * ay - sp * ax
-        fX = p.half_m * aX
-        w2 = wz * wz
-        ur1, ul1 = self._caster_torques(c1, f[2], f[3], f[4], f[5], cp, sp, w2, aX, aY, az, fX)
-        ur2, ul2 = self._caster_torques(c2, f[6], f[7], f[8], f[9], cp, sp, w2, aX, aY, az, fX)
-        return ur1, ul1, ur2, ul2
+        return paper_torques(*self._constants[xp], f, wz, ax, ay, az)
+
+
+# The kernels below are plain arithmetic on per-component values (floats, arrays, or inside
+# twin.compiled, compiled scalars) and on constants read by attribute, so one source serves
+# the Python, NumPy and compiled paths.
+
+
+def _paper_caster_terms(k: _PaperCaster, c, n, vX, vY, cp, sp, w2, ur, ul) -> tuple:
+    """One caster's part of the paper's equations of motion, platform frame.
+
+    c, n: cos/sin phi_i; vX, vY: its steering axis's velocity along Xi, Yi [m/s]; cp, sp:
+    cos/sin phi; w2 = phi'^2 [1/s^2]; ur, ul: its wheel torques [N m]. Returns (FX, FY, S01,
+    S11): the force on the platform at zero platform acceleration along the platform's X and
+    Y axes [N], and diag(muX, muY) turned into the platform frame, [[S00, S01], [S01, S11]]
+    with S00 + S11 = muX + muY [kg].
+    """
+    g, h = c * cp + n * sp, c * sp - n * cp  # the platform's X axis along Xi and Yi
+    om = vY * k.s_inv  # phi_i' (Eq 4)
+    aw2 = k.arm * w2
+    # Caster-frame force on the platform at zero platform acceleration (Eqs 19, 21): the drive
+    # minus mu times the axis's caster-frame acceleration, AX = om vY - arm wz^2 g and
+    # AY = -(om vX + arm wz^2 h) (Eq 25).
+    FX = k.tX * (ur + ul) - k.muX * (om * vY - aw2 * g)
+    FY = k.tY * (ur - ul) + k.muY * (om * vX + aw2 * h)
+    return g * FX + h * FY, g * FY - h * FX, k.dmu * g * h, k.muX + k.dmu * (g * g)
+
+
+def paper_accelerations(p: _PaperPlatform, c1: _PaperCaster, c2: _PaperCaster, f: tuple, wz, ur1, ul1, ur2,
+                        ul2) -> tuple:
+    """Eq 28: the platform acceleration (x'', y'', phi'') for wheel torques u, per component."""
+    # Solved in the platform frame, for the platform's acceleration along its own X and Y axes
+    # and phi''. With P_i = [[g, -h, -arm h], [h, g, arm g]] taking that frame's velocity to
+    # steering axis i's in caster frame i, the mass matrix of Eq 28 is
+    # diag(m, m, I) + sum_i P_i^T diag(muX, muY) P_i, and b = sum_i P_i^T F_i (Eq 20).
+    cp, sp = f[0], f[1]
+    w2 = wz * wz
+    FX1, FY1, S01_1, S11_1 = _paper_caster_terms(c1, f[2], f[3], f[4], f[5], cp, sp, w2, ur1, ul1)
+    FX2, FY2, S01_2, S11_2 = _paper_caster_terms(c2, f[6], f[7], f[8], f[9], cp, sp, w2, ur2, ul2)
+    m11 = p.m + S11_1 + S11_2
+    a1, a2 = p.L1 * S11_1, p.L2 * S11_2
+    aX, aY, az = solve_symmetric3(
+        p.trace - m11, S01_1 + S01_2, p.L1 * S01_1 - p.L2 * S01_2, m11, a1 - a2, p.I + p.L1 * a1 + p.L2 * a2,
+        FX1 + FX2, FY1 + FY2, p.L1 * FY1 - p.L2 * FY2,
+    )
+    return cp * aX - sp * aY, sp * aX + cp * aY, az
+
+
+def _paper_caster_torques(k: _PaperCaster, c, n, vX, vY, cp, sp, w2, aX, aY, az, fX) -> tuple:
+    """One caster's wheel torques (u_r, u_l) for the platform acceleration aX, aY (platform
+    frame), az = phi''; fX is the pin force along the platform's X axis (Eq 29)."""
+    g, h = c * cp + n * sp, c * sp - n * cp  # the platform's X axis along Xi and Yi
+    om = vY * k.s_inv  # phi_i' (Eq 4)
+    # The steering axis's acceleration along the platform's X and Y, then caster frame (Eq 25).
+    sX, sY = aX - k.arm * w2, aY + k.arm * az
+    AX = g * sX - h * sY + om * vY
+    AY = h * sX + g * sY - om * vX
+    fY = k.shareY * aY + k.shareT * az  # the axis's force on the platform along Y (Eq 30)
+    # Drive needed along Xi and Yi (Eq 31) and the torques (Eqs 26, 32).
+    total = (g * fX - h * fY + k.muX * AX) * k.uX  # (u_r + u_l) / 2
+    diff = (h * fX + g * fY + k.muY * AY) * k.uY  # (u_r - u_l) / 2
+    return total + diff, total - diff
+
+
+def paper_torques(p: _PaperPlatform, c1: _PaperCaster, c2: _PaperCaster, f: tuple, wz, ax, ay, az) -> tuple:
+    """Eq 32 with E* of Eq 30: the wheel torques (u_r1, u_l1, u_r2, u_l2) for the platform
+    acceleration (ax, ay, az), per component."""
+    # In the platform frame. The steering-axis forces f = E* M xv' (Eq 30) there are m aX / 2
+    # along X at both axes (Eq 29) and, along Y, the shares of m aY and I phi'' that balance
+    # the platform (Eq 20).
+    cp, sp = f[0], f[1]
+    aX, aY = cp * ax + sp * ay, cp * ay - sp * ax
+    fX = p.half_m * aX
+    w2 = wz * wz
+    ur1, ul1 = _paper_caster_torques(c1, f[2], f[3], f[4], f[5], cp, sp, w2, aX, aY, az, fX)
+    ur2, ul2 = _paper_caster_torques(c2, f[6], f[7], f[8], f[9], cp, sp, w2, aX, aY, az, fX)
+    return ur1, ul1, ur2, ul2
 
 
 # The paper's matrices, literally (batched over the leading shape of the angles). These are
@@ -513,6 +533,12 @@ def _caster_constants(arm, m, I, Iw, r, d, s, sg, k) -> _Caster:
                    k / r, k * d / (r * s))
 
 
+def exact_constants(p: Any) -> tuple[_Caster, _Caster]:
+    """The constants of the machine's two caster assemblies for parameters p."""
+    return (_caster_constants(p.L1, p.m1, p.I1, p.Iw1, p.r1, p.d1, p.s1, p.sg1, p.k1),
+            _caster_constants(-p.L2, p.m2, p.I2, p.Iw2, p.r2, p.d2, p.s2, p.sg2, p.k2))
+
+
 class ExactModel(Model):
     """The machine from first principles, with the same bodies and parameters as the paper's.
 
@@ -539,88 +565,17 @@ class ExactModel(Model):
     name = "exact"
 
     def _prepare(self, p: Any) -> None:
-        self.c1 = _caster_constants(p.L1, p.m1, p.I1, p.Iw1, p.r1, p.d1, p.s1, p.sg1, p.k1)
-        self.c2 = _caster_constants(-p.L2, p.m2, p.I2, p.Iw2, p.r2, p.d2, p.s2, p.sg2, p.k2)
+        self.c1, self.c2 = exact_constants(p)
         self._casters = {math: (self.c1, self.c2), np: (_operands(self.c1), _operands(self.c2))}  # by namespace
 
-    @staticmethod
-    def _inertia(k: _Caster, aX, aY, om, vX, vY) -> tuple:
-        """Generalised inertia force of one caster assembly at its steering axis, caster frame.
-
-        aX, aY: inertial acceleration of the steering axis along Xi, Yi [m/s^2]; om = phi_i'
-        [rad/s]; vX, vY: the axis's velocity along Xi, Yi [m/s]. Returns (QX, QY, alpha):
-        the force at the steering axis, along Xi and Yi, that accelerates the assembly and
-        spins its wheels (wheels' drive = pin reaction on the platform + Q) [N], and phi_i''
-        [rad/s^2].
-        """
-        alpha = (aY - om * vX) / k.s  # phi_i'': Eq 4 differentiated in the rotating frame
-        spin = aX + om * vY  # r (w_r' + w_l') / 2, from Eq 3
-        QX = k.m * (aX + k.e * om * om) + k.wX * spin  # c.g. acceleration along Xi, wheel spin
-        QY = k.msg_s * (aY - k.e * alpha) + k.J_s * alpha  # c.g. along Yi, turning, wheel spin
-        return QX, QY, alpha
-
-    @staticmethod
-    def _geometry(k: _Caster, cp, sp, c, n, wz) -> tuple:
-        """(g, h, zX, zY, aX0, aY0): the platform's X axis along Xi and Yi, the yaw column of
-        P_i, and the steering axis's acceleration in frame i when xv' = 0 (centripetal)."""
-        g, h = c * cp + n * sp, c * sp - n * cp
-        w2 = wz * wz
-        return g, h, -k.arm * h, k.arm * g, -k.arm * w2 * g, -k.arm * w2 * h
-
     def _equations(self, xp: ModuleType, f: tuple, wz: Any, ur1, ul1, ur2, ul2) -> tuple:
-        """M xv' = b with b = J^T K u - h, per component: (m00, m01, m02, m11, m12, m22, b0, b1, b2)."""
-        p = self.p
-        c1, c2 = self._casters[xp]
-        cp, sp = f[0], f[1]
-        w2 = wz * wz
-        m00, m01, m02, m11, m12, m22 = p.m, 0.0, 0.0, p.m, 0.0, p.I
-        b0 = b1 = b2 = 0.0
-        for k, c, n, vX, vY, ur, ul in ((c1, f[2], f[3], f[4], f[5], ur1, ul1), (c2, f[6], f[7], f[8], f[9], ur2, ul2)):
-            zX, zY = k.arm * (n * cp - c * sp), k.arm * (c * cp + n * sp)  # as in _geometry
-            QX, QY, _ = self._inertia(k, -zY * w2, zX * w2, vY / k.s, vX, vY)  # pin's centripetal
-            # Caster-frame force left for the platform at xv' = 0: the drive minus the
-            # velocity-product part of the caster's inertia.
-            FX = k.tX * (ur + ul) - QX
-            FY = k.tY * (ur - ul) - QY
-            # With P_i = [[c, n, zX], [-n, c, zY]]: b += P_i^T F_i, M += P_i^T diag(muX, muY) P_i.
-            # (No in-place +=: for a fleet, m00 starts as the parameter array p.m itself.)
-            b0 = b0 + c * FX - n * FY
-            b1 = b1 + n * FX + c * FY
-            b2 = b2 + zX * FX + zY * FY
-            mx, my = k.muX, k.muY
-            mxc, mxn, myc, myn = mx * c, mx * n, my * c, my * n
-            m00 = m00 + mxc * c + myn * n
-            m01 = m01 + (mxc - myc) * n
-            m02 = m02 + mxc * zX - myn * zY
-            m11 = m11 + mxn * n + myc * c
-            m12 = m12 + mxn * zX + myc * zY
-            m22 = m22 + mx * zX * zX + my * zY * zY
-        return m00, m01, m02, m11, m12, m22, b0, b1, b2
+        return exact_equations(self.p, *self._casters[xp], f, wz, ur1, ul1, ur2, ul2)
 
     def accelerations_from_frame(self, xp, f, wz, ur1, ul1, ur2, ul2):
-        return solve_symmetric3(*self._equations(xp, f, wz, ur1, ul1, ur2, ul2))
+        return exact_accelerations(self.p, *self._casters[xp], f, wz, ur1, ul1, ur2, ul2)
 
     def torques_from_frame(self, xp, f, wz, ax, ay, az):
-        p = self.p
-        cp, sp = f[0], f[1]
-        # Pin reactions on the platform, platform-frame components: Newton-Euler of the
-        # platform (Eq 20) with Eq 29, equal X components at the two steering axes.
-        FX, FY, Tz = p.m * (cp * ax + sp * ay), p.m * (cp * ay - sp * ax), p.I * az
-        L = p.L1 + p.L2
-        fX = 0.5 * FX
-        out = []
-        c1, c2 = self._casters[xp]
-        for k, c, n, vX, vY, fY in ((c1, f[2], f[3], f[4], f[5], (p.L2 * FY + Tz) / L),
-                                    (c2, f[6], f[7], f[8], f[9], (p.L1 * FY - Tz) / L)):
-            g, h, zX, zY, aX0, aY0 = self._geometry(k, cp, sp, c, n, wz)
-            aX = c * ax + n * ay + zX * az + aX0  # steering axis's acceleration in frame i
-            aY = -n * ax + c * ay + zY * az + aY0
-            QX, QY, _ = self._inertia(k, aX, aY, vY / k.s, vX, vY)
-            # Drive needed along Xi and Yi: the pin reaction on the caster plus its inertia.
-            total = (g * fX - h * fY + QX) / k.tX  # u_r + u_l
-            diff = (h * fX + g * fY + QY) / k.tY  # u_r - u_l
-            out += [0.5 * (total + diff), 0.5 * (total - diff)]
-        return tuple(out)
+        return exact_torques(self.p, *self._casters[xp], f, wz, ax, ay, az)
 
     # -- what the equations of motion are made of (for tests and for users) -------------------
 
@@ -670,11 +625,11 @@ class ExactModel(Model):
         joint, traction, lateral = [], [], []
         for k, c, n, vX, vY, ur, ul in ((self.c1, f[2], f[3], f[4], f[5], u[0], u[1]),
                                         (self.c2, f[6], f[7], f[8], f[9], u[2], u[3])):
-            _, _, zX, zY, aX0, aY0 = self._geometry(k, cp, sp, c, n, wz)
+            _, _, zX, zY, aX0, aY0 = _exact_geometry(k, cp, sp, c, n, wz)
             aX = c * ax + n * ay + zX * az + aX0
             aY = -n * ax + c * ay + zY * az + aY0
             om = vY / k.s
-            QX, QY, alpha = self._inertia(k, aX, aY, om, vX, vY)
+            QX, QY, alpha = _exact_inertia(k, aX, aY, om, vX, vY)
             fX, fY = k.tX * (ur + ul) - QX, k.tY * (ur - ul) - QY  # on the platform, frame i
             joint += [c * fX - n * fY, n * fX + c * fY]
             spin = aX + om * vY
@@ -684,6 +639,92 @@ class ExactModel(Model):
             lateral.append(k.m * (aY - k.e * alpha) + fY)  # Yi: m a_g = ground - pin
         parts = (a, joint, traction, lateral)
         return ConstraintForces(*(assemble(part, single, batch) for part in parts))
+
+
+
+def _exact_inertia(k: _Caster, aX, aY, om, vX, vY) -> tuple:
+    """Generalised inertia force of one caster assembly at its steering axis, caster frame.
+
+    aX, aY: inertial acceleration of the steering axis along Xi, Yi [m/s^2]; om = phi_i'
+    [rad/s]; vX, vY: the axis's velocity along Xi, Yi [m/s]. Returns (QX, QY, alpha): the
+    force at the steering axis, along Xi and Yi, that accelerates the assembly and spins its
+    wheels (wheels' drive = pin reaction on the platform + Q) [N], and phi_i'' [rad/s^2].
+    """
+    alpha = (aY - om * vX) / k.s  # phi_i'': Eq 4 differentiated in the rotating frame
+    spin = aX + om * vY  # r (w_r' + w_l') / 2, from Eq 3
+    QX = k.m * (aX + k.e * om * om) + k.wX * spin  # c.g. acceleration along Xi, wheel spin
+    QY = k.msg_s * (aY - k.e * alpha) + k.J_s * alpha  # c.g. along Yi, turning, wheel spin
+    return QX, QY, alpha
+
+
+def _exact_geometry(k: _Caster, cp, sp, c, n, wz) -> tuple:
+    """(g, h, zX, zY, aX0, aY0): the platform's X axis along Xi and Yi, the yaw column of
+    P_i, and the steering axis's acceleration in frame i when xv' = 0 (centripetal)."""
+    g, h = c * cp + n * sp, c * sp - n * cp
+    w2 = wz * wz
+    return g, h, -k.arm * h, k.arm * g, -k.arm * w2 * g, -k.arm * w2 * h
+
+
+def _exact_add_caster(k: _Caster, c, n, vX, vY, cp, sp, w2, ur, ul, m00, m01, m02, m11, m12, m22, b0, b1, b2):
+    """(m00, m01, m02, m11, m12, m22, b0, b1, b2) with one caster's part of M and b added."""
+    zX, zY = k.arm * (n * cp - c * sp), k.arm * (c * cp + n * sp)  # as in _exact_geometry
+    QX, QY, _ = _exact_inertia(k, -zY * w2, zX * w2, vY / k.s, vX, vY)  # pin's centripetal
+    # Caster-frame force left for the platform at xv' = 0: the drive minus the velocity-product
+    # part of the caster's inertia.
+    FX = k.tX * (ur + ul) - QX
+    FY = k.tY * (ur - ul) - QY
+    # With P_i = [[c, n, zX], [-n, c, zY]]: b += P_i^T F_i, M += P_i^T diag(muX, muY) P_i (no
+    # in-place +=: for a fleet, m00 starts as the parameter array p.m itself).
+    mx, my = k.muX, k.muY
+    mxc, mxn, myc, myn = mx * c, mx * n, my * c, my * n
+    return (m00 + mxc * c + myn * n, m01 + (mxc - myc) * n, m02 + mxc * zX - myn * zY, m11 + mxn * n + myc * c,
+            m12 + mxn * zX + myc * zY, m22 + mx * zX * zX + my * zY * zY,
+            b0 + c * FX - n * FY, b1 + n * FX + c * FY, b2 + zX * FX + zY * FY)
+
+
+def exact_equations(p: Any, c1: _Caster, c2: _Caster, f: tuple, wz, ur1, ul1, ur2, ul2) -> tuple:
+    """M xv' = b with b = J^T K u - h, per component: (m00, m01, m02, m11, m12, m22, b0, b1, b2).
+    ``p``: the platform's m, I (and L1, L2) by attribute."""
+    cp, sp = f[0], f[1]
+    w2 = wz * wz
+    first = _exact_add_caster(c1, f[2], f[3], f[4], f[5], cp, sp, w2, ur1, ul1, p.m, 0.0, 0.0, p.m, 0.0, p.I,
+                              0.0, 0.0, 0.0)
+    m00, m01, m02, m11, m12, m22, b0, b1, b2 = first
+    return _exact_add_caster(c2, f[6], f[7], f[8], f[9], cp, sp, w2, ur2, ul2, m00, m01, m02, m11, m12, m22,
+                             b0, b1, b2)
+
+
+def exact_accelerations(p: Any, c1: _Caster, c2: _Caster, f: tuple, wz, ur1, ul1, ur2, ul2) -> tuple:
+    """The machine's platform acceleration (x'', y'', phi'') for wheel torques u, per component."""
+    m00, m01, m02, m11, m12, m22, b0, b1, b2 = exact_equations(p, c1, c2, f, wz, ur1, ul1, ur2, ul2)
+    return solve_symmetric3(m00, m01, m02, m11, m12, m22, b0, b1, b2)
+
+
+def _exact_caster_torques(k: _Caster, c, n, vX, vY, cp, sp, wz, ax, ay, az, fX, fY) -> tuple:
+    """One caster's (u_r, u_l) for the platform acceleration (ax, ay, az), world frame, given
+    the pin reaction on the platform, fX and fY along the platform's X and Y axes [N]."""
+    g, h, zX, zY, aX0, aY0 = _exact_geometry(k, cp, sp, c, n, wz)
+    aX = c * ax + n * ay + zX * az + aX0  # steering axis's acceleration in frame i
+    aY = -n * ax + c * ay + zY * az + aY0
+    QX, QY, _ = _exact_inertia(k, aX, aY, vY / k.s, vX, vY)
+    # Drive needed along Xi and Yi: the pin reaction on the caster plus its inertia.
+    total = (g * fX - h * fY + QX) / k.tX  # u_r + u_l
+    diff = (h * fX + g * fY + QY) / k.tY  # u_r - u_l
+    return 0.5 * (total + diff), 0.5 * (total - diff)
+
+
+def exact_torques(p: Any, c1: _Caster, c2: _Caster, f: tuple, wz, ax, ay, az) -> tuple:
+    """The machine's wheel torques (u_r1, u_l1, u_r2, u_l2) for the platform acceleration
+    (ax, ay, az), the fourth resolved by Eq 29 on the true pin reactions, per component."""
+    cp, sp = f[0], f[1]
+    # Pin reactions on the platform, platform-frame components: Newton-Euler of the platform
+    # (Eq 20) with Eq 29, equal X components at the two steering axes.
+    FX, FY, Tz = p.m * (cp * ax + sp * ay), p.m * (cp * ay - sp * ax), p.I * az
+    L = p.L1 + p.L2
+    fX = 0.5 * FX
+    ur1, ul1 = _exact_caster_torques(c1, f[2], f[3], f[4], f[5], cp, sp, wz, ax, ay, az, fX, (p.L2 * FY + Tz) / L)
+    ur2, ul2 = _exact_caster_torques(c2, f[6], f[7], f[8], f[9], cp, sp, wz, ax, ay, az, fX, (p.L1 * FY - Tz) / L)
+    return ur1, ul1, ur2, ul2
 
 
 MODELS: dict[str, type[Model]] = {"paper": PaperModel, "exact": ExactModel}

@@ -81,12 +81,16 @@ def caster_frame_velocities(xp: ModuleType, p: Any, phi, phi1, phi2, vx, vy, wz)
     Returns (cp, sp, c1, n1, vX1, vY1, c2, n2, vX2, vY2): the platform's cos/sin phi, each
     caster's cos/sin phi_i, and the components of steering axis i's velocity along Xi and Yi.
     """
-    cp, sp = xp.cos(phi), xp.sin(phi)
+    return frame_from_trig(p, xp.cos(phi), xp.sin(phi), xp.cos(phi1), xp.sin(phi1), xp.cos(phi2), xp.sin(phi2),
+                           vx, vy, wz)
+
+
+def frame_from_trig(p: Any, cp, sp, c1, n1, c2, n2, vx, vy, wz) -> tuple:
+    """:func:`caster_frame_velocities` from the cosines and sines of phi, phi1, phi2 (plain
+    arithmetic on ``p.L1``, ``p.L2``, so :mod:`twin.compiled` can compile it too)."""
     sw, cw = sp * wz, cp * wz
     v1x, v1y = vx - p.L1 * sw, vy + p.L1 * cw
     v2x, v2y = vx + p.L2 * sw, vy - p.L2 * cw
-    c1, n1 = xp.cos(phi1), xp.sin(phi1)
-    c2, n2 = xp.cos(phi2), xp.sin(phi2)
     return (
         cp, sp,
         c1, n1, c1 * v1x + n1 * v1y, c1 * v1y - n1 * v1x,

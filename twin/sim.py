@@ -5,6 +5,12 @@ values and computes u_k; the plant then integrates over [t_k, t_k + T) with u_k 
 zero-order hold), by fixed-step RK4 with ``substeps`` steps per period. Time is k T with k
 an integer, so it never drifts.
 
+Two backends run the same equations: ``python`` (Python floats for one robot, NumPy arrays
+for a fleet) and ``compiled`` (:mod:`twin.compiled`, the same functions compiled with Numba,
+robot by robot). ``auto``, the default, takes the compiled kernels whenever they know both
+models (the paper's and the machine's) and Numba is installed. For one robot the two
+backends agree to the last bit.
+
 The plant state is q (5), xv (3) and the wheels' integrated angles theta (4) [rad]. One
 robot has q of shape (5,); a fleet of N robots (N, 5), stepped as one batch.
 
@@ -30,6 +36,7 @@ from twin.kinematics import caster_frame_velocities, wheel_rates_from_frame
 from twin.params import RobotParams
 
 __all__ = [
+    "BACKENDS",
     "CSV_COLUMNS",
     "SCENARIOS",
     "Run",
@@ -43,6 +50,7 @@ __all__ = [
 ]
 
 DESIRED_BLOCK = 256  # sampling instants of desired values evaluated at once
+BACKENDS = ("auto", "compiled", "python")
 
 
 class Sample(NamedTuple):
@@ -107,6 +115,7 @@ class Simulation:
     xv0 : initial velocity, same leading shape (default at rest).
     period : sampling period T [s].
     substeps : RK4 steps per period.
+    backend : ``auto``, ``compiled`` or ``python`` (see the module's docstring).
     """
 
     def __init__(
@@ -118,11 +127,14 @@ class Simulation:
         xv0: np.ndarray | None = None,
         period: float = 0.02,
         substeps: int = 1,
+        backend: str = "auto",
     ) -> None:
         if not (isinstance(period, (int, float)) and math.isfinite(period) and period > 0):
             raise ValueError(f"period must be a positive number of seconds, got {period!r}")
         if not (isinstance(substeps, int) and substeps >= 1):
             raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
+        if backend not in BACKENDS:
+            raise ValueError(f"unknown backend {backend!r}; known: {', '.join(BACKENDS)}")
         q0 = np.asarray(q0, dtype=float)
         if q0.ndim not in (1, 2) or q0.shape[-1] != 5:
             raise ValueError(f"q0 must have shape (5,) or (N, 5), got {q0.shape}")
@@ -139,10 +151,42 @@ class Simulation:
         self._frame: tuple | None = None
         self._geometry: tuple | None = None
         self._desired: dict[int, tuple[int, np.ndarray, list]] = {}
+        self._requested_backend = backend
+        self._kernel_cache: tuple | None = None
+        self._frames: tuple | None = None  # (k, kernels, u, its array, caster frames) from the compiled controller
+        self._y_column: np.ndarray | None = None
+        self._compiled = _load_compiled() if backend != "python" else None
+        if backend == "compiled":
+            if self._compiled is None:
+                raise ValueError("backend 'compiled' needs Numba (pip install numba)")
+            if self._kernels() is None:
+                raise ValueError(f"backend 'compiled' knows the models {', '.join(_MODEL_NAMES)}; "
+                                 f"got plant {type(plant).__name__}, controller {type(controller.model).__name__}")
         self.reset(q0, xv0)
         self.set_trajectory(trajectory)
 
     # -- state ---------------------------------------------------------------------------
+
+    @property
+    def backend(self) -> str:
+        """The backend stepping the current plant and controller: ``compiled`` or ``python``."""
+        return "python" if self._kernels() is None else "compiled"
+
+    def _kernels(self) -> tuple | None:
+        """(plant code, plant constants, controller code, controller constants) for
+        :mod:`twin.compiled`, or None when the Python backend steps these models."""
+        if self._compiled is None:
+            return None
+        plant, model = self.plant, self.controller.model
+        cached = self._kernel_cache
+        if (cached is None or cached[0] is not plant or cached[1] is not plant.p or cached[2] is not model
+                or cached[3] is not model.p):
+            codes = self._compiled.kind(plant), self._compiled.kind(model)
+            kernels = None
+            if None not in codes:
+                kernels = (codes[0], self._compiled.constants(plant), codes[1], self._compiled.constants(model))
+            cached = self._kernel_cache = (plant, plant.p, model, model.p, kernels)
+        return cached[4]
 
     @property
     def t(self) -> float:
@@ -175,6 +219,8 @@ class Simulation:
         self._y = y[:, 0].tolist() if self.single else y
         self._cached = None
         self._frame = None
+        self._frames = None
+        self._y_column = None
 
     def restart(self, q0: np.ndarray | None = None, xv0: np.ndarray | None = None) -> None:
         """Back to t = 0 with every robot at q0, xv0."""
@@ -209,7 +255,13 @@ class Simulation:
 
     def _desired_at(self, k: int) -> tuple[list, list, list]:
         """Desired pose, velocity, acceleration at instant k, per component."""
+        return self._desired_values(k)[0]
+
+    def _desired_values(self, k: int) -> tuple[tuple, np.ndarray]:
+        """Desired values at instant k: per component (as :meth:`_desired_at`) and as one
+        (9, 1) or (9, N) array, [pose; velocity; acceleration]."""
         blocks = []
+        arrays = []
         for tr, _ in self._groups:
             entry = self._desired.get(id(tr))
             if entry is None or not (entry[0] <= k < entry[0] + DESIRED_BLOCK):
@@ -217,13 +269,14 @@ class Simulation:
                 block = np.stack(tr.sample(times), axis=1)  # (BLOCK, 3 [pos, vel, acc], 3)
                 entry = (k, block, block.tolist() if self.single else [])  # floats for one robot
                 self._desired[id(tr)] = entry
-            blocks.append(entry[2 if self.single else 1][k - entry[0]])
+            arrays.append(entry[1][k - entry[0]])
+            blocks.append(entry[2][k - entry[0]] if self.single else arrays[-1])
         if len(blocks) == 1:
-            return blocks[0]
+            return blocks[0], arrays[0].reshape(9, 1)
         out = np.empty((3, 3, self.n_robots))
-        for (_, idx), block in zip(self._groups, blocks):
+        for (_, idx), block in zip(self._groups, arrays):
             out[:, :, idx] = block[:, :, None]
-        return out[0], out[1], out[2]
+        return (out[0], out[1], out[2]), out.reshape(9, self.n_robots)
 
     # -- control and stepping ------------------------------------------------------------
 
@@ -239,16 +292,34 @@ class Simulation:
     def _output(self) -> tuple:
         """(k, u, e, xd, xvd, xad) at the current instant, per component; cached per k."""
         if self._cached is None or self._cached[0] != self.k:
-            xp = math if self.single else np
-            xd, xvd, xad = self._desired_at(self.k)
+            (xd, xvd, xad), desired = self._desired_values(self.k)
             gains = self.controller.gains
             if self._gain_cache is None or self._gain_cache[0] is not gains:
-                self._gain_cache = (gains, self.controller.gain_components())
-            kp, kv = self._gain_cache[1]
-            frame = self._plant_frame() if self._same_geometry() else None
-            u, e = self.controller.compute(xp, self._y, xd, xvd, xad, kp, kv, frame)
+                columns = [np.array(g.reshape(-1, 3).T, order="C") for g in (gains.kp, gains.kv)]  # (3, 1 or N)
+                self._gain_cache = (gains, self.controller.gain_components(), columns)
+            kernels = self._kernels()
+            if kernels is None:
+                kp, kv = self._gain_cache[1]
+                frame = self._plant_frame() if self._same_geometry() else None
+                u, e = self.controller.compute(math if self.single else np, self._y, xd, xvd, xad, kp, kv, frame)
+            else:
+                U, E, F = np.empty((4, self.n_robots)), np.empty((3, self.n_robots)), np.empty((10, self.n_robots))
+                self._compiled.control(kernels[2], kernels[3], self._state_array(), desired, *self._gain_cache[2], U, E,
+                                       F)
+                u, e = (U[:, 0].tolist(), E[:, 0].tolist()) if self.single else (tuple(U), tuple(E))
+                # For advance(): the torques as the kernel wants them and, if the plant's steering
+                # axes are the controller's, the caster frames for the first RK4 stage.
+                self._frames = (self.k, kernels, u, U, F if self._same_geometry() else None)
             self._cached = (self.k, u, e, xd, xvd, xad)
         return self._cached
+
+    def _state_array(self) -> np.ndarray:
+        """The state as a C-contiguous (12, N) array (for one robot, a copy kept until the state changes)."""
+        if not self.single:
+            return np.ascontiguousarray(self._y)
+        if self._y_column is None:
+            self._y_column = np.array(self._y).reshape(12, 1)
+        return self._y_column
 
     def _plant_frame(self) -> tuple:
         """The plant's caster frames (caster_frame_velocities) at the current instant, computed
@@ -290,14 +361,49 @@ class Simulation:
 
     def advance(self, u: Sequence[Any]) -> None:
         """Integrate one period with torques u held (per component), bypassing the controller."""
-        u = tuple(u)
-        xp = math if self.single else np
-        plant = self.plant
-        first = plant.rates(xp, self._y, u, self._plant_frame())
-        self._y = _rk4(lambda y: plant.rates(xp, y, u), self._y, self.period / self.substeps, self.substeps,
-                       self.single, first)
+        h = self.period / self.substeps
+        kernels = self._kernels()
+        if kernels is None:
+            u = tuple(u)
+            xp = math if self.single else np
+            plant = self.plant
+            first = plant.rates(xp, self._y, u, self._plant_frame())
+            self._y = _rk4(lambda y: plant.rates(xp, y, u), self._y, h, self.substeps, self.single, first)
+            self._y_column = None
+        else:
+            frames = self._frames
+            if not (frames is not None and frames[0] == self.k and frames[1] is kernels):
+                frames = (self.k, kernels, None, None, None)
+            if frames[2] is u:  # the controller's own output
+                torques = frames[3]
+            elif self.single:
+                torques = np.array(u, dtype=float).reshape(4, 1)
+            else:
+                torques = np.array(np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in u))).reshape(4, -1)
+            y = self._state_array().copy()
+            reuse = frames[4] is not None
+            self._compiled.integrate(kernels[0], kernels[1], y, torques, h, self.substeps,
+                                     frames[4] if reuse else _NO_FRAMES, reuse)
+            if self.single:
+                self._y, self._y_column = y[:, 0].tolist(), y
+            else:
+                self._y = y
         self.k += 1
         self._cached = None
+
+
+_MODEL_NAMES = tuple(dynamics.MODELS)
+_NO_FRAMES = np.empty((10, 1))  # stands for the frames when the compiled integrator computes its own
+
+
+def _load_compiled() -> Any:
+    """:mod:`twin.compiled`, or None when Numba is not installed (the Python backend then steps)."""
+    try:
+        from twin import compiled
+    except ImportError:
+        return None
+    compiled.ensure_ready()
+    return compiled
 
 
 _SLICES = {"q": (1, 6), "xv": (6, 9), "theta": (9, 13), "w": (13, 17), "u": (17, 21), "xd": (21, 24),
@@ -454,11 +560,13 @@ def build(
     kv: Any = None,
     substeps: int = 1,
     n_robots: int | None = None,
+    backend: str = "auto",
 ) -> Simulation:
     """A :class:`Simulation` of a scenario, with optional overrides.
 
     ``plant`` and ``controller`` name the models (see :data:`twin.dynamics.MODELS`);
-    ``n_robots`` makes a fleet of identical robots starting at the scenario's pose.
+    ``n_robots`` makes a fleet of identical robots starting at the scenario's pose;
+    ``backend`` as in :class:`Simulation`.
     """
     sc = scenario(spec) if isinstance(spec, str) else spec
     sc = replace(sc, kp=sc.kp if kp is None else kp, kv=sc.kv if kv is None else kv)
@@ -471,4 +579,4 @@ def build(
         xv0 = np.tile(xv0, (n_robots, 1))
     gains = Gains(sc.kp, sc.kv)
     return Simulation(plant_model, ResolvedAccelerationController(ctrl_model, gains), sc.trajectory, q0, xv0,
-                      period=sc.period, substeps=substeps)
+                      period=sc.period, substeps=substeps, backend=backend)
