@@ -151,7 +151,6 @@ class Simulation:
         self._frame: tuple | None = None
         self._geometry: tuple | None = None
         self._desired: dict[int, tuple[int, np.ndarray, list]] = {}
-        self._requested_backend = backend
         self._kernel_cache: tuple | None = None
         self._frames: tuple | None = None  # (k, kernels, u, its array, caster frames) from the compiled controller
         self._y_column: np.ndarray | None = None
