@@ -238,7 +238,7 @@ def test_bad_state_messages_are_refused(rng, change):
 
 
 def test_every_schema_is_a_valid_json_schema():
-    assert set(protocol.SCHEMAS) == {"state", "info", "reply", *(f"cmd/{v}" for v in protocol.VERBS)}
+    assert set(protocol.SCHEMAS) == {"state", "fleet/state", "info", "reply", *(f"cmd/{v}" for v in protocol.VERBS)}
     for schema in protocol.SCHEMAS.values():
         jsonschema.Draft202012Validator.check_schema(schema)
 

@@ -16,7 +16,9 @@ in this process (two processes, as a user runs them):
   of machine) and to Python subscribers of the first and the last robot; a fleet counts as
   served in real time when simulated time kept pace with the wall clock (within 1 %), at most
   1 % of ticks overran, the server dropped no tick, and the first and last robot's states
-  each arrived for at least 99 % of the ticks.
+  each arrived for at least 99 % of the ticks;
+- the same with ``--state fleet``: one message per tick for the whole fleet
+  (``omnitwin/@fleet/<name>/state``), every one of them decoded in Python by the subscriber.
 
 ``run(report)`` calls ``report(name, value, unit)`` once per figure.
 """
@@ -99,14 +101,25 @@ class _Served:
 class _Watcher:
     """Python subscribers decoding the states of a few robots, and a Zenoh-side sink for all."""
 
-    def __init__(self, session: Any, robots: Sequence[str] = ("robot0",)) -> None:
+    def __init__(self, session: Any, robots: Sequence[str] = ("robot0",), fleet: bool = False) -> None:
         import zenoh
 
         self.states: dict[str, list[tuple[float, protocol.State]]] = {r: [] for r in robots}
         self.first = threading.Event()
         self.recording = False
+        if fleet:  # every fleet message decoded, the robots' states taken from it
+            self._subs = [session.declare_subscriber(protocol.FLEET_STATE_ALL, self._decode_fleet)]
+            return
         self._subs = [session.declare_subscriber(protocol.STATE_ALL, zenoh.handlers.RingChannel(1))]
         self._subs += [session.declare_subscriber(protocol.state_key(r), self._decode) for r in robots]
+
+    def _decode_fleet(self, sample: Any) -> None:
+        received = time.time()
+        self.first.set()
+        if self.recording:
+            fleet = protocol.FleetState.from_json(sample.payload.to_bytes())
+            for robot, states in self.states.items():
+                states.append((received, fleet.state(robot)))
 
     def _decode(self, sample: Any) -> None:
         received = time.time()
@@ -147,13 +160,13 @@ def _latency_and_jitter(report: Report, seconds: float) -> None:
     report("zenoh: step jitter p99, 1 robot", _pct(late, 99) * 1e3, "ms")
 
 
-def _fleet_trial(n: int, seconds: float) -> dict[str, float]:
-    """Serve n robots at rate 1 for ``seconds``; what happened."""
+def _fleet_trial(n: int, seconds: float, state: str = "robot") -> dict[str, float]:
+    """Serve n robots at rate 1 for ``seconds``, publishing ``state`` topics; what happened."""
     edges = ("robot0", f"robot{n - 1}")
-    with _Served(["--rate", "1", "--scenario", "table3", "--robots", str(n)]) as served:
+    with _Served(["--rate", "1", "--scenario", "table3", "--robots", str(n), "--state", state]) as served:
         served.wait_ready(60)
         with open_session(connect=served.endpoint) as z:
-            watcher = _Watcher(z, sorted(set(edges)))
+            watcher = _Watcher(z, sorted(set(edges)), fleet=state == "fleet")
             if not watcher.first.wait(30):
                 raise RuntimeError(f"no state received from a fleet of {n}")
             time.sleep(1.0)
@@ -175,13 +188,14 @@ def _fleet_trial(n: int, seconds: float) -> dict[str, float]:
             "dropped": float(last.dropped), "received": received, "late_p99": _pct([s.late for s in states], 99)}
 
 
-def _largest_fleet(report: Report, seconds: float, fleets: Sequence[int]) -> None:
+def _largest_fleet(report: Report, seconds: float, fleets: Sequence[int], state: str = "robot") -> None:
     best: tuple[int, dict[str, float]] | None = None
+    topics = "robot topics" if state == "robot" else "--state fleet"
     for n in fleets:
         for attempt in (1, 2):  # a failure is tried once more: other processes share the cores
-            trial = _fleet_trial(n, seconds)
+            trial = _fleet_trial(n, seconds, state)
             verdict = "in real time" if trial["ok"] else "NOT in real time"
-            report(f"zenoh: fleet of {n} at T = 20 ms {verdict} (try {attempt}): overruns "
+            report(f"zenoh: fleet of {n} at T = 20 ms, {topics}, {verdict} (try {attempt}): overruns "
                    f"{trial.get('overruns', math.nan):g} of {trial['ticks']:g} ticks, pace "
                    f"{trial.get('pace', math.nan):.4f}, received {100 * trial.get('received', math.nan):.1f} %, "
                    f"late p99", trial.get("late_p99", math.nan) * 1e3, "ms")
@@ -190,7 +204,7 @@ def _largest_fleet(report: Report, seconds: float, fleets: Sequence[int]) -> Non
         if not trial["ok"]:
             break
         best = (n, trial)
-    report("zenoh: largest fleet served in real time at T = 20 ms (of the sizes tried)",
+    report(f"zenoh: largest fleet served in real time at T = 20 ms, {topics} (of the sizes tried)",
            float(best[0]) if best else 0.0, "robots")
 
 
@@ -203,3 +217,4 @@ def run(report: Report, seconds: float = 3.0, fleets: Sequence[int] = FLEETS) ->
     report("zenoh: load average over the last minute before these runs", os.getloadavg()[0], "")
     _latency_and_jitter(report, seconds)
     _largest_fleet(report, seconds, fleets)
+    _largest_fleet(report, seconds, fleets, state="fleet")

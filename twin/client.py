@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from twin import protocol
-from twin.protocol import State
+from twin.protocol import FleetState, State
 from twin.session import DEFAULT_ENDPOINT, SessionError, open_session
 
 __all__ = ["StateStream", "Subscription", "TwinClient", "TwinClientError"]
@@ -209,13 +209,25 @@ class TwinClient:
         """
         rid = self.robot if robot is None else robot
         key = protocol.STATE_ALL if rid == "*" else protocol.state_key(rid)
+        return self._subscribe(key, State.from_json, callback, maxlen)
+
+    def subscribe_fleet(self, callback: Callable[[FleetState], None] | None = None, server: str = "*",
+                        maxlen: int = 1000) -> Subscription | StateStream:
+        """Subscribe to ``omnitwin/@fleet/<server>/state`` (``server`` ``"*"`` for every server
+        publishing one): every robot of a server in one :class:`~twin.protocol.FleetState` per
+        tick, from a server run with ``--state fleet`` or ``both``. Otherwise as :meth:`subscribe`."""
+        key = protocol.FLEET_STATE_ALL if server == "*" else protocol.fleet_state_key(server)
+        return self._subscribe(key, FleetState.from_json, callback, maxlen)
+
+    def _subscribe(self, key: str, decode: Callable[[bytes], Any], callback: Callable[[Any], None] | None,
+                   maxlen: int) -> Subscription | StateStream:
         stream = StateStream(maxlen) if callback is None else None
         target = stream._push if stream is not None else callback
         holder: list[Subscription] = []
 
         def on_sample(sample: Any) -> None:
             try:
-                state = State.from_json(sample.payload.to_bytes())
+                state = decode(sample.payload.to_bytes())
             except protocol.ProtocolError as exc:
                 holder[0].bad_messages += 1
                 log.warning("undecodable state on %s: %s", sample.key_expr, exc)

@@ -12,6 +12,9 @@ Key space (``<id>`` is a robot id such as ``robot0``; see :func:`check_robot_id`
   ``{"ok": true, ...}`` or ``{"ok": false, "error": "..."}``;
 - ``omnitwin/<id>/info``: a queryable replying the robot's full current configuration;
 - ``omnitwin/<id>/alive``: a liveliness token held while the robot is served;
+- ``omnitwin/@fleet/<server>/state``: every robot of one server in one :class:`FleetState`
+  per tick, for large fleets (``--state fleet`` or ``both``); the ``@fleet`` chunk is verbatim
+  in Zenoh, so ``omnitwin/**/state`` never receives it;
 - hardware mode (the interface board emulated by ``omnitwin bridge``, :mod:`twin.bridge`):
   ``omnitwin/<id>/hw/dac`` (:class:`DacMessage`, controller to bridge),
   ``omnitwin/<id>/hw/counts`` (:class:`CountsMessage`, bridge to controller),
@@ -49,6 +52,8 @@ from twin.params import ParameterError, RobotParams
 __all__ = [
     "ALIVE_ALL",
     "ENCODING",
+    "FLEET_STATE_ALL",
+    "FLEET_STATE_SCHEMA",
     "FRAMES",
     "HW_SCHEMAS",
     "HW_STATUSES",
@@ -63,10 +68,12 @@ __all__ = [
     "STATE_ALL",
     "STATE_ARRAYS",
     "STATE_SCHEMA",
+    "STATE_TOPICS",
     "VERBS",
     "Command",
     "CountsMessage",
     "DacMessage",
+    "FleetState",
     "Pause",
     "ProtocolError",
     "Reset",
@@ -87,9 +94,11 @@ __all__ = [
     "dac_key",
     "decode_command",
     "decode_reply",
+    "encode_fleet_state",
     "encode_reply",
     "encode_states",
     "error_reply",
+    "fleet_state_key",
     "hw_schemas_markdown",
     "info_key",
     "ok_reply",
@@ -129,6 +138,12 @@ ALIVE_ALL = f"{PREFIX}/*/alive"
 """Every served robot's liveliness token."""
 INFO_ALL = f"{PREFIX}/*/info"
 """Every robot's info queryable."""
+FLEET = "@fleet"
+"""The key chunk of fleet-level messages; verbatim in Zenoh (wildcards do not match it)."""
+FLEET_STATE_ALL = f"{PREFIX}/{FLEET}/*/state"
+"""Every server's fleet state."""
+STATE_TOPICS = ("robot", "fleet", "both")
+"""What a server publishes every tick: one message per robot, one per fleet, or both."""
 
 
 def check_robot_id(robot_id: str) -> str:
@@ -158,6 +173,16 @@ def info_key(robot_id: str) -> str:
 def alive_key(robot_id: str) -> str:
     """``omnitwin/<id>/alive``."""
     return f"{PREFIX}/{check_robot_id(robot_id)}/alive"
+
+
+def fleet_state_key(server: str) -> str:
+    """``omnitwin/@fleet/<server>/state``; a server name follows the rules of a robot id."""
+    try:
+        check_robot_id(server)
+    except ProtocolError:
+        raise ProtocolError(f"invalid server name {server!r}: use 1-64 letters, digits, '_', '.' or '-', "
+                            "starting with a letter or digit") from None
+    return f"{PREFIX}/{FLEET}/{server}/state"
 
 
 def parse_key(key: str) -> tuple[str, str, str | None]:
@@ -682,6 +707,8 @@ _STATE_SCALARS: dict[str, tuple[dict[str, Any], str]] = {
 
 _STATE_DEFAULTS: dict[str, Any] = {"lockstep": False, "resets": 0, "bridge": "none", "fault": False, "missed": 0}
 """Values of the hardware-mode fields in ideal mode (and in recordings made before they existed)."""
+_FLEET_PER_ROBOT = ("resets", "bridge", "fault", "missed")
+"""State fields that differ between robots; a fleet message holds one list of them per field."""
 
 STATE_SCHEMA: dict[str, Any] = _object(
     {
@@ -693,6 +720,23 @@ STATE_SCHEMA: dict[str, Any] = _object(
     },
     required=[*_STATE_SCALARS, *STATE_ARRAYS],
     description="omnitwin/<id>/state: one robot at one tick. A non-finite number (a diverged run) is sent as null.",
+)
+
+FLEET_STATE_SCHEMA: dict[str, Any] = _object(
+    {
+        **{name: {**spec, "description": text} for name, (spec, text) in _STATE_SCALARS.items()
+           if name not in ("robot", *_FLEET_PER_ROBOT)},
+        "server": {"type": "string", "description": "the server's name (--name)"},
+        "robots": {"type": "array", "items": {"type": "string"}, "description": "robot ids, in the order of the lists"},
+        **{name: {"type": "array", "items": spec, "description": f"per robot: {text}"}
+           for name, (spec, text) in _STATE_SCALARS.items() if name in _FLEET_PER_ROBOT},
+        **{name: {"type": "array", "items": {"type": "array", "items": {"type": ["number", "null"]}, "minItems": n,
+                                             "maxItems": n},
+                  "description": f"per robot: {text}"} for name, (n, text) in STATE_ARRAYS.items()},
+    },
+    required=[*(name for name in _STATE_SCALARS if name != "robot"), "server", "robots", *STATE_ARRAYS],
+    description="omnitwin/@fleet/<server>/state: every robot of one server at one tick; the lists are in the order "
+                "of robots. A non-finite number is sent as null.",
 )
 
 _ENCODER = msgspec.json.Encoder()
@@ -771,7 +815,16 @@ def encode_states(robot_ids: Sequence[str], arrays: Mapping[str, np.ndarray],
     fields (``lockstep``, ``resets``, ``bridge``, ``fault``, ``missed``) may be left out: they
     then take their ideal-mode values.
     """
-    n = len(robot_ids)
+    head, per_robot, lists = _state_fields(len(robot_ids), arrays, per_robot, scalars)
+    encode = _ENCODER.encode
+    return [encode({**head, "robot": rid, **{name: v[i] for name, v in per_robot.items()},
+                    **{name: col[i] for name, col in lists.items()}})
+            for i, rid in enumerate(robot_ids)]
+
+
+def _state_fields(n: int, arrays: Mapping[str, np.ndarray], per_robot: Mapping[str, Sequence[Any]] | None,
+                  scalars: dict[str, Any]) -> tuple[dict[str, Any], dict[str, list], dict[str, list]]:
+    """(head, per_robot, arrays) of :func:`encode_states`' arguments, checked, as JSON-ready lists."""
     lists = {}
     for name, (size, _) in STATE_ARRAYS.items():
         lists[name] = np.broadcast_to(np.asarray(arrays[name], dtype=float), (n, size)).tolist()
@@ -784,11 +837,107 @@ def encode_states(robot_ids: Sequence[str], arrays: Mapping[str, np.ndarray],
     for name, values in per_robot.items():
         if len(values) != n:
             raise ValueError(f"encode_states: per_robot[{name!r}] needs {n} values, got {len(values)}")
-    head = {"schema": SCHEMA_VERSION, **scalars}
-    encode = _ENCODER.encode
-    return [encode({**head, "robot": rid, **{name: v[i] for name, v in per_robot.items()},
-                    **{name: col[i] for name, col in lists.items()}})
-            for i, rid in enumerate(robot_ids)]
+    return {"schema": SCHEMA_VERSION, **scalars}, per_robot, lists
+
+
+def encode_fleet_state(server: str, robot_ids: Sequence[str], arrays: Mapping[str, np.ndarray],
+                       per_robot: Mapping[str, Sequence[Any]] | None = None, **scalars: Any) -> bytes:
+    """The fleet message of one tick (``omnitwin/@fleet/<server>/state``): the arguments of
+    :func:`encode_states`, every robot in one JSON document, arrays of shape (N, length)."""
+    head, per_robot, lists = _state_fields(len(robot_ids), arrays, per_robot, scalars)
+    for name in _FLEET_PER_ROBOT:  # always one value per robot here
+        if name in head:
+            per_robot[name] = [head.pop(name)] * len(robot_ids)
+    return _ENCODER.encode({**head, "server": server, "robots": list(robot_ids), **per_robot, **lists})
+
+
+
+
+@dataclasses.dataclass(frozen=True)
+class FleetState:
+    """Every robot of one server at one tick (``omnitwin/@fleet/<server>/state``).
+
+    The tick's fields as in :class:`State`; ``robots`` the ids, in the order of every array:
+    ``q`` (N, 5), ``xv`` (N, 3), ``theta`` ``w`` ``u`` (N, 4), ``xd`` ``xvd`` ``xad`` ``e``
+    (N, 3), and per robot ``resets``, ``bridge``, ``fault``, ``missed`` (N,).
+    """
+
+    schema: int
+    server: str
+    robots: tuple[str, ...]
+    seq: int
+    k: int
+    t: float
+    wall: float
+    period: float
+    running: bool
+    clock: str
+    mode: str
+    rate: float
+    overruns: int
+    late: float
+    dropped: int
+    lockstep: bool
+    q: np.ndarray
+    xv: np.ndarray
+    theta: np.ndarray
+    w: np.ndarray
+    u: np.ndarray
+    xd: np.ndarray
+    xvd: np.ndarray
+    xad: np.ndarray
+    e: np.ndarray
+    resets: tuple[int, ...]
+    bridge: tuple[str, ...]
+    fault: tuple[bool, ...]
+    missed: tuple[int, ...]
+
+    @classmethod
+    def from_json(cls, raw: bytes | str) -> FleetState:
+        """Decode and check a fleet message (``null`` numbers become NaN)."""
+        try:
+            d = _FLEET_DECODER.decode(raw)
+        except msgspec.ValidationError as exc:
+            raise ProtocolError(f"fleet state: {exc}") from None
+        except msgspec.DecodeError as exc:
+            raise ProtocolError(f"fleet state is not valid JSON: {exc}") from None
+        if d.schema != SCHEMA_VERSION:
+            raise ProtocolError(f"fleet state: schema version {d.schema!r}, this client speaks {SCHEMA_VERSION}")
+        n = len(d.robots)
+        values: dict[str, Any] = {f.name: getattr(d, f.name) for f in dataclasses.fields(cls)}
+        values["robots"] = tuple(d.robots)
+        for name, (size, _) in STATE_ARRAYS.items():
+            try:
+                values[name] = np.array(getattr(d, name), dtype=float).reshape(n, size)  # null -> NaN
+            except ValueError:
+                raise ProtocolError(f"fleet state: {name}: must be {n} lists of {size} numbers") from None
+        for name in _FLEET_PER_ROBOT:
+            if len(values[name]) != n:
+                raise ProtocolError(f"fleet state: {name}: must be a list of {n} values")
+            values[name] = tuple(values[name])
+        return cls(**values)
+
+    def state(self, robot: str) -> State:
+        """One robot's :class:`State`, as ``omnitwin/<robot>/state`` carries it."""
+        try:
+            i = self.robots.index(robot)
+        except ValueError:
+            raise ProtocolError(f"robot {robot!r} is not in this fleet (server {self.server!r})") from None
+        fields = {f.name: getattr(self, f.name) for f in dataclasses.fields(State)
+                  if f.name not in STATE_ARRAYS and f.name not in _FLEET_PER_ROBOT and f.name != "robot"}
+        return State(**fields, robot=robot, **{name: tuple(getattr(self, name)[i].tolist()) for name in STATE_ARRAYS},
+                     **{name: getattr(self, name)[i] for name in _FLEET_PER_ROBOT})
+
+
+# The fleet message's types, checked by msgspec in C (a 1000-robot message in a few ms): the
+# fields of FleetState, with lists where it holds arrays and tuples.
+_WIRE_TYPES: dict[str, Any] = {
+    "int": int, "float": float, "str": str, "bool": bool, "robots": list[str], "resets": list[int],
+    "bridge": list[str], "fault": list[bool], "missed": list[int],
+    **{name: list[list[float | None]] for name in STATE_ARRAYS},
+}
+_FLEET_DECODER = msgspec.json.Decoder(msgspec.defstruct(
+    "FleetWire", [(f.name, _WIRE_TYPES.get(f.name) or _WIRE_TYPES[f.type]) for f in dataclasses.fields(FleetState)]))
 
 
 # -- schemas for the documentation ------------------------------------------------------
@@ -817,18 +966,21 @@ INFO_SCHEMA: dict[str, Any] = {
         "gains": {"type": "object", "description": "{kp: [3], kv: [3]}"},
         "trajectory": {"type": "object", "description": "{name, its parameters, frame, t0 [s], origin [x, y, phi]}"},
         "initial": {"type": "object", "description": "{q0: [5], xv0: [3]}: what reset goes back to"},
-        "keys": {"type": "object", "description": "this robot's keys"},
+        "keys": {"type": "object", "description": "this robot's keys (fleet_state among them when published)"},
         "verbs": {"type": "array", "items": {"type": "string"}},
+        "server": {"type": "string", "description": "the server's name, in omnitwin/@fleet/<server>/state"},
+        "state_topics": {"enum": list(STATE_TOPICS), "description": "what state the server publishes"},
     },
 }
 
 SCHEMAS: dict[str, dict[str, Any]] = {
     "state": STATE_SCHEMA,
+    "fleet/state": FLEET_STATE_SCHEMA,
     "info": INFO_SCHEMA,
     "reply": REPLY_SCHEMA,
     **{f"cmd/{verb}": cls.schema for verb, cls in VERBS.items()},
 }
-"""Every JSON schema by key suffix: state, info, reply and cmd/<verb>."""
+"""Every JSON schema by key suffix: state, fleet/state, info, reply and cmd/<verb>."""
 
 
 def schemas_markdown() -> str:

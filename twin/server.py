@@ -40,6 +40,7 @@ from __future__ import annotations
 import collections
 import concurrent.futures
 import functools
+import gc
 import logging
 import math
 import platform
@@ -63,7 +64,8 @@ from twin.session import DEFAULT_ENDPOINT, SessionError, open_session
 if TYPE_CHECKING:
     from twin.bridge import HardwareConfig, HardwareMode
 
-__all__ = ["Observers", "ServerConfig", "ServerError", "Snapshot", "TwinServer", "encode_snapshot"]
+__all__ = ["Observers", "ServerConfig", "ServerError", "Snapshot", "TwinServer", "encode_fleet_snapshot",
+           "encode_snapshot", "freeze_heap"]
 
 log = logging.getLogger("twin.server")
 
@@ -92,7 +94,10 @@ class ServerConfig:
     loop may fall behind before it skips slots. Zenoh (``zenoh`` False serves in-process
     only): ``listen`` and ``connect`` endpoints, ``zenoh_config`` a Zenoh JSON5 file;
     ``command_timeout`` [s] a queryable waits for the loop; ``publish_backlog`` robot states
-    the publisher may hold before dropping ticks (at most 4096 ticks).
+    the publisher may hold before dropping ticks (at most 4096 ticks). State out:
+    ``state_topics`` "robot" (``omnitwin/<id>/state``, one message per robot per tick),
+    "fleet" (``omnitwin/@fleet/<name>/state``, one message per tick for every robot: for
+    fleets too large to publish robot by robot) or "both"; ``name`` names the server there.
     """
 
     scenario: str = "table3"
@@ -120,6 +125,8 @@ class ServerConfig:
     zenoh_config: str | Path | None = None
     command_timeout: float = 5.0
     publish_backlog: int = 65536
+    state_topics: str = "robot"
+    name: str = "twin"
 
     def ids(self) -> list[str]:
         """The robot ids served, validated."""
@@ -327,6 +334,32 @@ class _Fleet:
         }
 
 
+def freeze_heap() -> None:
+    """Exempt every object alive now (modules, compiled code, the server's setup) from Python's
+    garbage collections (``gc.freeze``). A full collection walks every tracked object: with
+    Numba loaded some 140 000, about 40 ms here, run about once a second under a large
+    fleet's allocations, and each one a late tick. Called when the loop starts and when a
+    viewer has been set up; objects frozen are simply never collected."""
+    gc.freeze()
+
+
+class _Ring:
+    """The last ``capacity`` floats, in a NumPy array: a deque of 100 000 floats would cost every
+    full garbage collection 100 000 visits (several ms, a late tick), an array none."""
+
+    def __init__(self, capacity: int) -> None:
+        self._data = np.empty(capacity)
+        self._count = 0
+
+    def append(self, value: float) -> None:
+        self._data[self._count % len(self._data)] = value
+        self._count += 1
+
+    def values(self) -> np.ndarray:
+        """The values kept (in no particular order), a copy."""
+        return self._data[:min(self._count, len(self._data))].copy()
+
+
 Observer = Callable[[Snapshot], None]
 CommandObserver = Callable[[str, str, Any, dict[str, Any]], None]
 
@@ -334,14 +367,22 @@ CommandObserver = Callable[[str, str, Any, dict[str, Any]], None]
 def encode_snapshot(snap: Snapshot, dropped: int = 0) -> list[bytes]:
     """Every robot's state message at ``snap``, as published on ``omnitwin/<id>/state``
     (``dropped``: ticks the publisher has dropped so far)."""
+    return protocol.encode_states(snap.robot_ids, **_state_fields(snap, dropped))
+
+
+def encode_fleet_snapshot(snap: Snapshot, server: str, dropped: int = 0) -> bytes:
+    """The fleet message at ``snap``, as published on ``omnitwin/@fleet/<server>/state``."""
+    return protocol.encode_fleet_state(server, snap.robot_ids, **_state_fields(snap, dropped))
+
+
+def _state_fields(snap: Snapshot, dropped: int) -> dict[str, Any]:
     s = snap.sample
     per_robot: dict[str, Any] = {"resets": snap.resets or (0,) * len(snap.robot_ids)}
     if snap.bridge:
         per_robot.update(bridge=snap.bridge, fault=snap.fault, missed=snap.missed)
-    return protocol.encode_states(
-        snap.robot_ids,
-        {"q": s.q, "xv": s.xv, "theta": s.theta, "w": s.w, "u": s.u, "xd": s.xd, "xvd": s.xvd, "xad": s.xad,
-         "e": s.e},
+    return dict(
+        arrays={"q": s.q, "xv": s.xv, "theta": s.theta, "w": s.w, "u": s.u, "xd": s.xd, "xvd": s.xvd, "xad": s.xad,
+                "e": s.e},
         seq=snap.seq, k=snap.k, t=snap.t, wall=snap.wall, period=snap.period, running=snap.running,
         clock=snap.clock, mode=snap.mode, rate=snap.rate, overruns=snap.overruns, late=snap.late,
         dropped=dropped, per_robot=per_robot, lockstep=snap.lockstep,
@@ -408,6 +449,10 @@ class TwinServer:
             raise ValueError(f"mode must be one of {', '.join(MODES)}, got {self.config.mode!r}")
         if self.config.mode == "hardware" and not self.config.zenoh:
             raise ValueError("hardware mode talks to its bridges over Zenoh: it needs zenoh=True")
+        if self.config.state_topics not in protocol.STATE_TOPICS:
+            raise ValueError(f"state_topics must be one of {', '.join(protocol.STATE_TOPICS)}, "
+                             f"got {self.config.state_topics!r}")
+        protocol.fleet_state_key(self.config.name)  # a valid name, or ProtocolError (a ValueError)
         self.mode = self.config.mode
         self._hardware: HardwareMode | None = None
         self._resets = [0] * len(self.robot_ids)
@@ -432,8 +477,8 @@ class TwinServer:
         self._observers = Observers("observer")
         self._command_observers = Observers("command observer")
         self._latest: Snapshot | None = None
-        self._lateness: collections.deque[float] = collections.deque(maxlen=100_000)
-        self._work: collections.deque[float] = collections.deque(maxlen=100_000)
+        self._lateness = _Ring(100_000)
+        self._work = _Ring(100_000)
         self._thread: threading.Thread | None = None
         self._front: _ZenohFront | None = None
         self._dropped = 0
@@ -459,6 +504,8 @@ class TwinServer:
 
                 self._hardware = HardwareMode(self._front.session, self.robot_ids, self._fleet.sim,
                                               self.config.hardware or HardwareConfig(), self.config.lockstep)
+        gc.collect()
+        freeze_heap()
         self._thread = threading.Thread(target=self._run, name="twin-loop", daemon=True)
         self._thread.start()
         return self
@@ -561,14 +608,19 @@ class TwinServer:
         if i is None:
             raise KeyError(f"unknown robot {robot_id!r}; this server serves {self._describe_ids()}")
         latest = self._latest
+        topics = self.config.state_topics
+        keys = {name: key for name, key in self._info[i]["keys"].items() if name != "state" or topics != "fleet"}
+        if topics != "robot":
+            keys["fleet_state"] = protocol.fleet_state_key(self.config.name)
         return {
             "schema": protocol.SCHEMA_VERSION, "robot": robot_id, "fleet": list(self.robot_ids),
+            "server": self.config.name, "state_topics": topics,
             "versions": dict(self._versions), "scenario": self.config.scenario,
             "period": self.period, "substeps": self._fleet.sim.substeps, "rate": self._rate,
             "clock": self._clock, "mode": self.mode, "lockstep": self.config.lockstep,
             "k": 0 if latest is None else latest.k, "t": 0.0 if latest is None else latest.t,
             "overruns": self._overruns, "verbs": list(protocol.VERBS), **self._info[i],
-            **({"hardware": self._hardware.info(i)} if self._hardware is not None else {}),
+            **({"hardware": self._hardware.info(i)} if self._hardware is not None else {}), "keys": keys,
         }
 
     def add_observer(self, fn: Observer) -> None:
@@ -588,7 +640,7 @@ class TwinServer:
         """Timing of the loop so far: lateness of tick starts and work per tick [s] (p50, p99,
         max over the last 100 000 running ticks at a real-time rate), overruns, skipped slots,
         ticks the publisher dropped."""
-        late, work = np.array(self._lateness), np.array(self._work)
+        late, work = self._lateness.values(), self._work.values()
 
         def pct(a: np.ndarray, q: float) -> float:
             return float(np.percentile(a, q)) if a.size else math.nan
@@ -811,6 +863,7 @@ class _ZenohFront:
         n = len(server.robot_ids)
         self._backlog: collections.deque[Snapshot] = collections.deque(
             maxlen=min(4096, max(2, self.config.publish_backlog // n)))
+        self._fleet_publisher: Any = None
         self._ready = threading.Event()
         self._closing = False
         self.dropped = 0
@@ -824,11 +877,18 @@ class _ZenohFront:
         import zenoh
 
         self.session = open_session(self.config.listen, self.config.connect, self.config.zenoh_config)
+        topics = self.config.state_topics
+
+        def publisher(key: str) -> Any:
+            return self.session.declare_publisher(key, encoding=zenoh.Encoding.APPLICATION_JSON,
+                                                  congestion_control=zenoh.CongestionControl.BLOCK)
+
         try:
+            if topics != "robot":
+                self._fleet_publisher = publisher(protocol.fleet_state_key(self.config.name))
             for rid in self.server.robot_ids:
-                self._publishers.append(self.session.declare_publisher(
-                    protocol.state_key(rid), encoding=zenoh.Encoding.APPLICATION_JSON,
-                    congestion_control=zenoh.CongestionControl.BLOCK))
+                if topics != "fleet":
+                    self._publishers.append(publisher(protocol.state_key(rid)))
                 self._entities.append(self.session.declare_queryable(
                     protocol.cmd_key(rid, "**"), functools.partial(self._on_command, rid)))
                 self._entities.append(self.session.declare_queryable(
@@ -848,7 +908,7 @@ class _ZenohFront:
         if self._thread.is_alive():
             self._thread.join(2.0)
         self._replies.shutdown(wait=True, cancel_futures=False)
-        for entity in (*self._entities, *self._publishers):
+        for entity in (*self._entities, *self._publishers, *filter(None, [self._fleet_publisher])):
             try:
                 entity.undeclare()
             except Exception:  # already gone with a closed session
@@ -876,9 +936,11 @@ class _ZenohFront:
                 return
 
     def _publish(self, snap: Snapshot) -> None:
-        payloads = encode_snapshot(snap, self.dropped)
-        for publisher, payload in zip(self._publishers, payloads):
-            publisher.put(payload)
+        if self._fleet_publisher is not None:
+            self._fleet_publisher.put(encode_fleet_snapshot(snap, self.config.name, self.dropped))
+        if self._publishers:
+            for publisher, payload in zip(self._publishers, encode_snapshot(snap, self.dropped)):
+                publisher.put(payload)
 
     # -- commands in --------------------------------------------------------------------------
 

@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from twin import sim
+from twin import protocol, sim
 from twin.cli import CommandError
 from twin.cli._common import add_gain_options, add_model_options, gains, load_params
 from twin.control import GainError
@@ -34,6 +34,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="endpoint of a peer or router to connect to, repeatable")
     z.add_argument("--zenoh-config", type=Path, metavar="FILE",
                    help="a Zenoh JSON5 config file (its endpoints apply unless --listen/--connect are given)")
+    z.add_argument("--state", default="robot", choices=protocol.STATE_TOPICS,
+                   help="state out: robot (omnitwin/<id>/state, one message per robot per period; the default), "
+                        "fleet (omnitwin/@fleet/<name>/state, every robot in one message: for large fleets) or both")
+    z.add_argument("--name", default="twin", help="this server's name in omnitwin/@fleet/<name>/state (default: twin)")
     t = p.add_argument_group("twin")
     t.add_argument("--robots", type=int, default=1, metavar="N", help="robots served, ids robot0... (default: 1)")
     t.add_argument("--robot-ids", metavar="A,B,...",
@@ -109,7 +113,7 @@ def _config(args: argparse.Namespace) -> Any:
         controller=args.controller, plant_params=load_params(args.params),
         controller_params=load_params(args.controller_params), kp=gains(args.kp, "kp"), kv=gains(args.kv, "kv"),
         period=args.period, substeps=args.substeps, rate=args.rate, paused=args.paused, duration=args.duration,
-        listen=listen, connect=args.connect, zenoh_config=args.zenoh_config,
+        listen=listen, connect=args.connect, zenoh_config=args.zenoh_config, state_topics=args.state, name=args.name,
         mode=args.mode, lockstep=args.lockstep, hardware=hardware,
     )
 
@@ -164,7 +168,9 @@ def serve(args: argparse.Namespace) -> int:
         robots = ids[0] if len(ids) == 1 else f"{ids[0]} ... {ids[-1]} ({len(ids)} robots)"
         print(f"omnitwin serve: listening on {where}; serving {robots}; scenario {args.scenario}, "
               f"T = {server.period * 1e3:g} ms, rate {args.rate:g}", flush=True)
-        print("omnitwin serve: state on omnitwin/<id>/state, commands on omnitwin/<id>/cmd/<verb>, "
+        state = {"robot": "omnitwin/<id>/state", "fleet": protocol.fleet_state_key(args.name),
+                 "both": f"omnitwin/<id>/state and {protocol.fleet_state_key(args.name)}"}[args.state]
+        print(f"omnitwin serve: state on {state}, commands on omnitwin/<id>/cmd/<verb>, "
               "info on omnitwin/<id>/info", flush=True)
         viewer = _start_viewer(server, args)
         while not stop.is_set() and not server.wait(0.1):

@@ -9,6 +9,7 @@ client that connects late is sent the whole current scene.
 
 from __future__ import annotations
 
+import gc
 import math
 import queue
 import sys
@@ -136,6 +137,7 @@ class Viewer:
         except BaseException:
             self.server.stop()
             raise
+        gc.freeze()  # as twin.server.freeze_heap: full collections would walk viser's objects too
         self._thread = threading.Thread(target=self._run, name="omnitwin-viewer", daemon=True)
         self._thread.start()
         self.twin.add_observer(self._observer)
