@@ -19,7 +19,8 @@ Threads and who owns what:
   (with a timeout) and sends it. A rejected command changes nothing.
 - the **publisher thread** takes the snapshots the loop hands it through a bounded backlog
   (the loop never waits for it), encodes every robot's state to JSON (5-10 us per robot
-  with msgspec, measured; off the loop) and puts it with congestion control BLOCK. So a message is
+  with msgspec, measured; off the loop), or the whole fleet's in one message
+  (``state_topics``), and puts it with congestion control BLOCK. So a message is
   lost in one place only, visibly: when the publisher falls behind (a slow network or a
   stuck subscriber: Zenoh closes a link that blocks for 5 s), the backlog drops its oldest
   ticks and counts them in ``dropped``. Zenoh's DROP policy was tried and rejected: it lost
