@@ -47,3 +47,19 @@ def test_tune_gains_tries_candidates_and_keeps_the_best():
 def test_tune_gains_reports_a_missing_twin_clearly():
     proc = _run("tune_gains.py", "--connect", "tcp/127.0.0.1:9", "--timeout", "1")
     assert proc.returncode == 1 and "no twin serves robot 'robot0'" in proc.stdout
+
+
+def test_fleet_monitor_reads_the_fleet_topic():
+    with running_server(scenario="table3", robots=50, spacing=3.0, rate=5.0, state_topics="fleet") as server:
+        proc = _run("fleet_monitor.py", "--connect", server.config.listen[0], "--count", "30", "--every", "10")
+    assert proc.returncode == 0, proc.stderr + proc.stdout
+    lines = proc.stdout.splitlines()
+    assert len(lines) == 3 and all("50 robots" in line for line in lines)
+    worst = [float(m) for m in re.findall(r"worst ([\d.e+-]+) m", proc.stdout)]
+    assert all(w >= 0 for w in worst) and max(worst) > 0  # a robot tracking a path has an error
+
+
+def test_fleet_monitor_says_when_no_fleet_is_published():
+    with running_server(scenario="table3", rate=5.0) as server:  # robot topics only
+        proc = _run("fleet_monitor.py", "--connect", server.config.listen[0], "--count", "1")
+    assert proc.returncode == 1 and "is it serving with --state fleet" in proc.stdout
