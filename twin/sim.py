@@ -252,13 +252,9 @@ class Simulation:
         self._desired = {key: val for key, val in self._desired.items() if key in groups}
         self._cached = None
 
-    def _desired_at(self, k: int) -> tuple[list, list, list]:
-        """Desired pose, velocity, acceleration at instant k, per component."""
-        return self._desired_values(k)[0]
-
     def _desired_values(self, k: int) -> tuple[tuple, np.ndarray]:
-        """Desired values at instant k: per component (as :meth:`_desired_at`) and as one
-        (9, 1) or (9, N) array, [pose; velocity; acceleration]."""
+        """Desired pose, velocity, acceleration at instant k: per component (floats for one
+        robot, else arrays) and as one (9, 1) or (9, N) array, [pose; velocity; acceleration]."""
         blocks = []
         arrays = []
         for tr, _ in self._groups:
