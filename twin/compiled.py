@@ -14,7 +14,7 @@ Model constants travel as a NumPy record array (:func:`constants`), one record w
 robot shares its parameters or one per robot. Compiled code is cached on disk, in a
 directory named after the hash of the sources it is built from (``OMNITWIN_CACHE_DIR``, else
 ``$XDG_CACHE_HOME/omnitwin`` or ``~/.cache/omnitwin``), so an edited model is never served
-from a stale cache; the first use on a new machine compiles for about 10 s, later processes
+from a stale cache; the first use on a new machine compiles for some seconds (7 s here), later processes
 load in well under a second. ``python -m twin.compiled`` (run by scripts/setup.sh) compiles
 ahead of time.
 """
@@ -210,7 +210,7 @@ def ensure_ready() -> None:
     global _ready
     if not _ready:
         if not any(cache_dir().rglob("*.nbi")):
-            _log.info("compiling the simulator's kernels for this machine, once (about 10 s); cache in %s",
+            _log.info("compiling the simulator's kernels for this machine, once (some seconds); cache in %s",
                       cache_dir())
         warm_up()
         _ready = True
