@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import tempfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -139,6 +141,11 @@ def test_the_cache_is_named_after_the_sources(monkeypatch, tmp_path):
     assert compiled.cache_dir() == first  # the same sources, the same place
     monkeypatch.setattr(np, "__version__", "0.0.0")  # the name also covers the stack it was built with
     assert compiled.cache_dir() != first
+    blocked = tmp_path / "a-file"
+    blocked.write_text("")
+    monkeypatch.setenv("OMNITWIN_CACHE_DIR", str(blocked / "cache"))  # cannot be made: fall back to the temp dir
+    fallback = compiled.cache_dir()
+    assert fallback.name.startswith("numba-") and fallback.parent.parent == Path(tempfile.gettempdir())
 
 
 def test_kernels_agree_with_the_models_on_random_states():

@@ -25,6 +25,7 @@ import hashlib
 import logging
 import math
 import os
+import tempfile
 import time
 from dataclasses import fields
 from pathlib import Path
@@ -109,7 +110,12 @@ def cache_dir() -> Path:
         base = Path(os.environ["OMNITWIN_CACHE_DIR"])
     else:
         base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "omnitwin"
-    return base / f"numba-{digest.hexdigest()[:16]}"
+    path = base / f"numba-{digest.hexdigest()[:16]}"
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError:  # a read-only home: the temporary directory, rather than compiling every time
+        path = Path(tempfile.gettempdir()) / f"omnitwin-{os.getuid()}" / path.name
+    return path
 
 
 @register_jitable
