@@ -297,22 +297,23 @@ def test_panel_shows_changes_made_through_the_command_path(served):
     server, viewer = served
     panel = viewer.panel
     assert server.submit("robot0", "gains", {"kp": [4.0, 1.69, 1.69], "kv": [4.0, 2.6, 2.6]}).result(5)["ok"]
-    assert wait_for(lambda: panel.kp[0].value == 4.0 and panel.kv[0].value == 4.0)
-    assert panel.loop_text[0].content == "ω_n = 2 rad/s, ζ = 1"
+    # The panel's fields are updated one by one from an info poll: wait for each one seen.
+    assert wait_for(lambda: panel.kp[0].value == 4.0 and panel.kv[0].value == 4.0
+                    and panel.loop_text[0].content == "ω_n = 2 rad/s, ζ = 1")
     assert server.submit("robot0", "params", {"plant": {"m": 30.0, "k1": 3.0}}).result(5)["ok"]
-    assert wait_for(lambda: panel.params["plant"]["m"].value == 30.0 and panel.k[0].value == 3.0)
-    assert panel.params["controller"]["m"].value == 22.0
+    assert wait_for(lambda: panel.params["plant"]["m"].value == 30.0 and panel.k[0].value == 3.0
+                    and panel.params["controller"]["m"].value == 22.0)
     assert server.submit("robot0", "model", {"plant": "exact"}).result(5)["ok"]
-    assert wait_for(lambda: panel.models["plant"].value == "exact")
-    assert panel.models["controller"].value == "paper" and not panel.models["plant"].disabled
+    assert wait_for(lambda: panel.models["plant"].value == "exact" and panel.models["controller"].value == "paper"
+                    and not panel.models["plant"].disabled)
     reply = server.submit("robot0", "trajectory", {"name": "circle", "radius": 0.3}).result(5)
     assert reply["ok"]
-    assert wait_for(lambda: panel.trajectory.value == "circle")
-    assert panel.trajectory_inputs["radius"].value == 0.3
+    assert wait_for(lambda: panel.trajectory.value == "circle" and "radius" in panel.trajectory_inputs
+                    and panel.trajectory_inputs["radius"].value == 0.3)
     assert set(panel.trajectory_inputs) == set(sim.trajectory.parameters("circle"))
     assert server.submit("robot0", "rate", {"factor": 2.0}).result(5)["ok"]
-    assert wait_for(lambda: panel.rate.value == 2.0)
-    assert "ideal" in panel.mode_text.content and panel.mode.disabled
+    assert wait_for(lambda: panel.rate.value == 2.0 and "ideal" in panel.mode_text.content)
+    assert panel.mode.disabled
 
 
 @pytest.mark.timeout(30)

@@ -66,7 +66,7 @@ if TYPE_CHECKING:
     from twin.bridge import HardwareConfig, HardwareMode
 
 __all__ = ["Observers", "ServerConfig", "ServerError", "Snapshot", "TwinServer", "encode_fleet_snapshot",
-           "encode_snapshot", "freeze_heap"]
+           "encode_snapshot"]
 
 log = logging.getLogger("twin.server")
 
@@ -335,15 +335,6 @@ class _Fleet:
         }
 
 
-def freeze_heap() -> None:
-    """Exempt every object alive now (modules, compiled code, the server's setup) from Python's
-    garbage collections (``gc.freeze``). A full collection walks every tracked object: with
-    Numba loaded some 140 000, about 40 ms here, run about once a second under a large
-    fleet's allocations, and each one a late tick. Called when the loop starts and when a
-    viewer has been set up; objects frozen are simply never collected."""
-    gc.freeze()
-
-
 class _Ring:
     """The last ``capacity`` floats, in a NumPy array: a deque of 100 000 floats would cost every
     full garbage collection 100 000 visits (several ms, a late tick), an array none."""
@@ -505,8 +496,11 @@ class TwinServer:
 
                 self._hardware = HardwareMode(self._front.session, self.robot_ids, self._fleet.sim,
                                               self.config.hardware or HardwareConfig(), self.config.lockstep)
+        # Exempt what is alive now (modules, compiled code, this setup) from the garbage collector:
+        # a full collection walks every tracked object, with Numba loaded some 140 000 (about 40 ms
+        # here), and a large fleet's allocations trigger one about once a second: a late tick each.
         gc.collect()
-        freeze_heap()
+        gc.freeze()
         self._thread = threading.Thread(target=self._run, name="twin-loop", daemon=True)
         self._thread.start()
         return self

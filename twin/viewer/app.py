@@ -137,7 +137,7 @@ class Viewer:
         except BaseException:
             self.server.stop()
             raise
-        gc.freeze()  # as twin.server.freeze_heap: full collections would walk viser's objects too
+        gc.freeze()  # as TwinServer.start does: keep full collections off viser's objects too
         self._thread = threading.Thread(target=self._run, name="omnitwin-viewer", daemon=True)
         self._thread.start()
         self.twin.add_observer(self._observer)
