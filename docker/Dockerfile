@@ -25,7 +25,7 @@ RUN pip install . && rm -rf /src
 USER twin
 WORKDIR /home/twin
 # Compile the simulator's kernels into the user's cache now, not at the first start.
-RUN python -m twin.compiled
+RUN python -m twin.sim.compiled
 
 # 7447: Zenoh (state, commands, info); 8080: the browser viewer, when enabled.
 EXPOSE 7447 8080

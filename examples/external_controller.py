@@ -23,13 +23,14 @@ import sys
 
 import numpy as np
 
-from twin import trajectory
-from twin.bridge import BoardClient, BoardController
-from twin.client import TwinClient, TwinClientError
-from twin.control import Gains, ResolvedAccelerationController
-from twin.dynamics import PaperModel
-from twin.hardware import BoardParams, PrototypeController
-from twin.params import RobotParams
+from twin.hardware.board import BoardParams
+from twin.hardware.controller_link import BoardClient, BoardController
+from twin.hardware.prototype import PrototypeController
+from twin.model import trajectory
+from twin.model.control import Gains, ResolvedAccelerationController
+from twin.model.paper import PaperModel
+from twin.model.params import RobotParams
+from twin.service.client import TwinClient, TwinClientError
 
 
 def main(argv: list[str] | None = None) -> int:

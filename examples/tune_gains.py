@@ -16,7 +16,7 @@ from __future__ import annotations
 import argparse
 import math
 
-from twin.client import TwinClient, TwinClientError
+from twin.service.client import TwinClient, TwinClientError
 
 CANDIDATES = [(1.0, 2.0), (4.0, 4.0), (16.0, 8.0), (36.0, 12.0)]  # (Kp [1/s^2], Kv [1/s]), critically damped
 

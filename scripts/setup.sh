@@ -26,5 +26,5 @@ done
 [ -x .venv/bin/python ] || "$python" -m venv .venv
 .venv/bin/python -m pip install -q --upgrade pip
 .venv/bin/python -m pip install -q -e '.[test]'
-.venv/bin/python -m twin.compiled  # compile the simulator's kernels once, ahead of the first run
+.venv/bin/python -m twin.sim.compiled  # compile the simulator's kernels once, ahead of the first run
 echo "setup: done ($(.venv/bin/python --version), omnitwin $(.venv/bin/omnitwin --version | cut -d' ' -f2))"

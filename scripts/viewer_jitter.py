@@ -25,7 +25,8 @@ from pathlib import Path
 import numpy as np
 from _browser import CHROMIUM_ARGS, free_port
 
-from twin.server import ServerConfig, TwinServer
+from twin.service.config import ServerConfig
+from twin.service.server import TwinServer
 from twin.viewer import Viewer, ViewerConfig
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from twin.params import RobotParams
+from twin.model.params import RobotParams
 
 
 @pytest.fixture

@@ -12,7 +12,8 @@ import time
 from collections.abc import Callable, Iterator
 from typing import Any
 
-from twin.server import ServerConfig, ServerError, TwinServer
+from twin.service.config import ServerConfig
+from twin.service.server import ServerError, TwinServer
 
 
 def free_port() -> int:

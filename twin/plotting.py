@@ -10,17 +10,14 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.figure import Figure
 
-from twin.params import RobotParams
+from twin.model.params import RobotParams
 from twin.sim import Run
 
 if TYPE_CHECKING:
-    from twin.compare import Comparison
+    from twin.sim.compare import Comparison
 
 __all__ = [
     "PLATFORM_LENGTH",
@@ -60,12 +57,11 @@ def draw_robot(ax: Any, params: RobotParams, q: Sequence[float], color: str = "C
 
 
 def _finish(fig: Any, path: str | Path, title: str) -> None:
-    """Title, lay out, save and close a figure."""
+    """Title, lay out and save a figure (a :class:`matplotlib.figure.Figure`: no pyplot, no global backend)."""
     if title:
         fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def _instants(run: Run, count: int) -> np.ndarray:
@@ -74,7 +70,8 @@ def _instants(run: Run, count: int) -> np.ndarray:
 
 def plot_motion(run: Run, params: RobotParams, path: str | Path, title: str = "", snapshots: int = 6) -> None:
     """Path and robot at several instants; x, y, phi against time; caster postures (Figs 10, 12)."""
-    fig, axes = plt.subplots(1, 3, figsize=(16, 5), gridspec_kw={"width_ratios": [1.3, 1, 1]})
+    fig = Figure(figsize=(16, 5))
+    axes = fig.subplots(1, 3, gridspec_kw={"width_ratios": [1.3, 1, 1]})
     top, pose, casters = axes
     top.plot(run.xd[:, 0], run.xd[:, 1], "k--", lw=1, label="desired")
     top.plot(run.q[:, 0], run.q[:, 1], "C1", lw=1.5, label="robot")
@@ -100,7 +97,8 @@ def plot_motion(run: Run, params: RobotParams, path: str | Path, title: str = ""
 
 def plot_errors(run: Run, path: str | Path, title: str = "", reference: dict[str, np.ndarray] | None = None) -> None:
     """Errors e_x, e_y [m] and e_phi [rad] against time (Figs 11, 13); ``reference`` curves dashed."""
-    fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    fig = Figure(figsize=(8, 7))
+    axes = fig.subplots(3, 1, sharex=True)
     for i, (ax, label) in enumerate(zip(axes, ("e_x [m]", "e_y [m]", "e_phi [rad]"))):
         ax.plot(run.t, run.e[:, i], f"C{i}")
         ax.set_ylabel(label)
@@ -115,7 +113,8 @@ def plot_errors(run: Run, path: str | Path, title: str = "", reference: dict[str
 def plot_topviews(run: Run, params: RobotParams, path: str | Path, times: Sequence[float], window: float = 2.0,
                   title: str = "") -> None:
     """Close-ups of the robot around given times, drawn every 0.5 s over +-1 s (Fig 14)."""
-    fig, axes = plt.subplots(1, len(times), figsize=(3.2 * len(times), 3.6))
+    fig = Figure(figsize=(3.2 * len(times), 3.6))
+    axes = fig.subplots(1, len(times))
     for ax, t in zip(np.atleast_1d(axes), times):
         ks = [k for k in np.searchsorted(run.t, np.arange(t - 1.0, t + 1.01, 0.5)) if k < len(run.t)]
         for j, k in enumerate(ks):
@@ -137,7 +136,8 @@ def plot_comparison(comparison: Comparison, path: str | Path, title: str = "") -
     a_paper - a_exact (K+1, 3) along the exact run, for the torques applied there.
     """
     paper, exact = comparison.paper, comparison.exact
-    fig, axes = plt.subplots(2, 3, figsize=(16, 8.5))
+    fig = Figure(figsize=(16, 8.5))
+    axes = fig.subplots(2, 3)
     (top, errors, pose), (casters, torques, model) = axes
     top.plot(exact.xd[:, 0], exact.xd[:, 1], "k--", lw=1, label="desired")
     top.plot(paper.q[:, 0], paper.q[:, 1], "C0", lw=1.2, label="paper plant")

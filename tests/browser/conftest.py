@@ -70,7 +70,8 @@ class LiveTwin:
 
 def start_twin(**config: object) -> tuple[object, str]:
     """A started :class:`twin.server.TwinServer` on a free loopback Zenoh port (retried if taken)."""
-    from twin.server import ServerConfig, ServerError, TwinServer
+    from twin.service.config import ServerConfig
+    from twin.service.server import ServerError, TwinServer
 
     for _ in range(5):
         endpoint = f"tcp/127.0.0.1:{free_port()}"

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from tests.browser.conftest import ARTIFACTS, SCENE_PARTS, open_viewer, wait_until
-from twin.client import TwinClient
+from twin.service.client import TwinClient
 
 pytestmark = [pytest.mark.browser, pytest.mark.timeout(90)]
 

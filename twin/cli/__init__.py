@@ -8,10 +8,12 @@ parsed arguments and returning an exit code. Commands are found by listing the p
 from __future__ import annotations
 
 import argparse
+import gc
 import importlib
 import pkgutil
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 
 from twin import __version__
 
@@ -20,8 +22,35 @@ class CommandError(Exception):
     """A user-facing error: printed as one line, exit code 2."""
 
 
+def freeze_heap() -> None:
+    """Exempt what is alive now from the garbage collector, for a long-running command.
+
+    A full collection walks every tracked object (with Numba and viser loaded some 140 000,
+    about 40 ms here), and a large fleet's allocations trigger one about once a second: a late
+    tick each. A command that has set everything up calls this once; the library never does,
+    so a server embedded in a notebook leaves the user's heap alone.
+    """
+    gc.collect()
+    gc.freeze()
+
+
+class _UsageError(Exception):
+    """A command line argparse refused: ``prog`` and the message, printed as one line."""
+
+    def __init__(self, prog: str, message: str) -> None:
+        super().__init__(message)
+        self.prog = prog
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line (no usage block) and exit code 2."""
+
+    def error(self, message: str) -> NoReturn:
+        raise _UsageError(self.prog, message.removeprefix("argument "))
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="omnitwin",
         description="Digital twin of the omnidirectional robot with two active dual-wheel casters.",
     )
@@ -35,7 +64,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except _UsageError as exc:
+        print(f"{exc.prog}: error: {exc} (see {exc.prog} --help)", file=sys.stderr)
+        return 2
     if not getattr(args, "func", None):
         parser.print_help()
         return 2

@@ -1,29 +1,67 @@
-"""Argument helpers shared by the commands."""
+"""Argument helpers shared by the commands: option groups, and converters for argparse's ``type=``.
+
+A converter turns the text of an option into its value or raises
+``argparse.ArgumentTypeError``, so a bad value is reported by argparse before any work
+starts, naming the option. What a value means beyond its form (a gain for the controller, a
+rate for the clock) is checked once, by the library's own configs.
+"""
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import math
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
 from tqdm import tqdm
 
-from twin import dynamics
 from twin.cli import CommandError
-from twin.params import RobotParams
+from twin.model.models import MODELS
+from twin.model.params import RobotParams
+
+
+def number(low: float | None = None, high: float | None = None, *, above: bool = False,
+           integer: bool = False) -> Callable[[str], float]:
+    """A converter to a finite number (an integer with ``integer``) of at least ``low`` (more
+    than ``low`` with ``above``) and at most ``high``."""
+    def convert(text: str) -> float:
+        try:
+            value: float = int(text) if integer else float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not {'an integer' if integer else 'a number'}: {text!r}") from None
+        if not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
+        if low is not None and (value <= low if above else value < low):
+            raise argparse.ArgumentTypeError(f"must be {'more than' if above else 'at least'} {low:g}, got {text}")
+        if high is not None and value > high:
+            raise argparse.ArgumentTypeError(f"must be at most {high:g}, got {text}")
+        return value
+
+    convert.__name__ = "integer" if integer else "number"  # what argparse names in its messages
+    return convert
+
+
+positive = number(0.0, above=True)
+"""A converter to a positive finite number."""
+non_negative = number(0.0)
+"""A converter to a non-negative finite number."""
+count = number(1, integer=True)
+"""A converter to a positive integer."""
+port = number(0, 65535, integer=True)
+"""A converter to a TCP port, 0 (pick a free one) to 65535."""
 
 
 def add_model_options(parser: argparse.ArgumentParser) -> None:
     """--plant, --controller, --params, --controller-params, --substeps."""
-    models = sorted(dynamics.MODELS)
+    models = sorted(MODELS)
     parser.add_argument("--plant", default="paper", choices=models, help="model that moves (default: paper)")
     parser.add_argument("--controller", default="paper", choices=models, help="controller's model (default: paper)")
     parser.add_argument("--params", type=Path, metavar="TOML", help="plant parameters (default: the scenario's)")
     parser.add_argument("--controller-params", type=Path, metavar="TOML",
                         help="controller parameters (default: the scenario's)")
-    parser.add_argument("--substeps", type=int, default=1, help="RK4 steps per sampling period (default: 1)")
+    parser.add_argument("--substeps", type=count, default=1, help="RK4 steps per sampling period (default: 1)")
 
 
 def add_gain_options(parser: argparse.ArgumentParser) -> None:

@@ -6,9 +6,11 @@ import argparse
 from pathlib import Path
 
 from twin import assets
+
+# FIXME module import assets
 from twin.cli import CommandError
 from twin.cli._common import load_params
-from twin.params import RobotParams
+from twin.model.params import RobotParams
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -8,8 +8,8 @@ import threading
 from pathlib import Path
 
 from twin.cli import CommandError
-from twin.cli._common import load_params
-from twin.params import ParameterError
+from twin.cli._common import count, load_params, positive
+from twin.model.params import ParameterError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -25,35 +25,29 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--listen", action="append", metavar="ENDPOINT", help="Zenoh endpoint to listen on, repeatable")
     p.add_argument("--zenoh-config", type=Path, metavar="JSON5", help="a Zenoh config file (endpoints above override)")
     p.add_argument("--board", type=Path, metavar="TOML", help="board parameters (default: the prototype's)")
-    p.add_argument("--watchdog", type=int, default=5, metavar="N",
+    p.add_argument("--watchdog", type=count, default=5, metavar="N",
                    help="periods without voltages before the D/A goes to 0 V and the drives brake (default: 5)")
-    p.add_argument("--dac-timeout", type=float, metavar="S",
+    p.add_argument("--dac-timeout", type=positive, metavar="S",
                    help="wall seconds to wait for a controller's voltages (default: 1.2 wall periods)")
-    p.add_argument("--lockstep-timeout", type=float, default=1.0, metavar="S",
+    p.add_argument("--lockstep-timeout", type=positive, default=1.0, metavar="S",
                    help="the same when the server runs in lockstep (default: 1)")
-    p.add_argument("--period", type=float, metavar="S", help="sampling period (default: the server's)")
+    p.add_argument("--period", type=positive, metavar="S", help="sampling period (default: the server's)")
     p.add_argument("--params", type=Path, metavar="TOML", help="plant parameters (default: the server's)")
-    p.add_argument("--info-timeout", type=float, default=10.0, metavar="S",
+    p.add_argument("--info-timeout", type=positive, default=10.0, metavar="S",
                    help="how long to wait for the server at start (default: 10)")
     p.set_defaults(func=bridge)
 
 
 def bridge(args: argparse.Namespace) -> int:
-    from twin.bridge import Bridge, BridgeConfig, BridgeError
-    from twin.hardware import BoardParams
+    from twin.hardware.board import BoardParams
+    from twin.hardware.bridge import Bridge, BridgeConfig, BridgeError
+    from twin.infra import SessionError
     from twin.protocol import ProtocolError
-    from twin.session import SessionError
 
     try:
         board = BoardParams() if args.board is None else BoardParams.from_toml(args.board)
     except (OSError, ValueError) as exc:
         raise CommandError(str(exc)) from None
-    if args.watchdog < 1:
-        raise CommandError(f"--watchdog must be at least 1 period, got {args.watchdog}")
-    for name in ("dac_timeout", "lockstep_timeout", "period", "info_timeout"):
-        value = getattr(args, name)
-        if value is not None and not value > 0:
-            raise CommandError(f"--{name.replace('_', '-')} must be positive, got {value}")
     try:
         config = BridgeConfig(
             robot=args.robot, connect=tuple(args.connect or (() if args.listen else ("tcp/127.0.0.1:7447",))),

@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import argparse
-import math
 from pathlib import Path
 
 from twin import sim
 from twin.cli import CommandError
-from twin.cli._common import add_gain_options, add_model_options, gains, load_params
-from twin.control import GainError
-from twin.params import ParameterError
+from twin.cli._common import add_gain_options, add_model_options, gains, load_params, non_negative, positive
+from twin.model.control import GainError
+from twin.model.params import ParameterError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -20,8 +19,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "that viser's static client plays in the browser; web/runs/index.json is updated.")
     p.add_argument("scenario", help="table2, table3, a trajectory name, or a recording RUN.mcap")
     p.add_argument("--out", type=Path, metavar="VISER", help="output file (default: web/runs/SCENARIO.viser)")
-    p.add_argument("--duration", type=float, help="seconds to simulate (default: the scenario's)")
-    p.add_argument("--fps", type=float, default=25.0, help="animation frames per simulated second (default: 25)")
+    p.add_argument("--duration", type=non_negative, help="seconds to simulate (default: the scenario's)")
+    p.add_argument("--fps", type=positive, default=25.0, help="animation frames per simulated second (default: 25)")
     p.add_argument("--recover", action="store_true", help="read the complete part of a truncated recording")
     add_gain_options(p)
     add_model_options(p)
@@ -29,22 +28,18 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def export(args: argparse.Namespace) -> int:
-    from twin import export as web_export
-    from twin import recording
-    from twin.params import RobotParams
+    from twin.io import export as web_export
+    from twin.io import recording, runs
+    from twin.model.params import RobotParams
 
     source = Path(args.scenario)
     out: Path = args.out or Path("web/runs") / f"{source.stem}.viser"
     if out.suffix != ".viser":
         raise CommandError(f"--out must end in .viser, got {out}")
-    if not (math.isfinite(args.fps) and args.fps > 0):
-        raise CommandError(f"--fps must be a positive number, got {args.fps}")
-    if args.duration is not None and not (math.isfinite(args.duration) and args.duration >= 0):
-        raise CommandError(f"--duration must be a non-negative number of seconds, got {args.duration}")
     try:
         if source.suffix == ".mcap":
             rec = recording.open_recording(source, recover=args.recover)
-            run = recording.run_from_recording(rec)
+            run = runs.run_from_recording(rec)
             params = load_params(args.params) or RobotParams()
             path = web_export.export_run(run, params, out, fps=args.fps, title=f"recording {source.name}")
         else:

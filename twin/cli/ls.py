@@ -7,7 +7,8 @@ import json
 from pathlib import Path
 
 from twin.cli import CommandError
-from twin.session import DEFAULT_ENDPOINT
+from twin.cli._common import positive
+from twin.infra import DEFAULT_ENDPOINT
 
 
 def _network_options(p: argparse.ArgumentParser, timeout: float) -> None:
@@ -15,7 +16,8 @@ def _network_options(p: argparse.ArgumentParser, timeout: float) -> None:
                    help=f"Zenoh endpoint to connect to (default: {DEFAULT_ENDPOINT}): a router or one server; "
                         "repeat it to link to several servers directly")
     p.add_argument("--zenoh-config", type=Path, metavar="JSON5", help="a Zenoh config file (its mode is kept)")
-    p.add_argument("--timeout", type=float, default=timeout, help=f"seconds to wait for answers (default: {timeout:g})")
+    p.add_argument("--timeout", type=positive, default=timeout,
+                   help=f"seconds to wait for answers (default: {timeout:g})")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -36,10 +38,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _open(args: argparse.Namespace):
-    from twin.session import SessionError, open_session
+    from twin.infra import SessionError, open_session
 
-    if not (args.timeout > 0):
-        raise CommandError(f"--timeout must be a positive number of seconds, got {args.timeout}")
     try:
         if args.zenoh_config is not None:
             return open_session(connect=args.connect, config_file=args.zenoh_config)
@@ -56,7 +56,7 @@ def _server_label(fleet: list[str]) -> str:
 
 
 def ls(args: argparse.Namespace) -> int:
-    from twin import discovery
+    from twin.service import discovery
 
     session = _open(args)
     if isinstance(session, Exception):
@@ -89,7 +89,7 @@ def ls(args: argparse.Namespace) -> int:
 
 
 def health(args: argparse.Namespace) -> int:
-    from twin import discovery
+    from twin.service import discovery
 
     session = _open(args)
     if isinstance(session, Exception):

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import math
 import os
 import select
 import signal
@@ -14,8 +13,9 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from twin.cli import CommandError
-from twin.session import DEFAULT_ENDPOINT
+from twin.cli import CommandError, freeze_heap
+from twin.cli._common import non_negative, port
+from twin.infra import DEFAULT_ENDPOINT
 
 KEYS = "space: pause/resume, + / -: speed x2 / /2, s: step, r: restart, q: quit"
 
@@ -27,7 +27,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "recorded pace times --speed; omnitwin/<id>/cmd/pause, resume, step, rate and reset control it, "
                     f"and so do keys in a terminal ({KEYS}).")
     p.add_argument("recording", type=Path, help="the MCAP file (omnitwin serve --record or simulate --record)")
-    p.add_argument("--speed", type=float, default=1.0, help="playback factor; 0 = as fast as possible (default: 1)")
+    p.add_argument("--speed", type=non_negative, default=1.0,
+                   help="playback factor; 0 = as fast as possible (default: 1)")
     p.add_argument("--loop", action="store_true", help="start over at the end")
     p.add_argument("--paused", action="store_true", help="start paused at the first tick")
     p.add_argument("--robots", metavar="A,B", help="replay only these recorded robots")
@@ -42,7 +43,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     v = p.add_argument_group("viewer")
     v.add_argument("--no-viewer", action="store_true", help="no browser viewer")
     v.add_argument("--viewer-host", default="127.0.0.1", help="viewer address (default: 127.0.0.1)")
-    v.add_argument("--viewer-port", type=int, default=8080, help="viewer port (default: 8080)")
+    v.add_argument("--viewer-port", type=port, default=8080, help="viewer port (default: 8080)")
     p.set_defaults(func=replay)
 
 
@@ -89,12 +90,10 @@ def _keyboard(player: Any, stop: threading.Event) -> Iterator[None]:
 
 
 def replay(args: argparse.Namespace) -> int:
-    from twin.recording import RecordingError, open_recording
-    from twin.replay import Player, ReplayError
-    from twin.session import SessionError, open_session
+    from twin.infra import SessionError, open_session
+    from twin.io.recording import RecordingError, open_recording
+    from twin.io.replay import Player, ReplayError
 
-    if not (math.isfinite(args.speed) and args.speed >= 0):
-        raise CommandError(f"--speed must be a non-negative number, got {args.speed}")
     try:
         rec = open_recording(args.recording, recover=args.recover)
         robots = None if args.robots is None else [r.strip() for r in args.robots.split(",")]
@@ -129,6 +128,7 @@ def replay(args: argparse.Namespace) -> int:
             if sys.stdin.isatty():
                 print(f"omnitwin replay: {KEYS}", flush=True)
             player.start()
+            freeze_heap()
             while not stop.is_set() and not player.wait(0.1):
                 pass
         if player.error is not None:

@@ -1,24 +1,32 @@
-"""``omnitwin serve``: the twin as a real-time service on Zenoh (see :mod:`twin.server`)."""
+"""``omnitwin serve``: the twin as a real-time service on Zenoh (see :mod:`twin.service.server`)."""
 
 from __future__ import annotations
 
 import argparse
 import logging
-import math
 import signal
 import threading
 import time
 from pathlib import Path
 from typing import Any
 
-from twin import protocol, sim
-from twin.cli import CommandError
-from twin.cli._common import add_gain_options, add_model_options, gains, load_params
-from twin.control import GainError
-from twin.params import ParameterError
-from twin.session import DEFAULT_ENDPOINT
+from twin import protocol
+from twin.cli import CommandError, freeze_heap
+from twin.cli._common import (
+    add_gain_options,
+    add_model_options,
+    count,
+    gains,
+    load_params,
+    non_negative,
+    port,
+    positive,
+)
+from twin.hardware.board import BoardParams
+from twin.infra import DEFAULT_ENDPOINT
+from twin.service import HardwareConfig, ServerConfig
 
-log = logging.getLogger("twin.serve")
+log = logging.getLogger(__name__)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -39,22 +47,22 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "fleet (omnitwin/@fleet/<name>/state, every robot in one message: for large fleets) or both")
     z.add_argument("--name", default="twin", help="this server's name in omnitwin/@fleet/<name>/state (default: twin)")
     t = p.add_argument_group("twin")
-    t.add_argument("--robots", type=int, default=1, metavar="N", help="robots served, ids robot0... (default: 1)")
+    t.add_argument("--robots", type=count, default=1, metavar="N", help="robots served, ids robot0... (default: 1)")
     t.add_argument("--robot-ids", metavar="A,B,...",
                    help="serve these robot ids instead (comma-separated; disjoint ids shard a fleet over servers)")
-    t.add_argument("--spacing", type=float, default=0.0, metavar="M",
+    t.add_argument("--spacing", type=non_negative, default=0.0, metavar="M",
                    help="place the fleet on a square grid this many metres apart (default: 0, all at one pose)")
     t.add_argument("--scenario", default="table3",
                    help="table2, table3 or a trajectory name (default: table3)")
     add_model_options(t)
     add_gain_options(t)
     c = p.add_argument_group("clock")
-    c.add_argument("--rate", type=float, metavar="R",
+    c.add_argument("--rate", type=non_negative, metavar="R",
                    help="real-time factor, simulated s per wall s; 0 = as fast as possible (default: 1, 0 with "
                         "--lockstep)")
-    c.add_argument("--period", type=float, metavar="T", help="sampling period in seconds (default: the scenario's)")
+    c.add_argument("--period", type=positive, metavar="T", help="sampling period in seconds (default: the scenario's)")
     c.add_argument("--paused", action="store_true", help="start with the clock paused")
-    c.add_argument("--duration", type=float, metavar="S", help="stop after this many simulated seconds")
+    c.add_argument("--duration", type=non_negative, metavar="S", help="stop after this many simulated seconds")
     h = p.add_argument_group("hardware mode (the interface board, emulated by `omnitwin bridge`)")
     h.add_argument("--mode", default="ideal", choices=("ideal", "hardware"),
                    help="ideal: full state feedback; hardware: the plant's torques come from a bridge per robot and "
@@ -66,56 +74,41 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="run no controller in the server: an external one writes omnitwin/<id>/hw/dac")
     h.add_argument("--board", type=Path, metavar="TOML",
                    help="board parameters the server's controller assumes (default: the prototype's)")
-    h.add_argument("--bridge-lost-after", type=int, default=5, metavar="N",
+    h.add_argument("--bridge-lost-after", type=count, default=5, metavar="N",
                    help="missed periods in a row before a bridge counts as lost and the wheels are braked "
                         "(default: 5)")
-    h.add_argument("--bridge-timeout", type=float, default=1.0, metavar="S",
+    h.add_argument("--bridge-timeout", type=positive, default=1.0, metavar="S",
                    help="wall seconds a lockstep period waits for the bridge (default: 1)")
     v = p.add_argument_group("viewer")
     v.add_argument("--no-viewer", action="store_true", help="run headless, without the browser viewer")
     v.add_argument("--viewer-host", default="127.0.0.1", help="viewer address (default: 127.0.0.1)")
-    v.add_argument("--viewer-port", type=int, default=8080, help="viewer port (default: 8080)")
+    v.add_argument("--viewer-port", type=port, default=8080, help="viewer port (default: 8080)")
     p.add_argument("--record", type=Path, metavar="MCAP",
                    help="record every tick's states and every command with its reply to this MCAP file")
     p.add_argument("--log-level", default="info", choices=("debug", "info", "warning", "error"))
     p.set_defaults(func=serve)
 
 
-def _config(args: argparse.Namespace) -> Any:
-    from twin.server import ServerConfig
-
-    if args.robots < 1:
-        raise CommandError(f"--robots must be at least 1, got {args.robots}")
-    if args.rate is None:
-        args.rate = 0.0 if args.lockstep else 1.0
-    if not (math.isfinite(args.rate) and args.rate >= 0):
-        raise CommandError(f"--rate must be a non-negative number, got {args.rate}")
-    if args.duration is not None and not (math.isfinite(args.duration) and args.duration >= 0):
-        raise CommandError(f"--duration must be a non-negative number of seconds, got {args.duration}")
-    if args.zenoh_config is not None and not args.zenoh_config.is_file():
-        raise CommandError(f"Zenoh config file not found: {args.zenoh_config}")
+def _config(args: argparse.Namespace) -> ServerConfig:
+    """The server's config from the options; its own checks say what is wrong (a CommandError)."""
+    rate = (0.0 if args.lockstep else 1.0) if args.rate is None else args.rate
     listen = args.listen or ([] if args.zenoh_config else [DEFAULT_ENDPOINT])
     robot_ids = None if args.robot_ids is None else [r.strip() for r in args.robot_ids.split(",")]
-    if args.mode != "hardware" and (args.lockstep or args.external_controller or args.board is not None):
-        raise CommandError("--lockstep, --external-controller and --board need --mode hardware")
-    hardware = None
-    if args.mode == "hardware":
-        from twin.bridge import HardwareConfig
-        from twin.hardware import BoardParams
-
-        try:
+    try:
+        hardware = None
+        if args.mode == "hardware" or args.external_controller or args.board is not None:
             board = BoardParams() if args.board is None else BoardParams.from_toml(args.board)
             hardware = HardwareConfig(board, args.external_controller, args.bridge_lost_after, args.bridge_timeout)
-        except (OSError, ValueError) as exc:
-            raise CommandError(str(exc)) from None
-    return ServerConfig(
-        scenario=args.scenario, robots=args.robots, robot_ids=robot_ids, spacing=args.spacing, plant=args.plant,
-        controller=args.controller, plant_params=load_params(args.params),
-        controller_params=load_params(args.controller_params), kp=gains(args.kp, "kp"), kv=gains(args.kv, "kv"),
-        period=args.period, substeps=args.substeps, rate=args.rate, paused=args.paused, duration=args.duration,
-        listen=listen, connect=args.connect, zenoh_config=args.zenoh_config, state_topics=args.state, name=args.name,
-        mode=args.mode, lockstep=args.lockstep, hardware=hardware,
-    )
+        return ServerConfig(
+            scenario=args.scenario, robots=args.robots, robot_ids=robot_ids, spacing=args.spacing, plant=args.plant,
+            controller=args.controller, plant_params=load_params(args.params),
+            controller_params=load_params(args.controller_params), kp=gains(args.kp, "kp"), kv=gains(args.kv, "kv"),
+            period=args.period, substeps=args.substeps, rate=rate, paused=args.paused, duration=args.duration,
+            listen=listen, connect=args.connect, zenoh_config=args.zenoh_config, state_topics=args.state,
+            name=args.name, mode=args.mode, lockstep=args.lockstep, hardware=hardware,
+        )
+    except (OSError, ValueError) as exc:
+        raise CommandError(str(exc)) from None
 
 
 def _start_viewer(server: Any, args: argparse.Namespace) -> Any:
@@ -138,16 +131,17 @@ def _start_viewer(server: Any, args: argparse.Namespace) -> Any:
 
 def serve(args: argparse.Namespace) -> int:
     logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(name)s %(levelname)s: %(message)s")
-    from twin.server import ServerError, TwinServer
+    from twin.service import ServerError, TwinServer
 
+    config = _config(args)
     try:
-        server = TwinServer(_config(args))
-    except (sim.ScenarioError, GainError, ParameterError, ValueError) as exc:
+        server = TwinServer(config)
+    except ValueError as exc:
         raise CommandError(str(exc)) from None
 
     recorder = None
     if args.record is not None:
-        from twin.recording import record_server
+        from twin.io.recorder import record_server
 
         try:
             recorder = record_server(server, args.record)
@@ -167,12 +161,13 @@ def serve(args: argparse.Namespace) -> int:
         where = ", ".join(server.config.listen) or f"the endpoints of {args.zenoh_config}"
         robots = ids[0] if len(ids) == 1 else f"{ids[0]} ... {ids[-1]} ({len(ids)} robots)"
         print(f"omnitwin serve: listening on {where}; serving {robots}; scenario {args.scenario}, "
-              f"T = {server.period * 1e3:g} ms, rate {args.rate:g}", flush=True)
+              f"T = {server.period * 1e3:g} ms, rate {config.rate:g}", flush=True)
         state = {"robot": "omnitwin/<id>/state", "fleet": protocol.fleet_state_key(args.name),
                  "both": f"omnitwin/<id>/state and {protocol.fleet_state_key(args.name)}"}[args.state]
         print(f"omnitwin serve: state on {state}, commands on omnitwin/<id>/cmd/<verb>, "
               "info on omnitwin/<id>/info", flush=True)
         viewer = _start_viewer(server, args)
+        freeze_heap()
         while not stop.is_set() and not server.wait(0.1):
             pass
         if server.error is not None:

@@ -15,18 +15,20 @@ from twin.cli._common import (
     add_model_options,
     gains,
     load_params,
+    non_negative,
     run_with_progress,
     write_output,
 )
-from twin.control import GainError
-from twin.params import ParameterError
+from twin.model import trajectory
+from twin.model.control import GainError
+from twin.model.params import ParameterError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("simulate", help="run a scenario headless and summarise it",
                        description="Run a scenario (table2, table3, or a trajectory name) and print its errors.")
-    p.add_argument("scenario", help="table2, table3, or a trajectory: " + ", ".join(sim.trajectory.TRAJECTORIES))
-    p.add_argument("--duration", type=float, help="seconds to simulate (default: the scenario's)")
+    p.add_argument("scenario", help="table2, table3, or a trajectory: " + ", ".join(trajectory.TRAJECTORIES))
+    p.add_argument("--duration", type=non_negative, help="seconds to simulate (default: the scenario's)")
     add_gain_options(p)
     add_model_options(p)
     p.add_argument("--out", type=Path, metavar="CSV", help="write every sampling instant to this CSV")
@@ -71,18 +73,17 @@ def format_summary(name: str, run: sim.Run, plant: str, controller: str) -> str:
 
 
 def simulate(args: argparse.Namespace) -> int:
-    from twin import plotting, recording
+    from twin import plotting
+    from twin.io import runs
 
     simulation, scenario = _build(args, args.scenario)
     duration = scenario.duration if args.duration is None else args.duration
-    if not (math.isfinite(duration) and duration >= 0):
-        raise CommandError(f"--duration must be a non-negative number of seconds, got {duration}")
     run = run_with_progress(simulation, duration, args.scenario)
     run.scenario = args.scenario
     print(format_summary(args.scenario, run, args.plant, args.controller))
     write_output(args.out, "CSV", run.write_csv)
     write_output(args.plot, "figure", plotting.plot_motion, run, simulation.plant.params, title=scenario.description)
-    write_output(args.record, "recording", recording.write_run, run,
+    write_output(args.record, "recording", runs.write_run, run,
            metadata={"plant": args.plant, "controller": args.controller})
     return 0
 
@@ -111,7 +112,7 @@ def reproduce(args: argparse.Namespace) -> int:
             reference = {"Eq 36: -(pi/60) t exp(-t)": -(math.pi / 60) * run.t * np.exp(-run.t)}
         write_output(out / errors, "figure", plotting.plot_errors, run, title=scenario.description, reference=reference)
         if not args.no_web:
-            from twin.export import export_run
+            from twin.io.export import export_run
 
             write_output(args.web_runs / f"{name}.viser", "viser recording", export_run, run, params,
                          title=scenario.description)

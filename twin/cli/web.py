@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import ClassVar
 
 from twin.cli import CommandError
+from twin.cli._common import port
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -20,7 +21,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "each in viser's static client (web/client/, built on first use with viser-build-client).")
     p.add_argument("--dir", type=Path, default=Path("web"), help="the folder to serve (default: web)")
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default: 127.0.0.1, this machine only)")
-    p.add_argument("--port", type=int, default=8090, help="port (default: 8090; 0 picks a free one)")
+    p.add_argument("--port", type=port, default=8090, help="port (default: 8090; 0 picks a free one)")
     p.set_defaults(func=web)
 
 
@@ -34,7 +35,7 @@ class _Handler(http.server.SimpleHTTPRequestHandler):
 
 
 def web(args: argparse.Namespace) -> int:
-    from twin.export import ensure_client, update_index
+    from twin.io.export import ensure_client, update_index
 
     root: Path = args.dir
     if not (root / "index.html").is_file():

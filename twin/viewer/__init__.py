@@ -5,15 +5,14 @@
 >>> viewer.url                                                     # doctest: +SKIP
 'http://127.0.0.1:8080'
 
-:class:`Viewer` follows any twin with ``robot_ids``, ``info``, ``submit`` and
-``add_observer`` (``twin.server.TwinServer``); the parts are usable alone:
+:class:`Viewer` follows any :class:`twin.service.Twin` (the live server or a replay); the parts are usable alone:
 :class:`FleetScene` (the 3D scene, :mod:`twin.viewer.scene`), :class:`ControlPanel` (the
 GUI, :mod:`twin.viewer.gui`) and :class:`LivePlots` (:mod:`twin.viewer.plots`).
 """
 
-from twin.viewer.app import Twin, Viewer, ViewerConfig
+from twin.viewer.app import Viewer, ViewerConfig
 from twin.viewer.gui import ControlPanel
 from twin.viewer.plots import LivePlots, PlotHistory
 from twin.viewer.scene import FleetScene, fleet_poses
 
-__all__ = ["ControlPanel", "FleetScene", "LivePlots", "PlotHistory", "Twin", "Viewer", "ViewerConfig", "fleet_poses"]
+__all__ = ["ControlPanel", "FleetScene", "LivePlots", "PlotHistory", "Viewer", "ViewerConfig", "fleet_poses"]

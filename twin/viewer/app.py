@@ -9,7 +9,6 @@ client that connects late is sent the whole current scene.
 
 from __future__ import annotations
 
-import gc
 import math
 import queue
 import sys
@@ -19,23 +18,18 @@ import traceback
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 import viser
 
-from twin.params import RobotParams
-from twin.viewer.gui import Backend, ControlPanel
+from twin.model.params import RobotParams
+from twin.service.interface import Twin
+from twin.viewer.gui import ControlPanel
 from twin.viewer.plots import LivePlots
 from twin.viewer.scene import FleetScene
 
-__all__ = ["Twin", "Viewer", "ViewerConfig"]
-
-
-class Twin(Backend, Protocol):
-    """What the viewer needs from the twin (``twin.server.TwinServer`` has it)."""
-
-    def add_observer(self, fn: Callable[[Any], None]) -> None: ...
+__all__ = ["Viewer", "ViewerConfig"]
 
 
 @dataclass(frozen=True)
@@ -137,7 +131,6 @@ class Viewer:
         except BaseException:
             self.server.stop()
             raise
-        gc.freeze()  # as TwinServer.start does: keep full collections off viser's objects too
         self._thread = threading.Thread(target=self._run, name="omnitwin-viewer", daemon=True)
         self._thread.start()
         self.twin.add_observer(self._observer)

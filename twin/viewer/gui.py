@@ -9,8 +9,8 @@ jump back under the pointer while its command is on the way; a parameter or traj
 keeps what was typed until its Apply button is pressed or the server's value changes.
 
 Controls: robot selector (a fleet), clock (play, pause, step, reset, real-time factor),
-view (camera follow, frames, trails), trajectory (every one of :mod:`twin.trajectory`, with
-inputs built from :func:`twin.trajectory.parameters`), gains Kp and Kv per axis with the
+view (camera follow, frames, trails), trajectory (every one of :mod:`twin.model.trajectory`, with
+inputs built from :func:`twin.model.trajectory.parameters`), gains Kp and Kv per axis with the
 ideal closed loop's natural frequency sqrt(Kp) and damping ratio Kv / (2 sqrt(Kp)) (Eq 36),
 driving gain factors k1, k2, plant and controller parameters (and a payload added to the
 plant alone, to see a mismatched controller), and the feedback mode when the server offers
@@ -24,16 +24,17 @@ import math
 import time
 from collections.abc import Callable
 from concurrent.futures import Future
-from typing import Any, Protocol
+from typing import Any
 
 import viser
 
-from twin import trajectory as trajectories
-from twin.control import GainError, Gains
-from twin.dynamics import MODELS
-from twin.params import RobotParams
+from twin.model import trajectory as trajectories
+from twin.model.control import GainError, Gains
+from twin.model.models import MODELS
+from twin.model.params import RobotParams
+from twin.service.interface import Twin
 
-__all__ = ["PAYLOAD_FOOTPRINT", "Backend", "ControlPanel", "payload_inertia"]
+__all__ = ["PAYLOAD_FOOTPRINT", "ControlPanel", "payload_inertia"]
 
 AXES = ("x", "y", "phi")
 MODES = ("ideal", "hardware")
@@ -49,16 +50,6 @@ def payload_inertia(mass: float) -> float:
     return mass * (a * a + b * b) / 12.0
 
 
-class Backend(Protocol):
-    """What the panel needs from the twin (``twin.server.TwinServer`` has it)."""
-
-    robot_ids: list[str]
-
-    def submit(self, robot_id: str, verb: str, payload: dict) -> Future: ...
-
-    def info(self, robot_id: str) -> dict: ...
-
-
 class ControlPanel:
     """The GUI on ``server`` for ``backend``'s robots.
 
@@ -67,7 +58,7 @@ class ControlPanel:
     """
 
     def __init__(
-        self, server: viser.ViserServer, backend: Backend,
+        self, server: viser.ViserServer, backend: Twin,
         on_select: Callable[[int], None] = lambda i: None,
         on_view: Callable[[str, Any], None] = lambda name, value: None,
     ) -> None:

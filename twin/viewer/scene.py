@@ -40,7 +40,9 @@ import numpy as np
 import viser
 
 from twin import assets
-from twin.params import RobotParams
+
+# FIXME module import assets
+from twin.model.params import RobotParams
 
 __all__ = [
     "TRAIL_ALL_UP_TO", "FleetGeometry", "FleetPoses", "FleetScene", "Trail", "fleet_poses", "quat_mul", "quat_y",

@@ -1,0 +1,219 @@
+"""Replays: a recording's states published back on their keys (real Zenoh on loopback), the
+player's clock (speed, pause, step, reset), the viewer fed by a replay, clear CLI errors."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from tests.serving import endpoint, free_port, start_process
+from twin.cli import main
+from twin.infra import open_session
+from twin.io.recording import open_recording
+from twin.io.replay import Player, ReplayError
+from twin.protocol import State
+
+
+def wait_for(predicate, timeout: float = 10.0, what: str = "condition"):
+    deadline = time.monotonic() + timeout
+    while not (value := predicate()):
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+        time.sleep(0.01)
+    return value
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """2 s of table2 (101 instants) recorded by the simulator."""
+    path = tmp_path_factory.mktemp("replay") / "table2.mcap"
+    assert main(["simulate", "table2", "--duration", "2", "--record", str(path)]) == 0
+    return path
+
+
+def start_replay(path: Path, *extra: str) -> tuple[subprocess.Popen, str]:
+    """``omnitwin replay`` as a subprocess on a free loopback port (retried if it is taken)."""
+    proc, port = start_process(lambda port: ["replay", str(path), "--no-viewer", "--listen", endpoint(port), *extra],
+                               ready="omnitwin replay:")
+    return proc, endpoint(port)
+
+
+def query(session, key: str, payload: bytes | None = None) -> dict:
+    replies = [r.ok.payload.to_bytes() for r in session.get(key, payload=payload, timeout=5) if r.ok is not None]
+    assert len(replies) == 1, f"{key}: {replies}"
+    return json.loads(replies[0])
+
+
+@pytest.mark.timeout(60)
+def test_replay_publishes_the_recorded_states_on_their_keys(recorded: Path) -> None:
+    proc, where = start_replay(recorded, "--paused", "--speed", "0")
+    got: list[tuple[str, dict]] = []
+    try:
+        with open_session(connect=where, mode="client") as z:
+            sub = z.declare_subscriber("omnitwin/*/state",
+                                       lambda s: got.append((str(s.key_expr), json.loads(s.payload.to_bytes()))))
+            info = query(z, "omnitwin/robot0/info")
+            assert info["clock"] == "paused" and info["replay"]["file"] == str(recorded)
+            assert info["scenario"] == "table2"
+            time.sleep(0.3)  # let the subscription reach the publisher
+            assert query(z, "omnitwin/robot0/cmd/resume")["ok"]
+            assert proc.wait(20) == 0
+            wait_for(lambda: len(got) >= 101, 5, "101 states")
+            time.sleep(0.2)
+            sub.undeclare()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    recorded_states = [r.data for r in open_recording(recorded).states()]
+    assert {key for key, _ in got} == {"omnitwin/robot0/state"}
+    assert [s["seq"] for _, s in got] == list(range(101)), "every state once, in order"
+    import jsonschema
+
+    from twin.protocol import STATE_SCHEMA
+
+    jsonschema.validate(got[0][1], STATE_SCHEMA)  # the replay flag is part of the state's schema
+    for (_, replayed), original in zip(got, recorded_states):
+        assert replayed.pop("replay") is True
+        assert replayed == original
+    State.from_json(json.dumps(got[0][1]))  # the protocol's own shape
+
+
+def test_player_speed_paces_ticks_by_their_recorded_time(recorded: Path) -> None:
+    rec = open_recording(recorded)
+    times = []
+    for speed in (4.0, 8.0):
+        player = Player(rec, speed=speed)
+        t0 = time.monotonic()
+        player.start()
+        assert player.wait(20)
+        times.append(time.monotonic() - t0)
+        assert player.played == 101 and player.error is None
+    # 2 s recorded: 0.5 s at speed 4, 0.25 s at 8 (plus start-up); never faster than the recording
+    assert times[0] >= 0.5 - 0.02 and times[1] >= 0.25 - 0.02
+    assert times[0] < 3.0 and times[1] < times[0]
+
+
+def test_player_pause_step_reset_and_refusals(recorded: Path) -> None:
+    rec = open_recording(recorded)
+    snapshots = []
+    player = Player(rec, speed=0, paused=True)
+    player.add_observer(snapshots.append)
+    with player:
+        time.sleep(0.2)
+        assert player.played == 0, "paused at the first tick"
+        reply = player.submit("robot0", "step", {"n": 5}).result(5)
+        assert reply["ok"] and reply["completed"]
+        assert player.played == 5 and [s.seq for s in snapshots] == [0, 1, 2, 3, 4]
+        assert snapshots[-1].sample.q.shape == (1, 5) and snapshots[-1].t == pytest.approx(0.08)
+        assert player.submit("robot0", "rate", {"factor": -1}).result(5)["ok"] is False
+        refused = player.submit("robot0", "gains", {"kp": [1, 1, 1], "kv": [2, 2, 2]}).result(5)
+        assert refused["ok"] is False and "replay" in refused["error"]
+        assert player.submit("nobody", "pause").result(5)["ok"] is False
+        assert player.submit("robot0", "reset").result(5)["ok"]
+        assert player.submit("robot0", "step", {"n": 2}).result(5)["ok"]
+        assert [s.seq for s in snapshots][-2:] == [0, 1], "reset went back to the first tick"
+        assert player.submit("robot0", "resume").result(5)["ok"]
+        assert player.wait(10)
+    assert snapshots[-1].seq == 100
+
+
+def test_player_refuses_robots_it_does_not_have(recorded: Path, tmp_path: Path) -> None:
+    with pytest.raises(ReplayError, match="no robot ghost"):
+        Player(open_recording(recorded), robots=["ghost"])
+    empty = tmp_path / "empty.mcap"
+    from twin.io.recording import RecordingWriter
+
+    RecordingWriter(empty).close()
+    with pytest.raises(ReplayError, match="no state messages"):
+        Player(open_recording(empty))
+
+
+@pytest.mark.timeout(60)
+def test_replay_into_the_viewer(recorded: Path) -> None:
+    from twin.viewer import Viewer, ViewerConfig
+
+    player = Player(open_recording(recorded), speed=4.0)
+    viewer = Viewer(player, ViewerConfig(host="127.0.0.1", port=free_port())).start()
+    try:
+        player.start()
+        assert player.wait(20)
+        wait_for(lambda: viewer.updates > 0, 10, "a viewer update")
+        assert viewer.scene is not None and viewer.scene.poses is not None
+        assert viewer.scene.poses.platform_pos.shape == (1, 3)
+    finally:
+        player.stop()
+        viewer.stop()
+
+
+def test_cli_replay_errors_are_clear(tmp_path: Path, recorded: Path, capsys: pytest.CaptureFixture) -> None:
+    bad = tmp_path / "notes.mcap"
+    bad.write_text("not a recording")
+    assert main(["replay", str(bad), "--no-viewer", "--no-zenoh"]) == 2
+    assert "not an MCAP file" in capsys.readouterr().err
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(recorded.read_bytes()[:-100])
+    assert main(["replay", str(cut), "--no-viewer", "--no-zenoh"]) == 2
+    assert "--recover" in capsys.readouterr().err
+    assert main(["replay", str(cut), "--no-viewer", "--no-zenoh", "--recover", "--speed", "0"]) == 0
+    assert main(["replay", str(recorded), "--no-viewer", "--no-zenoh", "--speed", "-1"]) == 2
+
+
+@pytest.mark.timeout(60)
+def test_replay_stops_cleanly_on_sigterm(recorded: Path) -> None:
+    proc, _ = start_replay(recorded, "--loop")
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(10) == 0
+    assert proc.stdout is not None and "played" in proc.stdout.read()
+
+
+def test_step_from_another_thread_waits_for_its_ticks(recorded: Path) -> None:
+    player = Player(open_recording(recorded), speed=0, paused=True)
+    with player:
+        results = []
+        thread = threading.Thread(target=lambda: results.append(player.submit("robot0", "step", {"n": 50}).result(5)))
+        thread.start()
+        thread.join(10)
+        assert results and results[0]["ok"] and player.played == 50
+
+
+@pytest.mark.timeout(60)
+def test_keys_in_a_terminal_pause_resume_and_quit(recorded: Path) -> None:
+    import os
+    import pty
+
+    master, slave = pty.openpty()
+    where = f"tcp/127.0.0.1:{free_port()}"
+    proc = subprocess.Popen([sys.executable, "-m", "twin", "replay", str(recorded), "--paused", "--loop",
+                             "--no-viewer", "--listen", where], stdin=slave, stdout=slave, stderr=slave)
+    os.close(slave)
+    try:
+        import select
+
+        out = b""
+        deadline = time.monotonic() + 20
+        while b"space: pause" not in out and time.monotonic() < deadline:  # it is up and reading keys
+            if select.select([master], [], [], 0.5)[0]:
+                out += os.read(master, 1024)
+        assert b"space: pause" in out, out
+        with open_session(connect=where, mode="client") as z:
+            assert query(z, "omnitwin/robot0/info")["clock"] == "paused"
+            os.write(master, b" ")
+            wait_for(lambda: query(z, "omnitwin/robot0/info")["clock"] == "running", 5, "space resumes")
+            os.write(master, b"+")
+            wait_for(lambda: query(z, "omnitwin/robot0/info")["rate"] == 2.0, 5, "+ doubles the speed")
+            os.write(master, b" ")
+            wait_for(lambda: query(z, "omnitwin/robot0/info")["clock"] == "paused", 5, "space pauses")
+            os.write(master, b"q")
+            assert proc.wait(10) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        os.close(master)

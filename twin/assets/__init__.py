@@ -1,0 +1,40 @@
+"""The robot as files: meshes of the platform, casters and wheels (GLB), built from its parameters.
+
+:mod:`twin.assets.meshes` builds them; ``omnitwin assets`` writes them into ``assets/``.
+"""
+
+from twin.assets.meshes import (
+    AUX_WHEEL_RADIUS,
+    PARTS,
+    PLATFORM_SIZE,
+    WHEEL_WIDTH,
+    build,
+    caster,
+    ghost,
+    glb,
+    load_glb,
+    platform,
+    platform_underside,
+    steering_axis,
+    wheel,
+    wheel_centres,
+    write,
+)
+
+__all__ = [
+    "AUX_WHEEL_RADIUS",
+    "PARTS",
+    "PLATFORM_SIZE",
+    "WHEEL_WIDTH",
+    "build",
+    "caster",
+    "ghost",
+    "glb",
+    "load_glb",
+    "platform",
+    "platform_underside",
+    "steering_axis",
+    "wheel",
+    "wheel_centres",
+    "write",
+]

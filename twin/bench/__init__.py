@@ -1,0 +1,9 @@
+"""``omnitwin bench``: what the twin costs on this machine, measured, never asserted.
+
+- :mod:`twin.bench.simulation`: the model calls, a control step, fleets, integration accuracy;
+- :mod:`twin.bench.network`: the served twin over Zenoh (startup, latency, jitter, fleet sizes).
+"""
+
+from twin.bench.simulation import SECTIONS, machine, run
+
+__all__ = ["SECTIONS", "machine", "run"]

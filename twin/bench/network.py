@@ -1,0 +1,220 @@
+"""The Zenoh section of ``omnitwin bench``: the served twin's timing on this machine.
+
+Every figure comes from a real ``omnitwin serve`` process on loopback and a Zenoh subscriber
+in this process (two processes, as a user runs them):
+
+- startup: from spawning ``omnitwin serve`` to its "listening" line and to the first state
+  received by a client;
+- publish-to-receive latency: the wall time a state message is received minus its ``wall``
+  stamp (taken by the server's loop right after the step), one robot at T = 20 ms; it includes
+  the hand-over to the publisher thread, JSON encoding, Zenoh and decoding;
+- step jitter: ``late``, how late each tick started after its deadline, as the server reports it;
+- the largest fleet served in real time at T = 20 ms: fleets of growing size, each served for a
+  few seconds to a subscriber of ``omnitwin/*/state`` (a Zenoh ring buffer: every state
+  crosses the loopback link, but Python does not touch them, so the client's own speed does
+  not limit the figure; a Python callback handles some 20 000 messages a second on this kind
+  of machine) and to Python subscribers of the first and the last robot; a fleet counts as
+  served in real time when simulated time kept pace with the wall clock (within 1 %), at most
+  1 % of ticks overran, the server dropped no tick, and the first and last robot's states
+  each arrived for at least 99 % of the ticks;
+- the same with ``--state fleet``: one message per tick for the whole fleet
+  (``omnitwin/@fleet/<name>/state``), every one of them decoded in Python by the subscriber.
+
+``run(report)`` calls ``report(name, value, unit)`` once per figure.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import queue
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from twin import protocol
+from twin.infra import open_session
+
+__all__ = ["FLEETS", "run"]
+
+Report = Callable[[str, float, str], None]
+
+FLEETS = (1, 10, 100, 200, 300, 400, 600, 800, 1200, 1600, 2400, 3200)
+"""Fleet sizes tried, in order, until one is not served in real time."""
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class _Served:
+    """An ``omnitwin serve`` subprocess on a free loopback port."""
+
+    def __init__(self, args: Sequence[str]) -> None:
+        self.endpoint = f"tcp/127.0.0.1:{_free_port()}"
+        cmd = [sys.executable, "-m", "twin", "serve", "--no-viewer", "--log-level", "warning",
+               "--listen", self.endpoint, *args]
+        self.spawned = time.monotonic()
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                     env={**os.environ, "PYTHONUNBUFFERED": "1"})
+        self._lines: queue.Queue[str] = queue.Queue()
+        threading.Thread(target=lambda: [self._lines.put(line) for line in self.proc.stdout], daemon=True).start()
+
+    def wait_ready(self, timeout: float = 20.0) -> float:
+        """Seconds from the spawn to the "listening" line."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            try:
+                if "listening on" in self._lines.get(timeout=0.05):
+                    return time.monotonic() - self.spawned
+            except queue.Empty:
+                if self.proc.poll() is not None:
+                    break
+        err = self.proc.stderr.read() if self.proc.poll() is not None else ""
+        raise RuntimeError(f"omnitwin serve did not start: {err.strip()}")
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+        try:
+            self.proc.wait(10)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+
+    def __enter__(self) -> _Served:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+
+class _Watcher:
+    """Python subscribers decoding the states of a few robots, and a Zenoh-side sink for all."""
+
+    def __init__(self, session: Any, robots: Sequence[str] = ("robot0",), fleet: bool = False) -> None:
+        import zenoh
+
+        self.states: dict[str, list[tuple[float, protocol.State]]] = {r: [] for r in robots}
+        self.first = threading.Event()
+        self.recording = False
+        if fleet:  # every fleet message decoded, the robots' states taken from it
+            self._subs = [session.declare_subscriber(protocol.FLEET_STATE_ALL, self._decode_fleet)]
+            return
+        self._subs = [session.declare_subscriber(protocol.STATE_ALL, zenoh.handlers.RingChannel(1))]
+        self._subs += [session.declare_subscriber(protocol.state_key(r), self._decode) for r in robots]
+
+    def _decode_fleet(self, sample: Any) -> None:
+        received = time.time()
+        self.first.set()
+        if self.recording:
+            fleet = protocol.FleetState.from_json(sample.payload.to_bytes())
+            for robot, states in self.states.items():
+                states.append((received, fleet.state(robot)))
+
+    def _decode(self, sample: Any) -> None:
+        received = time.time()
+        self.first.set()
+        if self.recording:
+            state = protocol.State.from_json(sample.payload.to_bytes())
+            self.states[state.robot].append((received, state))
+
+    def window(self, seconds: float) -> None:
+        self.recording = True
+        time.sleep(seconds)
+        self.recording = False
+
+
+def _pct(values: Sequence[float], q: float) -> float:
+    return float(np.percentile(values, q)) if len(values) else math.nan
+
+
+def _latency_and_jitter(report: Report, seconds: float) -> None:
+    with _Served(["--rate", "1", "--scenario", "table3"]) as served:
+        ready = served.wait_ready()
+        with open_session(connect=served.endpoint) as z:
+            watcher = _Watcher(z)
+            if not watcher.first.wait(20):
+                raise RuntimeError("no state received from omnitwin serve")
+            first_state = time.monotonic() - served.spawned
+            report("zenoh: omnitwin serve startup, spawn to listening", ready, "s")
+            report("zenoh: omnitwin serve startup, spawn to first state at a client", first_state, "s")
+            time.sleep(0.5)
+            watcher.window(seconds)
+    latency = [received - s.wall for received, s in watcher.states["robot0"]]
+    late = [s.late for _, s in watcher.states["robot0"]]
+    report(f"zenoh: publish-to-receive latency p50, 1 robot, T = 20 ms ({len(latency)} states)",
+           _pct(latency, 50) * 1e3, "ms")
+    report("zenoh: publish-to-receive latency p99, 1 robot, T = 20 ms", _pct(latency, 99) * 1e3, "ms")
+    report(f"zenoh: step jitter (tick start after deadline) p50, 1 robot ({len(late)} ticks)", _pct(late, 50) * 1e3,
+           "ms")
+    report("zenoh: step jitter p99, 1 robot", _pct(late, 99) * 1e3, "ms")
+
+
+def _fleet_trial(n: int, seconds: float, state: str = "robot") -> dict[str, float]:
+    """Serve n robots at rate 1 for ``seconds``, publishing ``state`` topics; what happened."""
+    edges = ("robot0", f"robot{n - 1}")
+    with _Served(["--rate", "1", "--scenario", "table3", "--robots", str(n), "--state", state]) as served:
+        served.wait_ready(60)
+        with open_session(connect=served.endpoint) as z:
+            watcher = _Watcher(z, sorted(set(edges)), fleet=state == "fleet")
+            if not watcher.first.wait(30):
+                raise RuntimeError(f"no state received from a fleet of {n}")
+            time.sleep(1.0)
+            t0 = time.time()
+            watcher.window(seconds)
+    states = [s for received, s in watcher.states["robot0"] if s.wall >= t0]
+    if len(states) < 2:
+        return {"ok": 0.0, "ticks": float(len(states))}
+    first, last = states[0], states[-1]
+    ticks = last.seq - first.seq + 1
+    pace = (last.t - first.t) / (last.wall - first.wall)
+    overruns = last.overruns - first.overruns
+    arrived = min(len({s.seq for _, s in watcher.states[r] if first.seq <= s.seq <= last.seq}) for r in set(edges))
+    received = arrived / ticks
+    expected = (last.wall - first.wall) / 0.02 + 1
+    ok = (abs(pace - 1.0) <= 0.01 and ticks >= 0.99 * expected and overruns <= 0.01 * ticks and last.dropped == 0
+          and received >= 0.99)
+    return {"ok": float(ok), "ticks": float(ticks), "pace": pace, "overruns": float(overruns),
+            "dropped": float(last.dropped), "received": received, "late_p99": _pct([s.late for s in states], 99)}
+
+
+def _largest_fleet(report: Report, seconds: float, fleets: Sequence[int], state: str = "robot") -> None:
+    best: tuple[int, dict[str, float]] | None = None
+    topics = "robot topics" if state == "robot" else "--state fleet"
+    for n in fleets:
+        for attempt in (1, 2):  # a failure is tried once more: other processes share the cores
+            trial = _fleet_trial(n, seconds, state)
+            verdict = "in real time" if trial["ok"] else "NOT in real time"
+            report(f"zenoh: fleet of {n} at T = 20 ms, {topics}, {verdict} (try {attempt}): overruns "
+                   f"{trial.get('overruns', math.nan):g} of {trial['ticks']:g} ticks, pace "
+                   f"{trial.get('pace', math.nan):.4f}, received {100 * trial.get('received', math.nan):.1f} %, "
+                   f"late p99", trial.get("late_p99", math.nan) * 1e3, "ms")
+            if trial["ok"]:
+                break
+        if not trial["ok"]:
+            break
+        best = (n, trial)
+    report(f"zenoh: largest fleet served in real time at T = 20 ms, {topics} (of the sizes tried)",
+           float(best[0]) if best else 0.0, "robots")
+
+
+def run(report: Report, seconds: float = 3.0, fleets: Sequence[int] = FLEETS) -> None:
+    """Measure and report: startup, latency, jitter, then the largest real-time fleet.
+
+    The machine's load (other processes share its cores) is reported first: these figures
+    are wall-clock timings and move with it.
+    """
+    report("zenoh: load average over the last minute before these runs", os.getloadavg()[0], "")
+    _latency_and_jitter(report, seconds)
+    _largest_fleet(report, seconds, fleets)
+    _largest_fleet(report, seconds, fleets, state="fleet")

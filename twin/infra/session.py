@@ -1,0 +1,147 @@
+"""Opening Zenoh sessions the twin's way: peer mode, explicit endpoints, no scouting.
+
+Every omnitwin process (server, client, bridge, tools) opens its session through
+:func:`open_session`, so they find each other the same way: one of them listens on an
+explicit ``tcp/HOST:PORT`` endpoint and the others connect to it. Multicast and gossip
+scouting are off, so nothing is discovered or joined by accident; no router is needed.
+
+A session must be closed on every exit path: a process that exits with a session open and a
+callback declared can hang. Use it as a context manager or call ``close()`` in ``finally``.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import zenoh
+
+__all__ = [
+    "DEFAULT_ENDPOINT",
+    "EPHEMERAL_ENDPOINT",
+    "SessionError",
+    "UnreachableError",
+    "make_config",
+    "open_session",
+    "zenoh_error_text",
+]
+
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+"""Where ``omnitwin serve`` listens, and where clients connect, unless told otherwise."""
+
+EPHEMERAL_ENDPOINT = "tcp/127.0.0.1:0"
+"""What a session listens on when told nothing: a free loopback port (Zenoh's own default for
+a peer, ``tcp/[::]:0``, would listen on every interface)."""
+
+
+class SessionError(RuntimeError):
+    """A Zenoh session could not be opened (bad config file, endpoint in use or malformed)."""
+
+
+class UnreachableError(SessionError):
+    """A Zenoh client found nothing answering at the endpoints it connects to."""
+
+
+_ENDPOINT = re.compile(r"(?P<proto>[a-z][a-z0-9-]*)/(?P<address>[^#?]+)(?P<rest>[#?].*)?")
+_HOST_PORT_PROTOCOLS = ("tcp", "udp", "tls", "quic", "ws")
+
+
+def _endpoints(value: str | Sequence[str] | None) -> list[str]:
+    """A list of endpoints, each checked (Zenoh ignores a malformed connect endpoint silently)."""
+    if value is None:
+        return []
+    endpoints = [value] if isinstance(value, str) else list(value)
+    for ep in endpoints:
+        m = _ENDPOINT.fullmatch(ep) if isinstance(ep, str) else None
+        port = m["address"].rpartition(":")[2] if m else ""
+        if m is None or (m["proto"] in _HOST_PORT_PROTOCOLS and not (port.isdigit() and int(port) <= 65535)):
+            raise SessionError(f"invalid Zenoh endpoint {ep!r}: expected PROTOCOL/HOST:PORT, e.g. {DEFAULT_ENDPOINT}")
+    return endpoints
+
+
+_RUST_SOURCE = re.compile(r"\s+at \S+\.rs:\d+\.?")
+
+
+def zenoh_error_text(exc: BaseException) -> str:
+    """A Zenoh error's message without the Rust source location it ends with."""
+    return _RUST_SOURCE.sub("", str(exc)).strip()
+
+
+def make_config(
+    listen: str | Sequence[str] | None = None,
+    connect: str | Sequence[str] | None = None,
+    config_file: str | Path | None = None,
+    mode: str = "peer",
+) -> zenoh.Config:
+    """A ``mode`` (peer or client) config listening on ``listen`` and connecting to ``connect``.
+
+    ``config_file`` (JSON5, Zenoh's own format) is read first; ``listen`` and ``connect``, when
+    given, replace its endpoints. Without a file, scouting is off and a peer told no ``listen``
+    endpoint listens on :data:`EPHEMERAL_ENDPOINT` (loopback only). A client
+    session reaches everything the node it connects to routes (a router, or a server's peer
+    session), where a peer sees only the peers it is linked to directly: tools that look
+    at a whole network through a router (``omnitwin ls``, ``omnitwin health``) use client mode.
+    """
+    if mode not in ("peer", "client"):
+        raise SessionError(f"Zenoh mode must be 'peer' or 'client', got {mode!r}")
+    if config_file is not None:
+        path = Path(config_file)
+        if not path.is_file():
+            raise SessionError(f"Zenoh config file not found: {path}")
+        try:
+            conf = zenoh.Config.from_file(str(path))
+        except zenoh.ZError as exc:
+            raise SessionError(f"{path}: not a valid Zenoh config: {zenoh_error_text(exc)}") from None
+    else:
+        conf = zenoh.Config()
+        conf.insert_json5("mode", json.dumps(mode))
+        conf.insert_json5("scouting/multicast/enabled", "false")
+        conf.insert_json5("scouting/gossip/enabled", "false")
+        if mode == "peer" and not _endpoints(listen):
+            listen = [EPHEMERAL_ENDPOINT]
+    for key, value in (("listen/endpoints", listen), ("connect/endpoints", connect)):
+        endpoints = _endpoints(value)
+        if endpoints:
+            try:
+                conf.insert_json5(key, json.dumps(endpoints))
+            except zenoh.ZError as exc:
+                what = key.split("/")[0]
+                raise SessionError(f"invalid {what} endpoint in {endpoints}: {zenoh_error_text(exc)}") from None
+    return conf
+
+
+def open_session(
+    listen: str | Sequence[str] | None = None,
+    connect: str | Sequence[str] | None = None,
+    config_file: str | Path | None = None,
+    mode: str = "peer",
+    wait: float = 0.0,
+) -> zenoh.Session:
+    """Open a session (see :func:`make_config`); a clear :class:`SessionError` if it cannot.
+
+    A Zenoh client cannot open until the node it connects to answers; with ``wait`` > 0 it
+    tries again until ``wait`` seconds have passed (a peer opens at once and links later).
+    """
+    conf = make_config(listen, connect, config_file, mode)
+    deadline = time.monotonic() + wait
+    while True:
+        try:
+            return zenoh.open(conf)
+        except zenoh.ZError as exc:
+            text = zenoh_error_text(exc)
+            if "Address already in use" in text:
+                where = ", ".join(_endpoints(listen)) or "the configured endpoint"
+                raise SessionError(
+                    f"cannot listen on {where}: address already in use "
+                    "(another omnitwin serve? pick another port with --listen tcp/127.0.0.1:PORT)"
+                ) from None
+            if "Unable to connect" in text:
+                if time.monotonic() < deadline:
+                    time.sleep(0.1)
+                    continue
+                where = ", ".join(_endpoints(connect)) or "the configured endpoints"
+                raise UnreachableError(f"nothing answers at {where}") from None
+            raise SessionError(f"cannot open a Zenoh session: {text}") from None

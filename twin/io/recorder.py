@@ -1,0 +1,175 @@
+"""Recording a running twin: every tick's states, every command with its reply, the bridge's traffic.
+
+:class:`Recorder` is an observer of a twin's loop that writes on a thread of its own: the
+loop only queues what it hands over, so it never waits on the disk. :func:`record_server`
+wires one to a :class:`twin.service.TwinServer`.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import queue
+import threading
+import time
+from collections.abc import Callable, Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+import zenoh
+
+from twin import protocol
+from twin.infra import Declarations
+from twin.io.recording import RecordingWriter
+from twin.service import TwinServer, encode_snapshot
+
+__all__ = ["Recorder", "record_server"]
+
+log = logging.getLogger(__name__)
+
+_STOP = object()
+
+
+class Recorder:
+    """Record a running twin: an observer of the server's loop writing on its own thread.
+
+    ``observe(snapshot)`` (the server's observer call) and ``command(...)`` only put their
+    argument on an unbounded queue and return; the writer thread encodes and writes, in the
+    order they were queued, so nothing is lost or reordered and the loop never waits on the
+    disk. ``encode(snapshot)`` turns a snapshot into ``(key, message, sequence)`` triples.
+    ``gaps`` counts state sequence numbers that jumped (a snapshot the server never gave).
+    """
+
+    def __init__(
+        self,
+        writer: RecordingWriter,
+        encode: Callable[[Any], Iterable[tuple[str, Mapping[str, Any] | bytes, int]]],
+        clock: Callable[[], int] | None = None,
+    ) -> None:
+        self.writer = writer
+        self._encode = encode
+        self._clock = clock or time.time_ns
+        self._queue: queue.SimpleQueue[Any] = queue.SimpleQueue()
+        self._last_seq: int | None = None
+        self.gaps = 0
+        self.error: BaseException | None = None
+        self.on_close: Callable[[Recorder], None] | None = None
+        self._declared: Declarations | None = None
+        self._thread = threading.Thread(target=self._run, name="omnitwin-recorder", daemon=True)
+        self._thread.start()
+
+    def observe(self, snapshot: Any) -> None:
+        """The server's observer: queue the snapshot with the time it was seen."""
+        self._queue.put(("state", self._clock(), snapshot))
+
+    def command(self, robot: str, verb: str, request: Any, reply: Mapping[str, Any], t: float | None = None) -> None:
+        """Queue a command with its reply."""
+        self._queue.put(("command", self._clock(), (robot, verb, request, dict(reply), t)))
+
+    def message(self, key: str, message: Mapping[str, Any] | bytes, sequence: int = 0) -> None:
+        """Queue any other message (hardware traffic) on its key."""
+        self._queue.put(("raw", self._clock(), (key, message, sequence)))
+
+    def listen(self, session: zenoh.Session, robot_ids: Iterable[str]) -> None:
+        """Record the hardware traffic of these robots seen on ``session`` (a Zenoh session):
+        ``omnitwin/<id>/hw/*`` and ``omnitwin/<id>/plant/*``, as published."""
+        def on_sample(sample: zenoh.Sample) -> None:
+            raw = sample.payload.to_bytes()
+            try:
+                seq = int(json.loads(raw).get("seq", 0))
+            except (ValueError, AttributeError, TypeError):
+                seq = 0
+            self.message(str(sample.key_expr), raw, seq)
+
+        self._declared = Declarations(session)
+        for rid in robot_ids:
+            for part in ("hw", "plant"):
+                self._declared.subscriber(f"{protocol.PREFIX}/{rid}/{part}/*", on_sample)
+
+    def _run(self) -> None:
+        commands = 0
+        while True:
+            item = self._queue.get()
+            if item is _STOP:
+                return
+            if self.error is not None:
+                continue  # keep draining so the producers never block; the error is reported
+            what, stamp, value = item
+            try:
+                if what == "state":
+                    seq = getattr(value, "seq", None)
+                    if seq is not None:
+                        if self._last_seq is not None and seq != self._last_seq + 1:
+                            self.gaps += 1
+                        self._last_seq = seq
+                    for key, message, sequence in self._encode(value):
+                        self.writer.write(key, message, stamp, sequence)
+                elif what == "command":
+                    robot, verb, request, reply, t = value
+                    self.writer.write_command(robot, verb, request, reply, stamp, commands, t)
+                    commands += 1
+                else:
+                    key, message, sequence = value
+                    self.writer.write(key, message, stamp, sequence)
+            except Exception as exc:  # a full disk: stop writing, keep the loop alive, report it
+                self.error = exc
+                log.error("recording to %s failed, nothing more is written: %s", self.writer.path, exc)
+
+    def close(self, timeout: float | None = None) -> None:
+        """Write what is queued (after calling ``on_close``, if set), then close the file."""
+        if self._declared is not None:
+            self._declared.close()
+            self._declared = None
+        if self.on_close is not None:
+            self.on_close(self)
+        self._queue.put(_STOP)
+        self._thread.join(timeout)
+        self.writer.close()
+
+    @property
+    def pending(self) -> int:
+        """Items queued and not yet written (approximate)."""
+        return self._queue.qsize()
+
+
+def _request(payload: Any) -> Any:
+    """A command's payload as recorded: JSON as it came, or the text of what was not JSON."""
+    if isinstance(payload, (bytes, bytearray, memoryview)):
+        raw = bytes(payload)
+        if not raw.strip():
+            return None
+        try:
+            return json.loads(raw)
+        except ValueError:
+            return {"unparsed": raw[:4096].decode("utf-8", "replace")}
+    return payload
+
+
+def record_server(server: TwinServer, path: str | Path, metadata: Mapping[str, str] | None = None) -> Recorder:
+    """Record a :class:`twin.service.TwinServer` to ``path``: every tick's states as the server
+    publishes them (:func:`twin.service.encode_snapshot`; ``dropped`` is 0, the recorder drops
+    nothing), every command with its reply, each robot's info when recording starts and when
+    it stops; once the server has started, ``recorder.listen(server.session, server.robot_ids)``
+    adds the bridge's traffic. Call before ``server.start()`` to have the first tick;
+    ``close()`` the recorder after ``server.stop()``."""
+    ids = list(server.robot_ids)
+    keys = [protocol.state_key(rid) for rid in ids]
+    config = server.config
+    meta = {"source": "serve", "scenario": config.scenario, "period": repr(server.period), "robots": ",".join(ids),
+            "plant": config.plant, "controller": config.controller, **(metadata or {})}
+    recorder = Recorder(RecordingWriter(path, clock="wall", metadata=meta),
+                        lambda snap: zip(keys, encode_snapshot(snap), [snap.seq] * len(keys)))
+
+    def infos(rec: Recorder) -> None:
+        for rid in ids:
+            rec.message(protocol.info_key(rid), protocol.encode_reply(server.info(rid)))
+
+    def on_command(robot: str, verb: str, payload: Any, reply: dict[str, Any]) -> None:
+        t = reply.get("t")
+        recorder.command(robot, verb, _request(payload), reply, t if isinstance(t, (int, float)) else None)
+
+    infos(recorder)
+    server.add_observer(recorder.observe)
+    server.add_command_observer(on_command)
+    recorder.on_close = infos
+    return recorder

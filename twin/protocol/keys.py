@@ -1,0 +1,135 @@
+"""The Zenoh key space of the twin: every key built and parsed here.
+
+``<id>`` is a robot id such as ``robot0`` (:func:`check_robot_id`):
+
+- ``omnitwin/<id>/state``: one state message per robot per tick, published by the server;
+- ``omnitwin/<id>/cmd/<verb>``: a queryable per robot taking commands;
+- ``omnitwin/<id>/info``: a queryable replying the robot's full current configuration;
+- ``omnitwin/<id>/alive``: a liveliness token held while the robot is served;
+- ``omnitwin/@fleet/<server>/state``: every robot of one server in one message per tick; the
+  ``@fleet`` chunk is verbatim in Zenoh, so ``omnitwin/**/state`` never receives it;
+- hardware mode (the interface board, emulated by ``omnitwin bridge``):
+  ``omnitwin/<id>/hw/dac`` (controller to bridge), ``omnitwin/<id>/hw/counts`` (bridge to
+  controller), ``omnitwin/<id>/plant/torque`` (bridge to server) and the liveliness token
+  ``omnitwin/<id>/bridge/alive``.
+"""
+
+from __future__ import annotations
+
+import re
+
+from twin.protocol.values import ProtocolError
+
+__all__ = [
+    "ALIVE_ALL",
+    "FLEET",
+    "FLEET_STATE_ALL",
+    "INFO_ALL",
+    "PREFIX",
+    "STATE_ALL",
+    "STATE_TOPICS",
+    "alive_key",
+    "bridge_alive_key",
+    "check_robot_id",
+    "cmd_key",
+    "counts_key",
+    "dac_key",
+    "fleet_state_key",
+    "info_key",
+    "parse_key",
+    "state_key",
+    "torque_key",
+]
+
+PREFIX = "omnitwin"
+
+
+# -- key space ---------------------------------------------------------------------------
+
+_ROBOT_ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
+
+STATE_ALL = f"{PREFIX}/*/state"
+"""Every robot's state (a subscriber's key expression)."""
+ALIVE_ALL = f"{PREFIX}/*/alive"
+"""Every served robot's liveliness token."""
+INFO_ALL = f"{PREFIX}/*/info"
+"""Every robot's info queryable."""
+FLEET = "@fleet"
+"""The key chunk of fleet-level messages; verbatim in Zenoh (wildcards do not match it)."""
+FLEET_STATE_ALL = f"{PREFIX}/{FLEET}/*/state"
+"""Every server's fleet state."""
+STATE_TOPICS = ("robot", "fleet", "both")
+"""What a server publishes every tick: one message per robot, one per fleet, or both."""
+
+
+def check_robot_id(robot_id: str) -> str:
+    """``robot_id`` if it is a valid id (letters, digits, ``_ . -``; 1-64 characters, no ``/``)."""
+    if not isinstance(robot_id, str) or not _ROBOT_ID.fullmatch(robot_id):
+        raise ProtocolError(
+            f"invalid robot id {robot_id!r}: use 1-64 letters, digits, '_', '.' or '-', starting with a letter or digit"
+        )
+    return robot_id
+
+
+def state_key(robot_id: str) -> str:
+    """``omnitwin/<id>/state``."""
+    return f"{PREFIX}/{check_robot_id(robot_id)}/state"
+
+
+def cmd_key(robot_id: str, verb: str) -> str:
+    """``omnitwin/<id>/cmd/<verb>``; ``verb`` may be ``**`` for a queryable serving every verb."""
+    return f"{PREFIX}/{check_robot_id(robot_id)}/cmd/{verb}"
+
+
+def info_key(robot_id: str) -> str:
+    """``omnitwin/<id>/info``."""
+    return f"{PREFIX}/{check_robot_id(robot_id)}/info"
+
+
+def alive_key(robot_id: str) -> str:
+    """``omnitwin/<id>/alive``."""
+    return f"{PREFIX}/{check_robot_id(robot_id)}/alive"
+
+
+def fleet_state_key(server: str) -> str:
+    """``omnitwin/@fleet/<server>/state``; a server name follows the rules of a robot id."""
+    try:
+        check_robot_id(server)
+    except ProtocolError:
+        raise ProtocolError(f"invalid server name {server!r}: use 1-64 letters, digits, '_', '.' or '-', "
+                            "starting with a letter or digit") from None
+    return f"{PREFIX}/{FLEET}/{server}/state"
+
+
+def parse_key(key: str) -> tuple[str, str, str | None]:
+    """Split a concrete key into (robot id, kind, verb): kind is state, cmd, info or alive;
+    verb is the rest of a ``cmd`` key (possibly several chunks), else None."""
+    parts = str(key).split("/")
+    if len(parts) < 3 or parts[0] != PREFIX:
+        raise ProtocolError(f"not an {PREFIX} key: {key!r}")
+    robot, kind = check_robot_id(parts[1]), parts[2]
+    if kind == "cmd" and len(parts) >= 4:
+        return robot, kind, "/".join(parts[3:])
+    if kind in ("state", "info", "alive") and len(parts) == 3:
+        return robot, kind, None
+    raise ProtocolError(f"unknown key {key!r}: expected {PREFIX}/<id>/state, /cmd/<verb>, /info or /alive")
+
+
+def dac_key(robot_id: str) -> str:
+    """``omnitwin/<id>/hw/dac``."""
+    return f"{PREFIX}/{check_robot_id(robot_id)}/hw/dac"
+
+
+def counts_key(robot_id: str) -> str:
+    """``omnitwin/<id>/hw/counts``."""
+    return f"{PREFIX}/{check_robot_id(robot_id)}/hw/counts"
+
+
+def torque_key(robot_id: str) -> str:
+    """``omnitwin/<id>/plant/torque``."""
+    return f"{PREFIX}/{check_robot_id(robot_id)}/plant/torque"
+
+
+def bridge_alive_key(robot_id: str) -> str:
+    """``omnitwin/<id>/bridge/alive``."""
+    return f"{PREFIX}/{check_robot_id(robot_id)}/bridge/alive"

@@ -1,0 +1,169 @@
+"""The fleet a server steps: one simulation of every robot, and each robot's settings.
+
+:class:`Fleet` turns a :class:`twin.service.ServerConfig` into one
+:class:`twin.sim.Simulation` of every robot (q0 of shape (N, 5): the simulator runs a fleet
+of one on its faster float path) and applies the per-robot commands to it. It is touched only
+by the server's loop thread.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from twin import protocol, sim
+from twin.model import trajectory as trajectories
+from twin.model.control import Gains, ResolvedAccelerationController
+from twin.model.dynamics import Model
+from twin.model.models import make_model
+from twin.model.params import RobotParams
+from twin.service.config import ServerConfig
+
+__all__ = ["Fleet"]
+
+
+class Fleet:
+    """The simulation of every robot and each robot's settings; touched only by the loop.
+
+    The simulation is always built as a fleet (q0 of shape (N, 5)), so its outputs carry the
+    robot axis; :class:`twin.sim.Simulation` runs a fleet of one on its faster float path.
+    """
+
+    def __init__(self, config: ServerConfig, ids: list[str]) -> None:
+        sc = sim.scenario(config.scenario)
+        self.scenario = sc
+        self.ids = ids
+        n = len(ids)
+        period = sc.period if config.period is None else config.period
+        gains = Gains(sc.kp if config.kp is None else config.kp, sc.kv if config.kv is None else config.kv)
+        self.kp = np.tile(gains.kp, (n, 1))
+        self.kv = np.tile(gains.kv, (n, 1))
+        self.plant_params = [config.plant_params or sc.plant_params] * n
+        self.controller_params = [config.controller_params or sc.controller_params] * n
+        self.plant_name, self.controller_name = config.plant, config.controller
+        cols = math.ceil(math.sqrt(n))
+        offsets = config.spacing * np.array([[i % cols, i // cols] for i in range(n)], dtype=float)
+        self.q0 = np.tile(np.asarray(sc.q0, dtype=float), (n, 1))
+        self.q0[:, :2] += offsets
+        self.xv0 = np.tile(np.asarray(sc.xv0, dtype=float), (n, 1))
+        start = sc.trajectory.start_pose()
+        trajs: list[trajectories.Trajectory] = []
+        self.trajectory_info: list[dict[str, Any]] = []
+        for off in offsets:
+            if np.any(off):
+                origin = (float(start[0] + off[0]), float(start[1] + off[1]), float(start[2]))
+                trajs.append(trajectories.Anchored(sc.trajectory, 0.0, origin))
+            else:
+                origin = tuple(float(v) for v in start)
+                trajs.append(sc.trajectory)  # one shared object: its desired values are computed once
+            info = {**sc.trajectory.to_dict(), "frame": "world", "t0": 0.0, "origin": list(origin)}
+            self.trajectory_info.append(info)
+        controller = ResolvedAccelerationController(
+            self._model(config.controller, self.controller_params), Gains(self.kp, self.kv))
+        self.sim = sim.Simulation(
+            self._model(config.plant, self.plant_params), controller, trajs, self.q0, self.xv0,
+            period=period, substeps=config.substeps,
+        )
+        self._changes = 0
+        self._cache: tuple[tuple[int, int], sim.Sample] | None = None
+
+    @property
+    def period(self) -> float:
+        return self.sim.period
+
+    @staticmethod
+    def _model(name: str, params: list[RobotParams]) -> Model:
+        """One model for the fleet: shared parameters when every robot has the same (faster)."""
+        return make_model(name, params[0] if len(set(params)) == 1 else params)
+
+    def sample(self) -> sim.Sample:
+        """The current instant, read-only, robot axis first; computed once per step or change."""
+        key = (self.sim.k, self._changes)
+        if self._cache is None or self._cache[0] != key:
+            raw = self.sim.observe()
+            for a in raw[2:]:
+                a.setflags(write=False)
+            self._cache = (key, raw)
+        return self._cache[1]
+
+    # -- per-robot commands: each validates everything before it changes anything ------------
+
+    def reset(self, i: int, cmd: protocol.Reset) -> dict[str, Any]:
+        q0 = self.q0[i] if cmd.q0 is None else np.array(cmd.q0)
+        xv0 = self.xv0[i] if cmd.xv0 is None else np.array(cmd.xv0)
+        self.sim.reset(q0, xv0, robots=[i])
+        self._changes += 1
+        return {"q": q0.tolist(), "xv": xv0.tolist()}
+
+    def set_trajectory(self, i: int, cmd: protocol.SetTrajectory) -> dict[str, Any]:
+        base = cmd.trajectory
+        if cmd.frame == "robot":
+            origin = tuple(float(v) for v in self.sample().q[i, :3])
+        else:
+            origin = tuple(float(v) for v in base.start_pose())
+        t0 = self.sim.t
+        self.sim.set_trajectory(trajectories.Anchored(base, t0, origin), robots=[i])
+        self._changes += 1
+        self.trajectory_info[i] = {**cmd.to_payload(), "t0": t0, "origin": list(origin)}
+        return {"trajectory": self.trajectory_info[i]}
+
+    def set_gains(self, i: int, cmd: protocol.SetGains) -> dict[str, Any]:
+        kp, kv = self.kp.copy(), self.kv.copy()
+        if cmd.kp is not None:
+            kp[i] = cmd.kp
+        if cmd.kv is not None:
+            kv[i] = cmd.kv
+        self.sim.set_gains(Gains(kp, kv))
+        self.kp, self.kv = kp, kv
+        self._changes += 1
+        return {"gains": self.gains(i)}
+
+    def set_params(self, i: int, cmd: protocol.SetParams) -> dict[str, Any]:
+        plant_params, controller_params = list(self.plant_params), list(self.controller_params)
+        plant = controller = None
+        if cmd.plant is not None:
+            plant_params[i] = plant_params[i].replace(**cmd.plant)
+            plant = self._model(self.plant_name, plant_params)
+        if cmd.controller is not None:
+            controller_params[i] = controller_params[i].replace(**cmd.controller)
+            controller = self._model(self.controller_name, controller_params)
+        if plant is not None:
+            self.sim.set_plant(plant)
+        if controller is not None:
+            self.sim.set_controller_model(controller)
+        self.plant_params, self.controller_params = plant_params, controller_params
+        self._changes += 1
+        return {"plant": plant_params[i].to_dict(), "controller": controller_params[i].to_dict()}
+
+    def set_model(self, i: int, cmd: protocol.SetModel) -> dict[str, Any]:
+        """Another dynamic model for the plant and/or controller of every robot (one batch)."""
+        plant = None if cmd.plant is None else self._model(cmd.plant, self.plant_params)
+        controller = None if cmd.controller is None else self._model(cmd.controller, self.controller_params)
+        if plant is not None:
+            self.sim.set_plant(plant)
+            self.plant_name = cmd.plant
+        if controller is not None:
+            self.sim.set_controller_model(controller)
+            self.controller_name = cmd.controller
+        self._changes += 1
+        return {"plant": self.plant_name, "controller": self.controller_name, "robots": list(self.ids)}
+
+    def gains(self, i: int) -> dict[str, list[float]]:
+        return {"kp": self.kp[i].tolist(), "kv": self.kv[i].tolist()}
+
+    def robot_info(self, i: int) -> dict[str, Any]:
+        """The static part of :meth:`TwinServer.info` for robot i."""
+        rid = self.ids[i]
+        return {
+            "plant": {"model": self.plant_name, "params": self.plant_params[i].to_dict()},
+            "controller": {"model": self.controller_name, "params": self.controller_params[i].to_dict()},
+            "gains": self.gains(i),
+            "trajectory": dict(self.trajectory_info[i]),
+            "initial": {"q0": self.q0[i].tolist(), "xv0": self.xv0[i].tolist()},
+            "keys": {"state": protocol.state_key(rid), "cmd": protocol.cmd_key(rid, "<verb>"),
+                     "info": protocol.info_key(rid), "alive": protocol.alive_key(rid)},
+        }
+
+

@@ -1,0 +1,525 @@
+"""The real-time twin server: one clock, one command queue, a fleet stepped as one batch.
+
+:class:`TwinServer` steps a :class:`twin.sim.Simulation` of every robot it serves (one
+batch, q of shape (N, 5); the simulator runs a fleet of one on its faster float path) on one
+clock, publishes every tick over Zenoh, and takes commands from Zenoh queryables and from
+in-process callers (the browser GUI) through one path, :meth:`TwinServer.submit`.
+
+Threads and who owns what:
+
+- the **loop thread** owns the simulation and the only clock (``time.monotonic``). Tick j
+  is due at ``anchor + j * T / rate`` (absolute deadlines, so no drift); the anchor moves
+  only when the clock is paused, resumed or its rate changes. Each tick: drain the command
+  queue and apply the commands -> controller + plant step -> :class:`Snapshot` ->
+  observers. A tick that ends after the next deadline is an *overrun* (counted, published);
+  when the loop falls more than ``max_lag`` seconds behind, it gives up the missed slots
+  (counted as *skipped*) instead of racing to catch up. ``rate`` 0 runs as fast as possible.
+- **Zenoh callbacks** never touch the simulation: they decode and validate a command
+  (:mod:`twin.protocol`), queue it, and a small reply pool waits for the loop's answer and
+  sends it (:mod:`twin.service.front`). A rejected command changes nothing; one the loop has
+  not started within ``command_timeout`` is withdrawn and never applied.
+- the **publisher thread** (:class:`twin.service.front.ZenohFront`) takes the snapshots the
+  loop hands it through a bounded backlog (the loop never waits for it), encodes every
+  robot's state to JSON (5-10 us per robot with msgspec, measured; off the loop), or the
+  whole fleet's in one message (``state_topics``), and puts it; a tick is lost in one place
+  only, visibly, counted in ``dropped``.
+
+Pause, resume, step and rate act on the single clock, hence on every robot of the server;
+their replies list the robots affected. Trajectory, gains, params and reset act on one robot.
+
+Hardware mode (``mode="hardware"``): each robot's plant takes its torques from a
+hardware-emulation bridge (``omnitwin bridge``), and the server's own controller runs as on
+the prototype, from encoder counts and dead reckoning through the bridge, unless an external
+controller takes its place; :class:`twin.service.hardware_mode.HardwareMode` does that
+period, called from the loop in place of the ideal step.
+"""
+
+
+from __future__ import annotations
+
+import concurrent.futures
+import functools
+import logging
+import math
+import platform
+import queue
+import threading
+import time
+from collections.abc import Mapping
+from importlib import metadata
+from typing import Any
+
+import numpy as np
+import zenoh
+
+from twin import __version__, protocol
+from twin.infra import SessionError, open_session
+from twin.service.config import ServerConfig
+from twin.service.fleet import Fleet
+from twin.service.front import ZenohFront
+from twin.service.hardware_mode import HardwareConfig, HardwareMode
+from twin.service.interface import CommandObserver, Observer, Observers
+from twin.service.snapshot import Snapshot
+
+__all__ = ["ServerError", "TwinServer"]
+
+log = logging.getLogger(__name__)
+
+RUNNING, PAUSED, STEPPING = "running", "paused", "stepping"
+
+
+class ServerError(RuntimeError):
+    """The server cannot start (Zenoh endpoint in use, bad Zenoh config) or was misused."""
+
+
+def _versions() -> dict[str, str]:
+    def dist(name: str) -> str:
+        try:
+            return metadata.version(name)
+        except metadata.PackageNotFoundError:
+            return "unknown"
+
+    return {"omnitwin": __version__, "schema": str(protocol.SCHEMA_VERSION), "eclipse-zenoh": dist("eclipse-zenoh"),
+            "numpy": np.__version__, "python": platform.python_version()}
+
+
+class _Ring:
+    """The last ``capacity`` floats, in a NumPy array: a deque of 100 000 floats would cost every
+    full garbage collection 100 000 visits (several ms, a late tick), an array none."""
+
+    def __init__(self, capacity: int) -> None:
+        self._data = np.empty(capacity)
+        self._count = 0
+
+    def append(self, value: float) -> None:
+        self._data[self._count % len(self._data)] = value
+        self._count += 1
+
+    def values(self) -> np.ndarray:
+        """The values kept (in no particular order), a copy."""
+        return self._data[:min(self._count, len(self._data))].copy()
+
+
+class TwinServer:
+    """The twin as a service: see the module docstring. Use as a context manager, or call
+    :meth:`start` and :meth:`stop`.
+
+    Construction builds the simulation (and raises ``ValueError`` for a bad configuration);
+    :meth:`start` opens the Zenoh session (``ServerError`` if the endpoint is in use) and
+    starts the loop. The first tick publishes the initial instant without stepping.
+    """
+
+    def __init__(self, config: ServerConfig | None = None) -> None:
+        self.config = config or ServerConfig()
+        duration = self.config.duration
+        self.robot_ids: list[str] = self.config.ids()
+        self._index = {rid: i for i, rid in enumerate(self.robot_ids)}
+        self._fleet = Fleet(self.config, self.robot_ids)
+        self.period: float = self._fleet.period
+        self.mode = self.config.mode
+        self._hardware: HardwareMode | None = None
+        self._resets = [0] * len(self.robot_ids)
+        self._versions = _versions()
+        self._info = [self._fleet.robot_info(i) for i in range(len(self.robot_ids))]
+        self._end_k = None if duration is None else round(duration / self.period)
+        self._clock = PAUSED if self.config.paused else RUNNING
+        self._rate = float(self.config.rate)
+        self._step_target: int | None = None
+        self._step_future: concurrent.futures.Future | None = None
+        self._seq = 0
+        self._overruns = 0
+        self._skipped = 0
+        self._reanchor = False
+        self._finished = False
+        self._commands: queue.SimpleQueue = queue.SimpleQueue()
+        self._submit_lock = threading.Lock()
+        self._wake = threading.Event()
+        self._done = threading.Event()
+        self._stopping = False
+        self._started = False
+        self._observers = Observers("observer")
+        self._command_observers = Observers("command observer")
+        self._latest: Snapshot | None = None
+        self._lateness = _Ring(100_000)
+        self._work = _Ring(100_000)
+        self._thread: threading.Thread | None = None
+        self._session: zenoh.Session | None = None
+        self._front: ZenohFront | None = None
+        self._dropped = 0
+        self.error: BaseException | None = None
+
+    # -- lifecycle ---------------------------------------------------------------------------
+
+    def start(self) -> TwinServer:
+        """Open the Zenoh session (if configured) and start the loop thread."""
+        if self._started:
+            raise ServerError("this server was already started")
+        self._started = True
+        if self.config.zenoh:
+            cfg = self.config
+            try:
+                self._session = open_session(cfg.listen, cfg.connect, cfg.zenoh_config)
+            except SessionError as exc:
+                self._done.set()
+                raise ServerError(str(exc)) from None
+            try:
+                self._front = ZenohFront(self, self._session, state_topics=cfg.state_topics, name=cfg.name,
+                                         backlog=cfg.publish_backlog, command_timeout=cfg.command_timeout).open()
+                if self.mode == "hardware":
+                    self._hardware = HardwareMode(self._session, self.robot_ids, self._fleet.sim,
+                                                  cfg.hardware or HardwareConfig(), cfg.lockstep)
+            except BaseException:
+                self._close_zenoh()
+                self._done.set()
+                raise
+        self._thread = threading.Thread(target=self._run, name="twin-loop", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self, timeout: float = 5.0) -> None:
+        """Stop the loop, answer every pending command, close the Zenoh session. Idempotent."""
+        with self._submit_lock:
+            self._stopping = True
+        self._wake.set()
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout)
+            if self._thread.is_alive():
+                log.error("the loop thread did not stop within %.1f s", timeout)
+        self._fail_pending("server stopped")
+        self._close_zenoh()
+        self._done.set()
+
+    def _close_zenoh(self) -> None:
+        if self._hardware is not None:
+            self._hardware.close()
+            self._hardware = None
+        if self._front is not None:
+            self._front.close()
+            self._dropped = self._front.dropped
+            self._front = None
+        if self._session is not None:
+            self._session.close()
+            self._session = None
+
+    def __enter__(self) -> TwinServer:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def wait(self, timeout: float | None = None) -> bool:
+        """Block until the loop has ended (``duration`` reached, an error, or :meth:`stop`)."""
+        return self._done.wait(timeout)
+
+    @property
+    def session(self) -> zenoh.Session | None:
+        """The server's open Zenoh session (None before :meth:`start`, after :meth:`stop`, or
+        without Zenoh), e.g. to record the bridge's traffic beside the states."""
+        return self._session
+
+    @property
+    def running(self) -> bool:
+        """True while the loop thread runs."""
+        return self._thread is not None and self._thread.is_alive()
+
+    # -- the public command path ------------------------------------------------------------
+
+    def submit(self, robot_id: str, verb: str, payload: Mapping[str, Any] | bytes | None = None
+               ) -> concurrent.futures.Future[dict[str, Any]]:
+        """Queue a command for robot ``robot_id``; the future's result is the reply dict.
+
+        ``payload`` is a dict (from a GUI) or raw JSON bytes (from Zenoh). Validation happens
+        here, at once: a bad command resolves to ``{"ok": false, "error": ...}`` and is never
+        queued. A valid one is applied by the loop at the next step boundary; ``step``
+        resolves when its n periods are done. Done-callbacks run in the loop thread and must
+        return at once.
+        """
+        fut = self._submit(robot_id, verb, payload)
+        for fn in self._command_observers:
+            fut.add_done_callback(functools.partial(self._command_done, fn, robot_id, verb, payload))
+        return fut
+
+    def add_command_observer(self, fn: CommandObserver) -> None:
+        """Call ``fn(robot_id, verb, payload, reply)`` when a command submitted from now on is
+        answered (refused ones too), from the thread that answers it; it must return at once."""
+        self._command_observers.add(fn)
+
+    @staticmethod
+    def _command_done(fn: CommandObserver, robot_id: str, verb: str, payload: Any,
+                      fut: concurrent.futures.Future) -> None:
+        reply = (protocol.error_reply(f"{verb}: not applied: withdrawn before the loop took it")
+                 if fut.cancelled() else fut.result())
+        try:
+            fn(robot_id, verb, payload, reply)
+        except Exception:
+            log.exception("command observer %r raised", fn)
+
+    def _submit(self, robot_id: str, verb: str, payload: Mapping[str, Any] | bytes | None = None
+                ) -> concurrent.futures.Future[dict[str, Any]]:
+        """Validate and queue (see :meth:`submit`)."""
+        fut: concurrent.futures.Future[dict[str, Any]] = concurrent.futures.Future()
+        index = self._index.get(robot_id) if isinstance(robot_id, str) else None
+        if index is None:
+            fut.set_result(protocol.error_reply(f"unknown robot {robot_id!r}; this server serves "
+                                                f"{self._describe_ids()}"))
+            return fut
+        try:
+            cmd = protocol.decode_command(verb, payload)
+        except protocol.ProtocolError as exc:
+            fut.set_result(protocol.error_reply(str(exc)))
+            return fut
+        with self._submit_lock:
+            if self._stopping:
+                fut.set_result(protocol.error_reply("server stopped"))
+                return fut
+            self._commands.put((index, cmd, fut))
+        self._wake.set()
+        return fut
+
+    def info(self, robot_id: str) -> dict[str, Any]:
+        """Robot ``robot_id``'s full current configuration (what ``omnitwin/<id>/info`` replies)."""
+        i = self._index.get(robot_id)
+        if i is None:
+            raise KeyError(f"unknown robot {robot_id!r}; this server serves {self._describe_ids()}")
+        latest = self._latest
+        topics = self.config.state_topics
+        keys = {name: key for name, key in self._info[i]["keys"].items() if name != "state" or topics != "fleet"}
+        if topics != "robot":
+            keys["fleet_state"] = protocol.fleet_state_key(self.config.name)
+        return {
+            "schema": protocol.SCHEMA_VERSION, "robot": robot_id, "fleet": list(self.robot_ids),
+            "server": self.config.name, "state_topics": topics,
+            "versions": dict(self._versions), "scenario": self.config.scenario,
+            "period": self.period, "substeps": self._fleet.sim.substeps, "rate": self._rate,
+            "clock": self._clock, "mode": self.mode, "lockstep": self.config.lockstep,
+            "k": 0 if latest is None else latest.k, "t": 0.0 if latest is None else latest.t,
+            "overruns": self._overruns, "verbs": list(protocol.VERBS), **self._info[i],
+            **({"hardware": self._hardware.info(i)} if self._hardware is not None else {}), "keys": keys,
+        }
+
+    def add_observer(self, fn: Observer) -> None:
+        """Call ``fn(snapshot)`` from the loop thread after every tick. It must return at once
+        (store the snapshot, wake its own thread); one that raises is logged and removed."""
+        self._observers.add(fn)
+
+    def remove_observer(self, fn: Observer) -> None:
+        """Stop calling ``fn``; no error if it is not an observer."""
+        self._observers.remove(fn)
+
+    def latest(self) -> Snapshot | None:
+        """The last snapshot (None before the first tick)."""
+        return self._latest
+
+    def stats(self) -> dict[str, float]:
+        """Timing of the loop so far: lateness of tick starts and work per tick [s] (p50, p99,
+        max over the last 100 000 running ticks at a real-time rate), overruns, skipped slots,
+        ticks the publisher dropped."""
+        late, work = self._lateness.values(), self._work.values()
+
+        def pct(a: np.ndarray, q: float) -> float:
+            return float(np.percentile(a, q)) if a.size else math.nan
+
+        return {
+            "ticks": float(self._seq), "overruns": float(self._overruns), "skipped": float(self._skipped),
+            "dropped": float(self._front.dropped if self._front else self._dropped),
+            "late_p50": pct(late, 50), "late_p99": pct(late, 99), "late_max": pct(late, 100),
+            "work_p50": pct(work, 50), "work_p99": pct(work, 99), "work_max": pct(work, 100),
+        }
+
+    def _describe_ids(self) -> str:
+        ids = self.robot_ids
+        return ", ".join(ids) if len(ids) <= 6 else f"{ids[0]} ... {ids[-1]} ({len(ids)} robots)"
+
+    # -- the loop ------------------------------------------------------------------------------
+
+    def _run(self) -> None:
+        try:
+            self._schedule()
+        except BaseException as exc:
+            self.error = exc
+            log.exception("the server loop failed; stopping")
+        finally:
+            if self._stopping:
+                self._fail_pending("server stopped")
+            elif self._finished:
+                self._fail_pending(f"server stopped at the end of its duration (t = {self._fleet.sim.t:g} s)")
+            else:
+                self._fail_pending("server loop failed")
+            self._done.set()
+
+    def _wall_period(self) -> float:
+        """Wall seconds per tick; 0 when running as fast as possible. Paused ticks keep T."""
+        if self._rate > 0:
+            return self.period / self._rate
+        return self.period if self._clock == PAUSED else 0.0
+
+    def _schedule(self) -> None:
+        anchor, j = time.monotonic(), 0
+        while not self._stopping:
+            period = self._wall_period()
+            deadline = anchor + j * period
+            on_time = self._sleep_until(deadline) if period > 0 else True
+            if self._stopping:
+                break
+            started = time.monotonic()
+            late = started - deadline if period > 0 and on_time else 0.0
+            clock_before = self._clock
+            self._tick(late)
+            ended = time.monotonic()
+            if clock_before != PAUSED and period > 0:
+                self._lateness.append(late)
+                self._work.append(ended - started)
+            if self._finished:
+                break
+            if self._reanchor or not on_time:
+                anchor, j, self._reanchor = started, 1, False
+                continue
+            j += 1
+            behind = ended - (anchor + j * period)
+            if period > 0 and clock_before != PAUSED and behind > 0:
+                self._overruns += 1
+                if behind > self.config.max_lag:
+                    self._skipped += int(behind / period)
+                    anchor, j = ended, 0
+
+    def _sleep_until(self, deadline: float) -> bool:
+        """Sleep to ``deadline``; False if woken early (stop, or a command while paused)."""
+        while True:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                return True
+            if self._wake.wait(remaining):
+                self._wake.clear()
+                if self._stopping or (self._clock == PAUSED and not self._commands.empty()):
+                    return False
+
+    def _tick(self, late: float) -> None:
+        """One tick: drain commands -> controller + plant step -> snapshot -> observers."""
+        self._drain_commands()
+        if self._clock != PAUSED and self._seq > 0:
+            self._step()
+            self._after_step()
+        snapshot = self._snapshot(late)
+        self._latest = snapshot
+        self._notify(snapshot)
+
+    def _step(self) -> None:
+        """One period: full state feedback (ideal mode), or through the bridges (hardware mode)."""
+        if self._hardware is None:
+            self._fleet.sim.step()
+        else:
+            self._hardware.step(self._fleet.sim, self._wall_period())
+
+    def _after_step(self) -> None:
+        k = self._fleet.sim.k
+        if self._clock == STEPPING and self._step_target is not None and k >= self._step_target:
+            self._set_clock(PAUSED)
+        if self._end_k is not None and k >= self._end_k:
+            self._finished = True
+
+    def _snapshot(self, late: float) -> Snapshot:
+        sample = self._fleet.sample()
+        hardware: dict[str, Any] = {}
+        if self._hardware is not None:
+            applied = self._hardware.applied.copy()
+            applied.setflags(write=False)
+            sample = sample._replace(u=applied)
+            hardware = self._hardware.status()
+        snap = Snapshot(
+            seq=self._seq, k=sample.k, t=sample.t, wall=time.time(), period=self.period,
+            robot_ids=tuple(self.robot_ids), sample=sample, running=self._clock != PAUSED, clock=self._clock,
+            mode=self.mode, rate=self._rate, overruns=self._overruns, skipped=self._skipped, late=late,
+            lockstep=self.config.lockstep, resets=tuple(self._resets), **hardware,
+        )
+        self._seq += 1
+        return snap
+
+    def _notify(self, snapshot: Snapshot) -> None:
+        self._observers.notify(snapshot)
+
+    # -- commands, applied by the loop at a step boundary -----------------------------------
+
+    def _drain_commands(self) -> None:
+        while True:
+            try:
+                index, cmd, fut = self._commands.get_nowait()
+            except queue.Empty:
+                return
+            if not fut.set_running_or_notify_cancel():
+                continue
+            try:
+                reply = self._apply(index, cmd, fut)
+            except Exception as exc:  # a bug, not bad input (that was refused in submit)
+                log.exception("applying %s to %s failed", cmd.verb, self.robot_ids[index])
+                reply = protocol.error_reply(f"{cmd.verb}: internal error: {exc}")
+            if reply is not None:
+                fut.set_result(reply)
+            if isinstance(cmd, protocol.SetModel):  # every robot's models changed
+                self._info = [self._fleet.robot_info(i) for i in range(len(self.robot_ids))]
+            elif cmd.verb not in protocol.CLOCK_VERBS:
+                self._info[index] = self._fleet.robot_info(index)
+
+    def _apply(self, index: int, cmd: protocol.Command, fut: concurrent.futures.Future) -> dict[str, Any] | None:
+        """Apply one command; the reply, or None when it comes later (a step)."""
+        if isinstance(cmd, protocol.Pause):
+            self._set_clock(PAUSED)
+        elif isinstance(cmd, protocol.Resume):
+            self._set_clock(RUNNING)
+        elif isinstance(cmd, protocol.SetRate):
+            self._rate = cmd.factor
+            self._reanchor = True
+        elif isinstance(cmd, protocol.Step):
+            if self._clock == STEPPING:
+                return protocol.error_reply(
+                    f"step: a step to k = {self._step_target} is in progress; wait for its reply or pause first")
+            self._set_clock(STEPPING)
+            self._step_target = self._fleet.sim.k + cmd.n
+            self._step_future = fut
+            return None
+        else:
+            robot = self.robot_ids[index]
+            apply = {protocol.Reset: self._fleet.reset, protocol.SetTrajectory: self._fleet.set_trajectory,
+                     protocol.SetGains: self._fleet.set_gains, protocol.SetParams: self._fleet.set_params,
+                     protocol.SetModel: self._fleet.set_model}[type(cmd)]
+            fields = apply(index, cmd)  # type: ignore[operator]
+            if isinstance(cmd, protocol.Reset):
+                self._resets[index] += 1
+                if self._hardware is not None:
+                    self._hardware.reset(index)
+            return protocol.ok_reply(robot=robot, k=self._fleet.sim.k, t=self._fleet.sim.t, **fields)
+        return protocol.ok_reply(**self._clock_reply())
+
+    def _clock_reply(self) -> dict[str, Any]:
+        return {"clock": self._clock, "rate": self._rate, "k": self._fleet.sim.k, "t": self._fleet.sim.t,
+                "robots": list(self.robot_ids)}
+
+    def _set_clock(self, clock: str) -> None:
+        """Change the clock's state; leaving ``stepping`` answers the pending step."""
+        leaving_step = self._clock == STEPPING and clock != STEPPING
+        target = self._step_target
+        self._clock = clock
+        self._reanchor = True
+        if leaving_step:
+            done = target is not None and self._fleet.sim.k >= target
+            extra = {} if done else {"note": f"interrupted ({clock}) before k = {target}"}
+            self._finish_step(protocol.ok_reply(**self._clock_reply(), completed=done, **extra))
+
+    def _finish_step(self, reply: dict[str, Any]) -> None:
+        fut, self._step_future, self._step_target = self._step_future, None, None
+        if fut is not None and not fut.done():
+            fut.set_result(reply)
+
+    def _fail_pending(self, message: str) -> None:
+        """Answer every command still queued or pending (after the loop has stopped)."""
+        with self._submit_lock:
+            self._stopping = True
+        if self._thread is not None and self._thread.is_alive() and self._thread is not threading.current_thread():
+            return  # the loop still owns them
+        self._finish_step(protocol.error_reply(f"step: {message} before the step completed"))
+        while True:
+            try:
+                _, cmd, fut = self._commands.get_nowait()
+            except queue.Empty:
+                break
+            if not fut.done():
+                fut.set_result(protocol.error_reply(f"{cmd.verb}: {message}"))

@@ -1,0 +1,244 @@
+"""Compiled kernels for the simulator's hot loop: the same equations, compiled with Numba.
+
+:mod:`twin.sim.simulation` steps a robot, or a fleet, through two kernels per sampling period:
+
+- :func:`control`: the resolved acceleration controller (Eqs 33-35) on its model, and
+- :func:`integrate`: the plant's equations of motion over one period by RK4.
+
+They add no equation of their own. Numba compiles the very functions that the Python and
+NumPy paths run (:func:`twin.model.kinematics.frame_from_trig`, :func:`twin.model.control.reference_acceleration`,
+:func:`twin.model.paper.paper_accelerations` and the rest, registered below), so the compiled path
+is the same arithmetic in the same order, loop by loop over robots instead of array by array.
+
+Model constants travel as a NumPy record array (:func:`constants`), one record when every
+robot shares its parameters or one per robot. Compiled code is cached on disk, in a
+directory named after the hash of the sources it is built from (``OMNITWIN_CACHE_DIR``, else
+``$XDG_CACHE_HOME/omnitwin`` or ``~/.cache/omnitwin``), so an edited model is never served
+from a stale cache; the first use on a new machine compiles for some seconds (7 s here), later processes
+load in well under a second. ``python -m twin.sim.compiled`` (run by scripts/setup.sh) compiles
+ahead of time.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import math
+import os
+import tempfile
+import time
+from dataclasses import fields
+from pathlib import Path
+
+import numba
+import numpy as np
+from numba.extending import register_jitable
+
+from twin.model import control as _control
+from twin.model import dynamics as _dynamics
+from twin.model import exact as _exact
+from twin.model import kinematics as _kinematics
+from twin.model import paper as _paper
+from twin.model.dynamics import Model
+from twin.model.exact import ExactModel
+from twin.model.paper import PaperModel
+from twin.model.params import RobotParams
+
+__all__ = ["CONSTANTS", "KINDS", "cache_dir", "constants", "control", "ensure_ready", "integrate", "kind", "warm_up"]
+
+# Model classes the kernels know, by the integer that selects them inside compiled code.
+# Subclasses are not compiled: they may override any method.
+_PAPER, _EXACT = 0, 1
+KINDS: dict[type[Model], int] = {PaperModel: _PAPER, ExactModel: _EXACT}
+_log = logging.getLogger(__name__)
+
+_GEOMETRY_FIELDS = ("L1", "L2", "d1", "d2", "r1", "r2", "s1", "s2")  # what Eqs 3, 4 and 8 need
+
+
+def _record(cls: type) -> np.dtype:
+    return np.dtype([(f.name, np.float64) for f in fields(cls)])
+
+
+# One record of every constant of both models for one set of parameters: the steering and
+# wheel geometry, the platform, and each caster in the paper's model and in the machine's.
+CONSTANTS = np.dtype([
+    ("geometry", np.dtype([(name, np.float64) for name in _GEOMETRY_FIELDS])),
+    ("platform", _record(_paper._PaperPlatform)),
+    ("paper1", _record(_paper._PaperCaster)),
+    ("paper2", _record(_paper._PaperCaster)),
+    ("exact1", _record(_exact._Caster)),
+    ("exact2", _record(_exact._Caster)),
+])
+
+
+def kind(model: Model) -> int | None:
+    """The kernel's code for this model, or None if the kernels do not know its class."""
+    return KINDS.get(type(model))
+
+
+def constants(model: Model) -> np.ndarray:
+    """The model's constants as a record array of dtype :data:`CONSTANTS`: shape (1,) when
+    its parameters are one :class:`~twin.model.params.RobotParams`, (N,) when they are per robot."""
+    p = model.p
+    platform, paper1, paper2 = _paper.paper_constants(p)
+    exact1, exact2 = _exact.exact_constants(p)
+    parts = {"geometry": p, "platform": platform, "paper1": paper1, "paper2": paper2, "exact1": exact1,
+             "exact2": exact2}
+    size = max(np.size(getattr(p, name)) for name in RobotParams.names())  # 1, or N robots
+    out = np.zeros(size, dtype=CONSTANTS)
+    for part, values in parts.items():
+        for name in CONSTANTS[part].names:
+            out[part][name] = getattr(values, name)
+    return out
+
+
+# The model's functions, compiled where compiled code calls them (and unchanged for Python).
+for _fn in (
+    _kinematics.frame_from_trig, _kinematics.wheel_rates_from_frame, _control.reference_acceleration,
+    _dynamics.solve_symmetric3, _paper._paper_caster_terms, _paper.paper_accelerations,
+    _paper._paper_caster_torques, _paper.paper_torques, _exact._exact_inertia, _exact._exact_geometry,
+    _exact._exact_add_caster, _exact.exact_equations, _exact.exact_accelerations,
+    _exact._exact_caster_torques, _exact.exact_torques,
+):
+    register_jitable(_fn)
+
+
+def cache_dir() -> Path:
+    """Where compiled kernels are kept: a directory per hash of the sources they come from."""
+    digest = hashlib.sha256()
+    for module in (_kinematics, _control, _dynamics, _paper, _exact):
+        digest.update(Path(module.__file__).read_bytes())
+    digest.update(Path(__file__).read_bytes())
+    digest.update(f"{numba.__version__} {np.__version__}".encode())
+    if os.environ.get("OMNITWIN_CACHE_DIR"):
+        base = Path(os.environ["OMNITWIN_CACHE_DIR"])
+    else:
+        base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "omnitwin"
+    path = base / f"numba-{digest.hexdigest()[:16]}"
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError:  # a read-only home: the temporary directory, rather than compiling every time
+        path = Path(tempfile.gettempdir()) / f"omnitwin-{os.getuid()}" / path.name
+    return path
+
+
+@register_jitable
+def _frame(K, y):
+    return _kinematics.frame_from_trig(K.geometry, math.cos(y[2]), math.sin(y[2]), math.cos(y[3]), math.sin(y[3]),
+                                       math.cos(y[4]), math.sin(y[4]), y[5], y[6], y[7])
+
+
+@register_jitable
+def _rates(plant, K, f, y, u, out):
+    """Model.rates: the 12 state derivatives into ``out``; f is :func:`_frame` at y."""
+    wz = y[7]
+    if plant == _PAPER:
+        ax, ay, az = _paper.paper_accelerations(K.platform, K.paper1, K.paper2, f, wz, u[0], u[1], u[2], u[3])
+    else:
+        ax, ay, az = _exact.exact_accelerations(K.platform, K.exact1, K.exact2, f, wz, u[0], u[1], u[2], u[3])
+    w = _kinematics.wheel_rates_from_frame(K.geometry, f[4], f[5], f[8], f[9])
+    out[0], out[1], out[2] = y[5], y[6], wz
+    out[3], out[4] = f[5] * (1 / K.geometry.s1), f[9] * (1 / K.geometry.s2)
+    out[5], out[6], out[7] = ax, ay, az
+    out[8], out[9], out[10], out[11] = w
+
+
+def _jit(fn):
+    return numba.njit(cache=True, error_model="numpy", nogil=True)(fn)
+
+
+_saved_cache_dir = numba.config.CACHE_DIR
+numba.config.CACHE_DIR = str(cache_dir())  # read once, by the decorators below
+try:
+    @_jit
+    def integrate(plant, Ks, Y, U, h, n, F, first):
+        """Advance every robot n RK4 steps of h [s] with its torques held, in place.
+
+        plant: :data:`KINDS` code; Ks: :func:`constants` of the plant, (1,) or (N,); Y: state
+        (12, N) [q, xv, wheel angles]; U: torques (4, 1) or (4, N) [N m]; F (10, N): the
+        plant's caster frames at Y (from :func:`control`), used for the first stage if ``first``.
+        """
+        y, k1, k2, k3, k4, stage = np.empty(12), np.empty(12), np.empty(12), np.empty(12), np.empty(12), np.empty(12)
+        u = np.empty(4)
+        for i in range(Y.shape[1]):
+            K = Ks[0 if Ks.shape[0] == 1 else i]
+            y[:] = Y[:, i]
+            u[:] = U[:, 0 if U.shape[1] == 1 else i]
+            for step in range(n):  # twin.sim._rk4, term by term
+                if first and step == 0:
+                    f = (F[0, i], F[1, i], F[2, i], F[3, i], F[4, i], F[5, i], F[6, i], F[7, i], F[8, i], F[9, i])
+                else:
+                    f = _frame(K, y)
+                _rates(plant, K, f, y, u, k1)
+                for j in range(12):
+                    stage[j] = y[j] + 0.5 * h * k1[j]
+                _rates(plant, K, _frame(K, stage), stage, u, k2)
+                for j in range(12):
+                    stage[j] = y[j] + 0.5 * h * k2[j]
+                _rates(plant, K, _frame(K, stage), stage, u, k3)
+                for j in range(12):
+                    stage[j] = y[j] + h * k3[j]
+                _rates(plant, K, _frame(K, stage), stage, u, k4)
+                for j in range(12):
+                    y[j] = y[j] + h / 6.0 * (k1[j] + 2.0 * (k2[j] + k3[j]) + k4[j])
+            Y[:, i] = y
+
+    @_jit
+    def control(model, Ks, Y, D, KP, KV, U, E, F):
+        """Resolved acceleration control (Eqs 33-35) for every robot, into U (4, N) and E (3, N).
+
+        model: :data:`KINDS` code of the controller's model; Ks: its :func:`constants`; Y: state
+        (12, N); D: desired pose, velocity, acceleration (9, 1) or (9, N); KP, KV: gains (3, 1)
+        or (3, N). F (10, N) receives the caster frames at Y for the model's steering axes
+        (the plant's too, when it has the same L1 and L2: :func:`integrate` then reuses them).
+        """
+        for i in range(Y.shape[1]):
+            K = Ks[0 if Ks.shape[0] == 1 else i]
+            y = Y[:, i]
+            d = D[:, 0 if D.shape[1] == 1 else i]
+            kp = KP[:, 0 if KP.shape[1] == 1 else i]
+            kv = KV[:, 0 if KV.shape[1] == 1 else i]
+            e, a = _control.reference_acceleration(y, d[0:3], d[3:6], d[6:9], kp, kv)
+            f = _frame(K, y)
+            for j in range(10):
+                F[j, i] = f[j]
+            if model == _PAPER:
+                u = _paper.paper_torques(K.platform, K.paper1, K.paper2, f, y[7], a[0], a[1], a[2])
+            else:
+                u = _exact.exact_torques(K.platform, K.exact1, K.exact2, f, y[7], a[0], a[1], a[2])
+            U[0, i], U[1, i], U[2, i], U[3, i] = u
+            E[0, i], E[1, i], E[2, i] = e
+finally:
+    numba.config.CACHE_DIR = _saved_cache_dir
+
+
+_ready = False
+
+
+def ensure_ready() -> None:
+    """:func:`warm_up` once per process, so that no step pays for loading or compiling."""
+    global _ready
+    if not _ready:
+        if not any(cache_dir().rglob("*.nbi")):
+            _log.info("compiling the simulator's kernels for this machine, once (some seconds); cache in %s",
+                      cache_dir())
+        warm_up()
+        _ready = True
+
+
+def warm_up() -> float:
+    """Compile (or load from the cache) every kernel for the argument types :mod:`twin.sim`
+    passes; returns the seconds it took."""
+    start = time.perf_counter()
+    Ks = constants(PaperModel())
+    Y = np.zeros((12, 1))
+    one = np.ones((3, 1))
+    F = np.empty((10, 1))
+    for code in KINDS.values():
+        control(code, Ks, Y, np.zeros((9, 1)), one, one, np.empty((4, 1)), np.empty((3, 1)), F)
+        integrate(code, Ks, Y, np.zeros((4, 1)), 0.02, 1, F, True)
+    return time.perf_counter() - start
+
+
+if __name__ == "__main__":
+    print(f"twin.sim.compiled: kernels ready in {warm_up():.1f} s (cache {cache_dir()})")

@@ -1,0 +1,92 @@
+"""A recorded run: every sampling instant of a simulation, as arrays with time first.
+
+:func:`run` steps a :class:`twin.sim.Simulation` and records a :class:`Run`, whose arrays are
+those of :data:`twin.sim.fields.TICK_ARRAYS`; :meth:`Run.write_csv` and :meth:`Run.read_csv`
+write and read the paper's columns.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from twin.sim.fields import ROW_SLICES, TICK_ARRAYS, describe
+
+if TYPE_CHECKING:
+    from twin.sim.simulation import Simulation
+
+__all__ = ["CSV_COLUMNS", "Run", "run"]
+
+CSV_COLUMNS = (
+    "t", "x", "y", "phi", "phi1", "phi2", "xdot", "ydot", "phidot",
+    "ur1", "ul1", "ur2", "ul2", "ex", "ey", "ephi", "xd", "yd", "phid",
+)
+"""The CSV's columns, one row per sampling instant (the torques are those held from that instant)."""
+
+
+class _RunMethods:
+    """What a :class:`Run` does; its fields come from the tick table."""
+
+    def summary(self) -> dict[str, Any]:
+        """Max and final |error| per axis [m, m, rad] and max |torque| per wheel [N m]."""
+        return {
+            "max_abs_error": np.abs(self.e).max(axis=0).tolist(),
+            "final_error": self.e[-1].tolist(),
+            "max_abs_torque": np.abs(self.u).max(axis=0).tolist(),
+        }
+
+    def write_csv(self, path: str | Path) -> None:
+        """One row per sampling instant, columns :data:`CSV_COLUMNS` (one robot only)."""
+        if self.q.ndim != 2:
+            raise ValueError("CSV output holds one robot; this run has a fleet")
+        data = np.column_stack([self.t, self.q, self.xv, self.u, self.e, self.xd])
+        with open(path, "w", newline="") as fh:
+            writer = csv.writer(fh)
+            writer.writerow(CSV_COLUMNS)
+            writer.writerows([[repr(float(v)) for v in row] for row in data])
+
+    @classmethod
+    def read_csv(cls, path: str | Path, period: float = 0.02) -> Run:
+        """Read back what :meth:`write_csv` wrote (desired rates and wheel data are not kept: NaN)."""
+        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+        arrays = {name: np.full((len(data), spec.size), np.nan) for name, spec in TICK_ARRAYS.items()}
+        arrays.update(q=data[:, 1:6], xv=data[:, 6:9], u=data[:, 9:13], e=data[:, 13:16], xd=data[:, 16:19])
+        return cls(scenario=Path(path).stem, period=period, t=data[:, 0], **arrays)
+
+
+Run = dataclasses.make_dataclass(
+    "Run", [("scenario", str), ("period", float), ("t", np.ndarray), *((name, np.ndarray) for name in TICK_ARRAYS)],
+    bases=(_RunMethods,))
+Run.__module__ = __name__
+Run.__doc__ = (
+    "A recorded run: ``scenario`` name, sampling ``period`` T [s], times ``t`` (K+1,) and every array of the tick "
+    f"table with time first: {describe()} for one robot (shape (K+1, size)); a fleet adds the robot axis after time.")
+
+
+def run(sim: Simulation, duration: float, progress: Callable[[int], None] | None = None) -> Run:
+    """Step ``sim`` for ``duration`` seconds and record every instant, both ends included.
+
+    ``progress``, if given, is called with the number of periods done every few hundred.
+    """
+    if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration >= 0):
+        raise ValueError(f"duration must be a non-negative number of seconds, got {duration!r}")
+    steps = round(duration / sim.period)
+    rows = []
+    for k in range(steps + 1):
+        rows.append(sim.row())
+        if k < steps:
+            sim.step()
+        if progress is not None and (k % 250 == 0 or k == steps):
+            progress(k)
+    data = np.array(rows) if sim.single else np.array([np.broadcast_arrays(*r) for r in rows])
+    if sim.fleet and sim.single:
+        data = data[:, :, None]
+    parts = {name: np.moveaxis(data[:, cols], 1, -1) for name, cols in ROW_SLICES.items()}
+    t = data[:, 0, 0] if sim.fleet else data[:, 0]
+    return Run("", sim.period, t, **parts)
