@@ -23,6 +23,7 @@ import sys
 
 import numpy as np
 
+from twin import TwinClient, TwinClientError
 from twin.hardware.board import BoardParams
 from twin.hardware.controller_link import BoardClient, BoardController
 from twin.hardware.prototype import PrototypeController
@@ -30,7 +31,6 @@ from twin.model import trajectory
 from twin.model.control import Gains, ResolvedAccelerationController
 from twin.model.paper import PaperModel
 from twin.model.params import RobotParams
-from twin.service.client import TwinClient, TwinClientError
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -16,7 +16,7 @@ import argparse
 
 import numpy as np
 
-from twin.service.client import TwinClient, TwinClientError
+from twin import TwinClient, TwinClientError
 
 
 def main() -> int:

@@ -7,7 +7,7 @@ Start a twin (``omnitwin serve``, or ``--rate 0`` for a quick run), then:
 For each candidate pair (Kp, Kv) it puts the robot back at its start, runs a circle from
 there for a few simulated seconds, and measures the RMS tracking error from the state
 stream; then it keeps the best pair. It pauses the twin's clock to step it, so it is best run
-against a twin of its own. Every command goes through ``twin.client.TwinClient``: a command
+against a twin of its own. Every command goes through ``twin.TwinClient``: a command
 the twin refuses raises ``TwinClientError`` with the twin's own message.
 """
 
@@ -16,7 +16,7 @@ from __future__ import annotations
 import argparse
 import math
 
-from twin.service.client import TwinClient, TwinClientError
+from twin import TwinClient, TwinClientError
 
 CANDIDATES = [(1.0, 2.0), (4.0, 4.0), (16.0, 8.0), (36.0, 12.0)]  # (Kp [1/s^2], Kv [1/s]), critically damped
 

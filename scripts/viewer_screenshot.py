@@ -15,8 +15,7 @@ from pathlib import Path
 
 from _browser import CHROMIUM_ARGS, free_port
 
-from twin.service.config import ServerConfig
-from twin.service.server import TwinServer
+from twin.service import ServerConfig, TwinServer
 from twin.viewer import Viewer, ViewerConfig
 
 REPO = Path(__file__).resolve().parents[1]
