@@ -25,8 +25,8 @@ from pathlib import Path
 import numpy as np
 from _browser import CHROMIUM_ARGS, free_port
 
-from twin.service import ServerConfig, TwinServer
 from twin.cli import freeze_heap
+from twin.service import ServerConfig, TwinServer
 from twin.viewer import Viewer, ViewerConfig
 
 

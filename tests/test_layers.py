@@ -24,3 +24,28 @@ def test_every_layer_is_a_package_with_a_docstring():
     for name in ("model", "sim", "protocol", "infra", "hardware", "service", "io", "viewer", "bench", "cli", "assets"):
         module = importlib.import_module(f"twin.{name}")
         assert module.__doc__ and len(module.__doc__.strip()) > 40, name
+
+
+def _imports_from_twin():
+    """(importing file, module, name) for every ``from twin.X import name`` in the package."""
+    import ast
+
+    for path in (ROOT / "twin").rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("twin.") and node.level == 0:
+                for alias in node.names:
+                    yield path.relative_to(ROOT), node.module, alias.name
+
+
+def test_all_lists_every_public_name_other_modules_import():
+    import importlib
+    import types
+
+    missing = []
+    for path, module, name in _imports_from_twin():
+        mod = importlib.import_module(module)
+        if name.startswith("_") or isinstance(getattr(mod, name, None), types.ModuleType):
+            continue  # a private helper, or a submodule of a package
+        if name not in getattr(mod, "__all__", ()):
+            missing.append(f"{path}: {module}.{name}")
+    assert not missing, "names imported from a module but missing from its __all__:\n" + "\n".join(sorted(set(missing)))

@@ -17,6 +17,8 @@ from typing import NoReturn
 
 from twin import __version__
 
+__all__ = ["CommandError", "build_parser", "freeze_heap", "main"]
+
 
 class CommandError(Exception):
     """A user-facing error: printed as one line, exit code 2."""

@@ -21,6 +21,21 @@ from twin.cli import CommandError
 from twin.model.models import MODELS
 from twin.model.params import RobotParams
 
+__all__ = [
+    "add_gain_options",
+    "add_model_options",
+    "count",
+    "gains",
+    "load_params",
+    "non_negative",
+    "number",
+    "port",
+    "positive",
+    "progress",
+    "run_with_progress",
+    "write_output",
+]
+
 
 def number(low: float | None = None, high: float | None = None, *, above: bool = False,
            integer: bool = False) -> Callable[[str], float]:

@@ -32,10 +32,16 @@ __all__ = [
     "A_inv",
     "B",
     "B_star",
+    "assemble",
     "axis_velocities",
+    "backend",
+    "caster_frame_velocities",
     "caster_rates",
+    "components",
+    "frame_from_trig",
     "platform_velocity",
     "stack_params",
+    "wheel_rates_from_frame",
     "wheel_speeds",
 ]
 
