@@ -38,13 +38,13 @@ def _imports_from_twin():
 
 
 def test_all_lists_every_public_name_other_modules_import():
-    import importlib
-    import types
+    import importlib.util
 
     missing = []
     for path, module, name in _imports_from_twin():
         mod = importlib.import_module(module)
-        if name.startswith("_") or isinstance(getattr(mod, name, None), types.ModuleType):
+        is_submodule = hasattr(mod, "__path__") and importlib.util.find_spec(f"{module}.{name}") is not None
+        if name.startswith("_") or is_submodule:
             continue  # a private helper, or a submodule of a package
         if name not in getattr(mod, "__all__", ()):
             missing.append(f"{path}: {module}.{name}")
