@@ -12,6 +12,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import jsonschema
+import msgspec
 import numpy as np
 import pytest
 
@@ -40,7 +41,7 @@ T = 0.02
 def _counts(**change) -> CountsMessage:
     base = CountsMessage(3, 0.06, "b00t", 0, (1, -2, 3, 4), (5, 6), (10, 20, 30, 40), (7, 8), "ok",
                          (0.5, -0.25, 0.0, 1.0), (False, False, True, False))
-    return base.__class__(**{**base.__dict__, **change})
+    return msgspec.structs.replace(base, **change)
 
 
 @pytest.mark.parametrize("msg", [
@@ -58,18 +59,19 @@ def test_hw_messages_round_trip_and_match_their_schemas(msg):
 
 @pytest.mark.parametrize(("raw", "message"), [
     (b"{", "not valid JSON"),
-    (b"[1, 2]", "must be a JSON object"),
-    (b'{"schema": 1, "seq": 1}', "missing fields v"),
-    (b'{"schema": 2, "seq": 1, "v": [1, 2, 3, 4]}', "schema version"),
-    (b'{"schema": 1, "seq": -1, "v": [1, 2, 3, 4]}', "seq: must be a non-negative integer"),
-    (b'{"schema": 1, "seq": true, "v": [1, 2, 3, 4]}', "seq: must be a non-negative integer"),
-    (b'{"schema": 1, "seq": 1.5, "v": [1, 2, 3, 4]}', "seq: must be a non-negative integer"),
-    (b'{"schema": 1, "seq": 1, "v": [1, 2, 3]}', "v: must be a list of 4 numbers"),
-    (b'{"schema": 1, "seq": 1, "v": [1, 2, 3, "4"]}', r"v\[3\]: must be a number"),
-    (b'{"schema": 1, "seq": 1, "v": [1, 2, 3, NaN]}', "NaN is not allowed"),
-    (b'{"schema": 1, "seq": 1, "v": [1, 2, 3, 1e999]}', "overflows"),
-    (b'{"schema": 1, "seq": 1, "v": [1, 2, 3, 4], "volts": 1}', "unknown fields volts"),
-    (b'{"schema": 1, "seq": 1, "v": [1, 2, 3, 4], "source": ""}', "source: must be a string"),
+    (b"[1, 2]", "must be object, not array"),
+    (b'{"schema": 1, "seq": 1}', "v: required"),
+    (b'{"schema": 2, "seq": 1, "v": [1, 2, 3, 4]}', "schema: must be one of 1"),
+    (b'{"schema": 1, "seq": -1, "v": [1, 2, 3, 4]}', "seq: must be an integer between 0 and"),
+    (b'{"schema": 1, "seq": true, "v": [1, 2, 3, 4]}', "seq: must be int, not bool"),
+    (b'{"schema": 1, "seq": 1.5, "v": [1, 2, 3, 4]}', "seq: must be int, not float"),
+    (b'{"schema": 1, "seq": 1, "v": [1, 2, 3]}', "v: must be a list of 4 values"),
+    (b'{"schema": 1, "seq": 1, "v": [1, 2, 3, "4"]}', r"v\[3\]: must be float, not str"),
+    (b'{"schema": 1, "seq": 1, "v": [1, 2, 3, NaN]}', "not valid JSON"),
+    (b'{"schema": 1, "seq": 1, "v": [1, 2, 3, 1e999]}', r"v\[3\]: must be a finite number"),
+    (b'{"schema": 1, "seq": 1, "v": [1, 2, 3, 1e6]}', r"v\[3\]: must be a number between -100 and 100"),
+    (b'{"schema": 1, "seq": 1, "v": [1, 2, 3, 4], "volts": 1}', "unknown field 'volts'"),
+    (b'{"schema": 1, "seq": 1, "v": [1, 2, 3, 4], "source": ""}', "source: must be a text of at least 1"),
     (b'{"schema": 1, "seq": 1, "v": [' + b"1," * 3000 + b"1]}", "payload too large"),
 ])
 def test_malformed_dac_messages_are_refused_with_the_field_named(raw, message):

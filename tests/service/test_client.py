@@ -46,12 +46,12 @@ def test_the_session_is_closed_on_every_exit_path(server):
 
 def test_refused_commands_raise_with_the_servers_message(server):
     with TwinClient(connect=server.config.listen[0], robot="robot1") as client:
-        with pytest.raises(TwinClientError, match=r"robot1: gains: kp: must be positive"):
+        with pytest.raises(TwinClientError, match=r"robot1: gains: kp\[1\]: must be a number in \(0, 10000\], got -1"):
             client.gains(kp=[1, -1, 1])
-        with pytest.raises(TwinClientError, match="unknown trajectory 'loop'"):
+        with pytest.raises(TwinClientError, match="name: must be one of .*, got 'loop'"):
             client.trajectory("loop")
         reply = client.request("gains", {"kp": 0})
-        assert reply["ok"] is False and "positive" in reply["error"]
+        assert reply["ok"] is False and "must be a number in (0, 10000]" in reply["error"]
         assert client.gains(kp=3)["gains"]["kp"] == [3.0, 3.0, 3.0]
         assert client.info()["gains"]["kp"] == [3.0, 3.0, 3.0]
 

@@ -30,7 +30,6 @@ def _arrays(rng, n):
 def test_a_fleet_message_holds_exactly_what_the_robot_messages_hold():
     rng = np.random.default_rng(5)
     ids, arrays = ["a", "b", "c"], _arrays(rng, 3)
-    arrays["e"][1, 2] = np.nan  # a diverged number travels as null, comes back NaN
     per_robot = {"resets": [0, 3, 1], "bridge": ["ok", "late", "lost"], "fault": [False, False, True],
                  "missed": [0, 2, 9]}
     raw = protocol.encode_fleet_state("lab", ids, arrays, per_robot=per_robot, lockstep=True, **SCALARS)
@@ -41,8 +40,17 @@ def test_a_fleet_message_holds_exactly_what_the_robot_messages_hold():
                                                                   **SCALARS)]
     for rid, single in zip(ids, singles):
         got = fleet.state(rid)
-        assert repr(got) == repr(single)  # repr: NaN != NaN, but prints alike
-    assert np.isnan(fleet.e[1, 2]) and fleet.bridge == ("ok", "late", "lost")
+        assert got == single
+    assert fleet.bridge == ("ok", "late", "lost")
+
+
+def test_a_non_finite_number_is_refused_not_believed():
+    """A diverged twin stops its robot (a fault) instead of publishing NaN; a message that
+    carries one anyway (null on the wire) is refused."""
+    arrays = _arrays(np.random.default_rng(5), 2)
+    arrays["e"][1, 2] = np.nan
+    with pytest.raises(ProtocolError, match=r"fleet state: e\[1\]\[2\]: must be a finite number"):
+        FleetState.from_json(protocol.encode_fleet_state("lab", ["a", "b"], arrays, **SCALARS))
 
 
 def test_ideal_mode_fields_are_lists_too():

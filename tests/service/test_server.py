@@ -7,6 +7,7 @@ period counts messages for 2.5 s at rate 1.
 from __future__ import annotations
 
 import json
+import re
 import threading
 import time
 
@@ -307,31 +308,38 @@ HUGE = b'{"kp": [' + b"1, " * 30000 + b'1]}'
 
 BAD_OVER_ZENOH = [
     ("gains", b"{not json", "not valid JSON"),
-    ("gains", b'{"kp": [1, 2]}', "list of 3 numbers"),
-    ("gains", b'{"kp": "fast"}', "list of 3 numbers"),
-    ("gains", b'{"kp": [1, NaN, 1]}', "NaN is not allowed"),
-    ("gains", b'{"kv": [1, 1, Infinity]}', "Infinity is not allowed"),
-    ("gains", b'{"kp": [1, 1, 1e400]}', "overflows"),
-    ("gains", b'{"kp": [0, 1, 1]}', "must be positive"),
-    ("gains", b'{"kv": -2}', "must be positive"),
+    ("gains", b'{"kp": [1, 2]}', "kp: must be one value or a list of three"),
+    ("gains", b'{"kp": "fast"}', "kp: must be a number or a list, not a text"),
+    ("gains", b'{"kp": [1, NaN, 1]}', "not valid JSON"),
+    ("gains", b'{"kv": [1, 1, Infinity]}', "not valid JSON"),
+    ("gains", b'{"kp": [1, 1, 1e400]}', "kp[2]: must be a finite number"),
+    ("gains", b'{"kp": [0, 1, 1]}', "kp[0]: must be a number in (0, 10000]"),
+    ("gains", b'{"kv": -2}', "kv: must be a number in (0, 1000], got -2"),
+    ("gains", b'{"kp": 1e7, "kv": 1e-9}', "kp: must be a number in (0, 10000]"),
     ("gains", b'{"kp": 1, "ki": 1}', "unknown field 'ki'"),
     ("gains", HUGE, "payload too large"),
-    ("gains", b"\xff\xfe\x00", "not UTF-8"),
+    ("gains", b"\xff\xfe\x00", "not valid JSON"),
+    ("gains", b'{"kp": ' + b"9" * 60000 + b"}", "kp: must be a finite number"),
     ("fly", b"{}", "unknown verb 'fly'"),
     ("gains/extra", b'{"kp": 1}', "unknown verb 'gains/extra'"),
-    ("trajectory", b'{"name": "loop"}', "unknown trajectory 'loop'"),
-    ("trajectory", b'{"name": "circle", "colour": "red"}', "unknown parameter 'colour'"),
-    ("trajectory", b'{"name": "circle", "radius": -1}', "must be greater than 0"),
-    ("params", b'{"plant": {"m": -22}}', "plant.m: must be positive"),
-    ("params", b'{"plant": {"mass": 22}}', "plant.mass: unknown parameter"),
+    ("trajectory", b'{"name": "loop"}', "name: must be one of table2, table3, circle"),
+    ("trajectory", b'{"name": "circle", "colour": "red"}', "unknown field 'colour'"),
+    ("trajectory", b'{"name": "circle", "radius": -1}', "radius: must be a number in (0, 100]"),
+    ("trajectory", b'{"name": "circle", "radius": 50, "period": 0.1}', "more than the limit of 5 m/s"),
+    ("params", b'{"plant": {"m": -22}}', "plant.m: must be a number between 0.1 and 10000, got -22"),
+    ("params", b'{"plant": {"m": 1e-300}}', "plant.m: must be a number between 0.1 and 10000"),
+    ("params", b'{"plant": {"mass": 22}}', "plant: unknown field 'mass'"),
     ("params", b'{"wheels": {}}', "unknown field 'wheels'"),
-    ("reset", b'{"q0": [0, 0, 0]}', "list of 5 numbers"),
-    ("reset", b'{"q0": [0, 0, 0, 0, null]}', "must be a number"),
+    ("reset", b'{"q0": [0, 0, 0]}', "q0: must be a list of 5 values"),
+    ("reset", b'{"q0": [0, 0, 0, 0, null]}', "q0[4]: must be a finite number"),
+    ("reset", b'{"q0": [1e300, 0, 0, 0, 0]}', "q0[0]: must be a number between -1000 and 1000"),
     ("step", b'{"n": -3}', "between 1 and"),
-    ("step", b'{"n": 1.5}', "integer"),
+    ("step", b'{"n": 1.5}', "n: must be an integer, not a number"),
     ("rate", b'{"factor": -1}', "between 0 and"),
-    ("rate", b'{"factor": "max"}', "must be a number"),
-    ("pause", b"[]", "must be a JSON object"),
+    ("rate", b'{"factor": 1e-300}', "factor: must be 0 (as fast as possible) or between 0.01 and 1000"),
+    ("rate", b'{"factor": 1e-6}', "factor: must be 0 (as fast as possible) or between 0.01 and 1000"),
+    ("rate", b'{"factor": "max"}', "factor: must be a number, not a text"),
+    ("pause", b"[]", "must be an object, not a list"),
 ]
 
 
@@ -349,7 +357,7 @@ def test_bad_input_over_zenoh_is_refused_and_changes_nothing(live, verb, raw, me
     before = client.info()
     reply = client.request(verb, raw)
     assert reply["ok"] is False and message in reply["error"]
-    with pytest.raises(TwinClientError, match=message.replace("(", r"\(").replace(")", r"\)")):
+    with pytest.raises(TwinClientError, match=re.escape(message)):
         client.call(verb, raw)
     after = wait_for(lambda: (i := client.info())["k"] > before["k"] and i, what="the clock to move on")
     assert _static(after) == _static(before)  # nothing changed, and the server keeps stepping

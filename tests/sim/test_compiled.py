@@ -150,7 +150,8 @@ def test_the_cache_is_named_after_the_sources(monkeypatch, tmp_path):
 
 
 def test_kernels_agree_with_the_models_on_random_states():
-    """One kernel call against Model.rates by RK4 and the controller's compute, state by state."""
+    """One kernel call against Model.rates by RK4 and the controller's compute, state by state
+    (with no drive limit: ``limit`` infinite)."""
     rng = np.random.default_rng(11)
     for model in (PaperModel(), ExactModel()):
         code, Ks = compiled.kind(model), compiled.constants(model)
@@ -159,15 +160,30 @@ def test_kernels_agree_with_the_models_on_random_states():
             u = (rng.normal(size=4) * 0.5).tolist()
             expected = simulation._rk4(lambda s, model=model, u=u: model.rates(math, s, u), y, 0.01, 3, True)
             Y = np.array(y).reshape(12, 1)
-            compiled.integrate(code, Ks, Y, np.array(u).reshape(4, 1), 0.01, 3, np.empty((10, 1)), False)
+            compiled.integrate(code, Ks, Y, np.array(u).reshape(4, 1), 0.01, 3, np.empty((10, 1)), False, math.inf)
             assert Y[:, 0].tolist() == expected
             d = rng.normal(size=9)
             controller = ResolvedAccelerationController(model)
             u_ref, e_ref = controller.compute(math, y, *d.reshape(3, 3).tolist(), [1.0] * 3, [2.0] * 3)
             U, E, F = np.empty((4, 1)), np.empty((3, 1)), np.empty((10, 1))
             compiled.control(code, Ks, np.array(y).reshape(12, 1), d.reshape(9, 1), np.ones((3, 1)),
-                             np.full((3, 1), 2.0), U, E, F)
+                             np.full((3, 1), 2.0), U, E, F, math.inf)
             assert U[:, 0].tolist() == list(u_ref) and E[:, 0].tolist() == list(e_ref)
+
+
+def test_the_kernels_clamp_torques_to_the_drive_limit():
+    """Both kernels deliver at most the drives' limit, whatever the controller or caller asks."""
+    model = PaperModel()
+    code, Ks = compiled.kind(model), compiled.constants(model)
+    y = np.zeros((12, 1))
+    U, E, F = np.empty((4, 1)), np.empty((3, 1)), np.empty((10, 1))
+    far = np.array([[5.0], [5.0], [0.0], [0.0], [0.0], [0.0], [0.0], [0.0], [0.0]])  # 5 m off: a huge torque
+    compiled.control(code, Ks, y, far, np.full((3, 1), 100.0), np.full((3, 1), 20.0), U, E, F, 0.5)
+    assert np.abs(U).max() == 0.5
+    clamped, free = y.copy(), y.copy()
+    compiled.integrate(code, Ks, clamped, np.full((4, 1), 1e3), 0.02, 1, F, False, 0.5)
+    compiled.integrate(code, Ks, free, np.full((4, 1), 0.5), 0.02, 1, F, False, math.inf)
+    assert clamped.tolist() == free.tolist()
 
 
 def test_one_compiled_variant_serves_every_simulation():

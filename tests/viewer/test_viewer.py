@@ -362,7 +362,7 @@ def test_a_refused_command_is_reported_and_changes_nothing(served):
     future = panel._send(None, "gains", {"kp": [-1.0, 1.0, 1.0]})
     assert future is not None and not future.result(5)["ok"]
     assert wait_for(lambda: panel.last_error is not None)
-    assert "must be positive" in panel.last_error
+    assert "kp[0]: must be a number in (0, 10000]" in panel.last_error
     assert server.info("robot0")["gains"] == before
     panel.trajectory.value = "waypoints"
     panel._fill_trajectory_inputs("waypoints", None)

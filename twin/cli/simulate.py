@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -77,6 +78,8 @@ def simulate(args: argparse.Namespace) -> int:
     from twin.io import runs
 
     simulation, scenario = _build(args, args.scenario)
+    for warning in simulation.controller.gains.sampled(simulation.period):
+        print(f"omnitwin simulate: warning: {warning}", file=sys.stderr)
     duration = scenario.duration if args.duration is None else args.duration
     run = run_with_progress(simulation, duration, args.scenario)
     run.scenario = args.scenario
@@ -84,7 +87,10 @@ def simulate(args: argparse.Namespace) -> int:
     write_output(args.out, "CSV", run.write_csv)
     write_output(args.plot, "figure", plotting.plot_motion, run, simulation.plant.params, title=scenario.description)
     write_output(args.record, "recording", runs.write_run, run,
-           metadata={"plant": args.plant, "controller": args.controller})
+                 metadata={"plant": args.plant, "controller": args.controller})
+    if run.fault:
+        print(f"omnitwin simulate: error: {args.scenario} {run.fault}", file=sys.stderr)
+        return 1
     return 0
 
 

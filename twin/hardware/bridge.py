@@ -57,6 +57,7 @@ from twin.protocol import (
     state_key,
     torque_key,
 )
+from twin.protocol.guard import Ignored, SequenceGuard
 
 __all__ = ["Bridge", "BridgeConfig", "BridgeCore", "BridgeError"]
 
@@ -89,6 +90,8 @@ class BridgeCore:
         self.pending: int | None = None  # the instant whose voltages are awaited
         self.fired = 0  # times the watchdog fired
         self.stale = 0  # voltage messages for another instant than the pending one
+        self.ignored = 0  # states whose instant could not be believed (far from the stream's)
+        self.guard = SequenceGuard()
         self._w = np.zeros(4)
         self._power_up()
 
@@ -100,7 +103,15 @@ class BridgeCore:
         self.silent = 0  # periods in a row without voltages
 
     def on_state(self, state: State) -> CountsMessage | None:
-        """Counts for a new sampling instant; ``None`` for an instant already seen (a paused clock)."""
+        """Counts for a new sampling instant; ``None`` for an instant already seen (a paused
+        clock), or one the stream's sequence makes impossible (counted in ``ignored``)."""
+        jumps = self.guard.jumps
+        if not self.guard.accept(state.k):
+            self.ignored += 1
+            return None
+        if self.guard.jumps != jumps:  # the server's clock started again (a restart): so does the board
+            self.k = None
+            self._power_up()
         if self.k is not None and state.k <= self.k:
             return None
         q = np.array(state.q)
@@ -211,6 +222,7 @@ class Bridge:
         self.log = log or (lambda text: print(f"omnitwin bridge {config.robot}: {text}", file=sys.stderr, flush=True))
         self.core: BridgeCore | None = None
         self.invalid = 0  # malformed messages received
+        self._ignored = Ignored(self.log, "a malformed message")
         self.error: Exception | None = None
         self._events: queue.Queue[tuple[str, bytes]] = queue.Queue()
         self._stop = threading.Event()
@@ -355,5 +367,4 @@ class Bridge:
 
     def _invalid(self, what: str, exc: Exception) -> None:
         self.invalid += 1
-        if self.invalid <= 10 or self.invalid % 1000 == 0:
-            self.log(f"ignored a malformed {what} message ({self.invalid} so far): {exc}")
+        self._ignored.note(f"{what}: {exc}")

@@ -8,45 +8,64 @@ through it. Any controller of your own can take its seat (``examples/external_co
 
 from __future__ import annotations
 
+import logging
 import time
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 import zenoh
 
 from twin.hardware.prototype import PrototypeController
-from twin.infra import Declarations, Latest
+from twin.infra import Declarations, Recent
 from twin.protocol import CountsMessage, DacMessage, check_robot_id, counts_key, dac_key
+from twin.protocol.guard import Ignored, SequenceGuard
 
 __all__ = ["BoardClient", "BoardController"]
+
+log = logging.getLogger(__name__)
 
 class BoardClient:
     """A controller's end of the bridge: read the counters, write the D/A.
 
     ``session`` is an open Zenoh session (the caller closes it). :meth:`next` waits for the
-    counts of a new sampling instant; :meth:`write` sends the voltages for it.
+    counts of a new sampling instant; :meth:`write` sends the voltages for it. Counts that do
+    not decode, or whose instant is far from the stream's (:class:`twin.protocol.guard.SequenceGuard`),
+    are ignored and counted (``invalid``, ``ignored``), and never hide the real ones.
     """
 
     def __init__(self, session: zenoh.Session, robot: str, source: str = "controller") -> None:
         self.robot = check_robot_id(robot)
         self.source = source
-        self._counts: Latest[CountsMessage] = Latest(CountsMessage.from_json)
+        self._guard = SequenceGuard()
+        self._counts: Recent[CountsMessage] = Recent(CountsMessage.from_json, lambda m: m.seq,
+                                                     believe=self._guard.accept,
+                                                     on_ignored=Ignored(log.warning, "counts").note)
         self._declared = Declarations(session)
         self._pub = self._declared.publisher(dac_key(robot), block=False)
         self._declared.subscriber(counts_key(robot), self._counts.feed)
         self.last_seq = -1
 
+    @property
+    def invalid(self) -> int:
+        """Counts messages that did not decode."""
+        return self._counts.invalid
+
+    @property
+    def ignored(self) -> int:
+        """Counts messages whose instant could not be believed."""
+        return self._counts.ignored
+
     def next(self, timeout: float | None = None) -> CountsMessage | None:
-        """The counts of an instant after the last one read, or ``None`` after ``timeout`` [s]."""
+        """The counts of the newest instant after the last one read, or ``None`` after ``timeout`` [s]."""
         deadline = None if timeout is None else time.monotonic() + timeout
-        msg = self._counts.wait(lambda m: m.seq > self.last_seq, deadline)
-        if msg is not None:
-            self.last_seq = msg.seq
-        return msg
+        return self._take(self._counts.wait(lambda by_seq: _newest_after(by_seq, self.last_seq), deadline))
 
     def read(self, seq: int, deadline: float | None) -> CountsMessage | None:
-        """The counts of instant ``seq`` (or a later one), waiting until ``deadline`` (monotonic s)."""
-        msg = self._counts.wait(lambda m: m.seq >= seq, deadline)
+        """The counts of instant ``seq`` (or of the earliest later one), waiting until ``deadline`` (monotonic s)."""
+        return self._take(self._counts.wait(lambda by_seq: _earliest_from(by_seq, seq), deadline))
+
+    def _take(self, msg: CountsMessage | None) -> CountsMessage | None:
         if msg is not None:
             self.last_seq = msg.seq
         return msg
@@ -58,9 +77,21 @@ class BoardClient:
     def reset(self) -> None:
         """Accept counts of any instant again (after the twin's clock went back)."""
         self.last_seq = -1
+        self._guard.reset()
+        self._counts.clear()
 
     def close(self) -> None:
         self._declared.close()
+
+
+def _newest_after(by_seq: Mapping[int, CountsMessage], seq: int) -> CountsMessage | None:
+    later = [n for n in by_seq if n > seq]
+    return by_seq[max(later)] if later else None
+
+
+def _earliest_from(by_seq: Mapping[int, CountsMessage], seq: int) -> CountsMessage | None:
+    later = [n for n in by_seq if n >= seq]
+    return by_seq[min(later)] if later else None
 
 
 class BoardController:

@@ -8,27 +8,35 @@ period, what torque the plant holds and what the state reports about the bridge.
 from __future__ import annotations
 
 import dataclasses
-import time
+import logging
 from typing import Any
 
 import numpy as np
 import zenoh
 
 from twin.hardware.board import BoardParams, brake_torque
-from twin.infra import Declarations, Latest
+from twin.infra import Declarations, Recent
 from twin.protocol import TorqueMessage, bridge_alive_key, check_robot_id, counts_key, torque_key
+from twin.protocol.guard import Ignored, SequenceGuard
 
 __all__ = ["PlantLink", "Supervisor"]
+
+log = logging.getLogger(__name__)
 
 class PlantLink:
     """The server's end of the bridge: the torques of each period and the bridge's liveliness.
 
-    ``session`` is an open Zenoh session (the caller closes it).
+    ``session`` is an open Zenoh session (the caller closes it). Torque messages that do not
+    decode, or whose instant is far from the stream's, are ignored and counted, and never
+    hide the real ones (the server waits for the one of its instant).
     """
 
     def __init__(self, session: zenoh.Session, robot: str) -> None:
         self.robot = check_robot_id(robot)
-        self._torque: Latest[TorqueMessage] = Latest(TorqueMessage.from_json)
+        self._guard = SequenceGuard()
+        self._torque: Recent[TorqueMessage] = Recent(TorqueMessage.from_json, lambda m: m.seq,
+                                                     believe=self._guard.accept,
+                                                     on_ignored=Ignored(log.warning, f"{robot}'s torques").note)
         self._alive = False
         self._counted = False  # the bridge has published counts since its token appeared
         self._declared = Declarations(session)
@@ -62,17 +70,27 @@ class PlantLink:
         """Malformed torque messages received."""
         return self._torque.invalid
 
+    @property
+    def ignored(self) -> int:
+        """Torque messages whose instant could not be believed."""
+        return self._torque.ignored
+
     def wait(self, seq: int, deadline: float | None) -> TorqueMessage | None:
         """The torques for instant ``seq``, or ``None`` at ``deadline`` (monotonic s) or when the bridge is gone."""
-        cond = self._torque.cond
-        with cond:
-            while self._alive and (self._torque.value is None or self._torque.value.seq != seq):
-                remaining = None if deadline is None else deadline - time.monotonic()
-                if remaining is not None and remaining <= 0:
-                    return None
-                cond.wait(remaining)
-            msg = self._torque.value
-            return msg if self._alive and msg is not None and msg.seq == seq else None
+        sentinel = object()
+
+        def ready(by_seq: Any) -> Any:
+            if not self._alive:
+                return sentinel
+            return by_seq.get(seq)
+
+        msg = self._torque.wait(ready, deadline)
+        return None if msg is sentinel or not self._alive else msg  # type: ignore[return-value]
+
+    def reset(self) -> None:
+        """Accept torques of any instant again (after the twin's clock went back)."""
+        self._guard.reset()
+        self._torque.clear()
 
     def close(self) -> None:
         self._declared.close()

@@ -14,9 +14,9 @@ mean.
 """
 
 from twin.infra.declarations import Declarations
-from twin.infra.latest import Latest
+from twin.infra.latest import Recent
 from twin.infra.queries import Answer, QueryError, query, tokens
-from twin.infra.replies import ReplyPool, reply
+from twin.infra.replies import Pending, ReplyPool, reply
 from twin.infra.session import (
     DEFAULT_ENDPOINT,
     EPHEMERAL_ENDPOINT,
@@ -32,8 +32,9 @@ __all__ = [
     "EPHEMERAL_ENDPOINT",
     "Answer",
     "Declarations",
-    "Latest",
+    "Pending",
     "QueryError",
+    "Recent",
     "ReplyPool",
     "SessionError",
     "UnreachableError",

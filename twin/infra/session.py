@@ -75,8 +75,12 @@ def make_config(
     connect: str | Sequence[str] | None = None,
     config_file: str | Path | None = None,
     mode: str = "peer",
+    max_message_size: int | None = None,
 ) -> zenoh.Config:
     """A ``mode`` (peer or client) config listening on ``listen`` and connecting to ``connect``.
+
+    ``max_message_size`` [bytes] caps what the session takes in: Zenoh drops a larger message
+    while reassembling it, before it costs more memory than that.
 
     ``config_file`` (JSON5, Zenoh's own format) is read first; ``listen`` and ``connect``, when
     given, replace its endpoints. Without a file, scouting is off and a peer told no ``listen``
@@ -102,6 +106,8 @@ def make_config(
         conf.insert_json5("scouting/gossip/enabled", "false")
         if mode == "peer" and not _endpoints(listen):
             listen = [EPHEMERAL_ENDPOINT]
+    if max_message_size is not None:
+        conf.insert_json5("transport/link/rx/max_message_size", json.dumps(int(max_message_size)))
     for key, value in (("listen/endpoints", listen), ("connect/endpoints", connect)):
         endpoints = _endpoints(value)
         if endpoints:
@@ -119,13 +125,14 @@ def open_session(
     config_file: str | Path | None = None,
     mode: str = "peer",
     wait: float = 0.0,
+    max_message_size: int | None = None,
 ) -> zenoh.Session:
     """Open a session (see :func:`make_config`); a clear :class:`SessionError` if it cannot.
 
     A Zenoh client cannot open until the node it connects to answers; with ``wait`` > 0 it
     tries again until ``wait`` seconds have passed (a peer opens at once and links later).
     """
-    conf = make_config(listen, connect, config_file, mode)
+    conf = make_config(listen, connect, config_file, mode, max_message_size)
     deadline = time.monotonic() + wait
     while True:
         try:

@@ -27,11 +27,21 @@ from twin.model.dynamics import Model
 from twin.model.kinematics import assemble, backend, caster_frame_velocities, components
 from twin.model.paper import PaperModel
 
-__all__ = ["GainError", "Gains", "ResolvedAccelerationController", "reference_acceleration"]
+__all__ = ["GAIN_LIMITS", "KP_MAX", "KV_MAX", "POORLY_DAMPED", "GainError", "Gains", "ResolvedAccelerationController",
+           "reference_acceleration"]
 
 
 class GainError(ValueError):
     """Gains that are not finite and positive, or of the wrong shape."""
+
+
+KP_MAX = 1e4
+"""Largest Kp a controller takes [1/s^2] (a natural frequency of 100 rad/s)."""
+KV_MAX = 1e3
+"""Largest Kv a controller takes [1/s]."""
+GAIN_LIMITS = {"kp": KP_MAX, "kv": KV_MAX}
+POORLY_DAMPED = 0.3
+"""A sampled closed loop whose damping ratio is below this is accepted with a warning."""
 
 
 def _gain_vector(name: str, value: Any) -> np.ndarray:
@@ -47,6 +57,8 @@ def _gain_vector(name: str, value: Any) -> np.ndarray:
         raise GainError(f"{name}: must be finite, got {arr.tolist()}")
     if np.any(arr <= 0):
         raise GainError(f"{name}: must be positive, got {arr.tolist()}")
+    if np.any(arr > GAIN_LIMITS[name]):
+        raise GainError(f"{name}: must be at most {GAIN_LIMITS[name]:g}, got {arr.tolist()}")
     arr.setflags(write=False)
     return arr
 
@@ -75,11 +87,51 @@ class Gains:
     def to_dict(self) -> dict[str, list]:
         return {"kp": self.kp.tolist(), "kv": self.kv.tolist()}
 
+    def sampled(self, period: float) -> list[str]:
+        """Check the gains against the sampling period T: ``GainError`` if the sampled closed
+        loop is unstable on some axis, else the warnings for poorly damped axes (maybe none).
+
+        With the controller's model equal to the plant, the resolved acceleration a*_k of Eq 34
+        is held over [t_k, t_k + T) (zero-order hold), so per axis the error e = x_d - x obeys
+        e'' = -Kv e'_k - Kp e_k over the period (the desired acceleration held too). Over one
+        period [e, e'] is multiplied by
+
+            A = [[1 - Kp T^2/2,  T - Kv T^2/2],
+                 [-Kp T,         1 - Kv T    ]],
+
+        whose eigenvalues lie inside the unit circle (Jury's test on det A = 1 - Kv T + Kp T^2/2
+        and tr A = 2 - Kv T - Kp T^2/2) exactly when ``Kp T / 2 < Kv < 2 / T``. The damping
+        ratio of the sampled loop is that of s = ln(z) / T for its eigenvalues z
+        (docs/protocol.md, "Gains").
+        """
+        T = float(period)
+        warnings = []
+        for axis, kp, kv in zip(("x", "y", "phi"), np.atleast_2d(self.kp).T, np.atleast_2d(self.kv).T):
+            kp, kv = np.asarray(kp), np.asarray(kv)
+            low, high = kp * T / 2, 2 / T
+            if np.any(kv <= low) or np.any(kv >= high):
+                i = int(np.argmax((kv <= low) | (kv >= high)))
+                raise GainError(f"gains on {axis}: Kp {kp.flat[i]:g}, Kv {kv.flat[i]:g} make the sampled loop unstable "
+                                f"at T = {T:g} s: it needs Kp T/2 < Kv < 2/T, here {low.flat[i]:g} < Kv < {high:g}")
+            zeta = float(np.min(_sampled_damping(kp, kv, T)))
+            if zeta < POORLY_DAMPED:
+                warnings.append(f"gains on {axis}: the sampled loop is poorly damped at T = {T:g} s "
+                                f"(damping ratio {zeta:.2f} < {POORLY_DAMPED:g})")
+        return warnings
+
     def __eq__(self, other: object) -> bool:
         return isinstance(other, Gains) and np.array_equal(self.kp, other.kp) and np.array_equal(self.kv, other.kv)
 
     def __hash__(self) -> int:
         return hash((self.kp.tobytes(), self.kv.tobytes()))
+
+
+def _sampled_damping(kp: np.ndarray, kv: np.ndarray, T: float) -> np.ndarray:
+    """The smallest damping ratio of the sampled error loop's two poles, per gain pair."""
+    a = np.stack([np.stack([1 - kp * T * T / 2, T - kv * T * T / 2], -1), np.stack([-kp * T, 1 - kv * T], -1)], -2)
+    z = np.linalg.eigvals(a.reshape(-1, 2, 2)).astype(complex)
+    s = np.log(z) / T
+    return np.min(-s.real / np.maximum(np.abs(s), 1e-300), axis=-1)
 
 
 @dataclass(frozen=True)

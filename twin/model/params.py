@@ -17,7 +17,7 @@ from typing import Any, ClassVar
 
 import tomli_w
 
-__all__ = ["ParameterError", "ParameterSet", "RobotParams"]
+__all__ = ["RANGES", "ParameterError", "ParameterSet", "RobotParams"]
 
 
 class ParameterError(ValueError):
@@ -50,6 +50,29 @@ _DESCRIPTIONS = {
     "k1": "driving gain factor of caster 1 [-]",
     "k2": "driving gain factor of caster 2 [-]",
 }
+
+
+RANGES: dict[str, tuple[float, float]] = {
+    **{f"d{i}": (0.01, 1.0) for i in (1, 2)},  # half-track: a toy to a cart
+    **{f"r{i}": (0.005, 1.0) for i in (1, 2)},  # wheel radius
+    **{f"s{i}": (0.001, 1.0) for i in (1, 2)},  # trail
+    **{f"sg{i}": (1e-12, 1.0) for i in (1, 2)},  # c.g. offset from the axle (on it, in the limit)
+    **{f"Iw{i}": (1e-7, 10.0) for i in (1, 2)},  # wheel spin inertia
+    **{f"m{i}": (0.01, 500.0) for i in (1, 2)},  # caster assembly mass
+    **{f"I{i}": (1e-6, 100.0) for i in (1, 2)},  # caster assembly inertia
+    "L1": (0.01, 10.0), "L2": (0.01, 10.0),  # c.g. to steering axes
+    "m": (0.1, 10_000.0), "I": (1e-4, 100_000.0),  # platform: a tray to a forklift
+    "k1": (0.01, 1000.0), "k2": (0.01, 1000.0),  # driving gain factors
+}
+"""The range each of Table 1's parameters may take [its unit, see :meth:`RobotParams.describe`]:
+wide enough for any robot of this build from a toy to a warehouse cart (Table 1's values sit
+well inside), narrow enough that no accepted set makes the equations overflow or the mass
+matrix numerically singular."""
+
+
+def _unit(description: str) -> str:
+    """The unit at the end of a description, ``[kg m^2]`` -> ``kg m^2`` (``-`` for none)."""
+    return description.rsplit("[", 1)[-1].rstrip("]") if description.endswith("]") else ""
 
 
 class ParameterSet:
@@ -113,7 +136,7 @@ class ParameterSet:
 
 @dataclass(frozen=True)
 class RobotParams(ParameterSet):
-    """Table 1's measured parameters; every field must be finite and positive.
+    """Table 1's measured parameters; every field must be finite and within :data:`RANGES`.
 
     The defaults are the prototype's values. ``k1`` and ``k2`` multiply the commanded wheel
     torques (Eq 26); the paper's simulation (Section 6.1) sets both to 1.
@@ -149,6 +172,10 @@ class RobotParams(ParameterSet):
                 raise ParameterError(f.name, f"must be finite, got {value!r}")
             if value <= 0.0:
                 raise ParameterError(f.name, f"must be positive, got {value!r}")
+            lo, hi = RANGES[f.name]
+            if not lo <= value <= hi:
+                unit = _unit(_DESCRIPTIONS[f.name])
+                raise ParameterError(f.name, f"must be between {lo:g} and {hi:g} {unit}, got {value!r}")
             object.__setattr__(self, f.name, float(value))
 
     _TABLE: ClassVar[str] = "robot"

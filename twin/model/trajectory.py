@@ -24,6 +24,15 @@ from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
+from twin.model.limits import (
+    ACCELERATION_MAX,
+    ANGLE_MAX,
+    ANGULAR_ACCELERATION_MAX,
+    SPEED_MAX,
+    TURN_RATE_MAX,
+    WORKSPACE,
+)
+
 __all__ = [
     "TRAJECTORIES",
     "Anchored",
@@ -55,11 +64,32 @@ class Desired(NamedTuple):
     acceleration: np.ndarray
 
 
-def _param(default: Any, help: str, unit: str = "", above: float | None = None, at_least: float | None = None) -> Any:
-    """A parameter field; ``above`` / ``at_least`` bound it (JSON schema's exclusiveMinimum / minimum)."""
-    return field(
-        default=default, metadata={"help": help, "unit": unit, "exclusiveMinimum": above, "minimum": at_least}
-    )
+def _param(default: Any, help: str, unit: str = "", above: float | None = None, at_least: float | None = None,
+           at_most: float | None = None) -> Any:
+    """A parameter field; ``above`` / ``at_least`` / ``at_most`` bound it (JSON schema's
+    exclusiveMinimum / minimum / maximum)."""
+    return field(default=default, metadata={"help": help, "unit": unit, "exclusiveMinimum": above,
+                                            "minimum": at_least, "maximum": at_most})
+
+
+def _position(default: float, help: str) -> Any:
+    return _param(default, help, "m", at_least=-WORKSPACE, at_most=WORKSPACE)
+
+
+def _angle(default: float, help: str) -> Any:
+    return _param(default, help, "rad", at_least=-ANGLE_MAX, at_most=ANGLE_MAX)
+
+
+def _duration(default: float, help: str, above: float | None = 0.0, at_least: float | None = None) -> Any:
+    return _param(default, help, "s", above, at_least, at_most=DURATION_MAX)
+
+
+DURATION_MAX = 1e5
+"""Longest time a trajectory parameter may give (a lap, a ramp, a blend) [s], about a day."""
+SIZE_MAX = 100.0
+"""Largest radius or half-size of a closed path [m]."""
+POINTS_MAX = 1000
+"""Most poses of a waypoints trajectory."""
 
 
 @dataclass(frozen=True)
@@ -78,10 +108,13 @@ class Trajectory:
                 if not math.isfinite(value):
                     raise TrajectoryError(f"{self.name}.{f.name}: must be finite, got {value!r}")
                 above, at_least = f.metadata.get("exclusiveMinimum"), f.metadata.get("minimum")
+                at_most = f.metadata.get("maximum")
                 if above is not None and value <= above:
                     raise TrajectoryError(f"{self.name}.{f.name}: must be greater than {above}, got {value!r}")
                 if at_least is not None and value < at_least:
                     raise TrajectoryError(f"{self.name}.{f.name}: must be at least {at_least}, got {value!r}")
+                if at_most is not None and value > at_most:
+                    raise TrajectoryError(f"{self.name}.{f.name}: must be at most {at_most:g}, got {value!r}")
                 object.__setattr__(self, f.name, float(value))
 
     def sample(self, t: float | np.ndarray) -> Desired:
@@ -104,6 +137,29 @@ class Trajectory:
         """``{"name": ..., **parameters}``: what :func:`make` takes back."""
         return {"name": self.name, **dataclasses.asdict(self)}
 
+    def _peak_times(self) -> np.ndarray:
+        """Times at which the desired motion is sampled to find its peaks (:meth:`peaks`)."""
+        return np.linspace(0.0, float(self.nominal_duration), 6001)
+
+    def peaks(self) -> tuple[float, float, float, float]:
+        """The largest desired speed [m/s], turn rate [rad/s], acceleration [m/s^2] and angular
+        acceleration [rad/s^2] it asks for, sampled finely enough for its shape."""
+        _, vel, acc = self.sample(self._peak_times())
+        return (float(np.hypot(vel[:, 0], vel[:, 1]).max()), float(np.abs(vel[:, 2]).max()),
+                float(np.hypot(acc[:, 0], acc[:, 1]).max()), float(np.abs(acc[:, 2]).max()))
+
+    def check_motion(self) -> Trajectory:
+        """This trajectory if what it asks of the robot is within the documented limits
+        (:mod:`twin.model.limits`), else :class:`TrajectoryError` saying what exceeds what."""
+        limits = (("speed", SPEED_MAX, "m/s"), ("turn rate", TURN_RATE_MAX, "rad/s"),
+                  ("acceleration", ACCELERATION_MAX, "m/s^2"), ("angular acceleration", ANGULAR_ACCELERATION_MAX,
+                                                               "rad/s^2"))
+        for value, (what, limit, unit) in zip(self.peaks(), limits):
+            if not value <= limit:
+                raise TrajectoryError(f"{self.name}: asks for a desired {what} of {value:.3g} {unit}, more than the "
+                                      f"limit of {limit:g} {unit}; make it larger or slower")
+        return self
+
 
 def _stack(*columns: Any) -> np.ndarray:
     return np.stack(np.broadcast_arrays(*columns), axis=-1)
@@ -119,7 +175,7 @@ class Table2(Trajectory):
 
     name: ClassVar[str] = "table2"
     nominal_duration: ClassVar[float] = 30.0
-    phi0: float = _param(math.pi / 2, "initial desired posture", "rad")
+    phi0: float = _angle(math.pi / 2, "initial desired posture")
 
     def _evaluate(self, t):
         early = t < 10.0
@@ -218,6 +274,11 @@ class _PhaseTrajectory(Trajectory):
     def _path(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         raise NotImplementedError
 
+    def _peak_times(self) -> np.ndarray:
+        ramp, rate = self._ramp(), abs(self._rate())
+        lap = 2 * math.pi / rate if rate > 0 else 1.0
+        return np.concatenate([np.linspace(0.0, ramp, 401), ramp + np.linspace(0.0, lap, 4001)])
+
     def _evaluate(self, t):
         theta, theta_d, theta_dd = _smooth_ramp(t, self._rate(), self._ramp())
         p, dp, ddp = self._path(theta)
@@ -232,12 +293,12 @@ class Circle(_PhaseTrajectory):
     """
 
     name: ClassVar[str] = "circle"
-    radius: float = _param(0.5, "radius", "m", 0.0)
-    period: float = _param(30.0, "time for one lap", "s", 0.0)
-    x0: float = _param(0.0, "start x", "m")
-    y0: float = _param(0.0, "start y", "m")
-    phi0: float = _param(0.0, "initial posture", "rad")
-    ramp: float = _param(3.0, "time to reach full speed", "s", at_least=0.0)
+    radius: float = _param(0.5, "radius", "m", 0.0, at_most=SIZE_MAX)
+    period: float = _duration(30.0, "time for one lap")
+    x0: float = _position(0.0, "start x")
+    y0: float = _position(0.0, "start y")
+    phi0: float = _angle(0.0, "initial posture")
+    ramp: float = _duration(3.0, "time to reach full speed", None, 0.0)
     heading: str = field(default="fixed", metadata={"help": "fixed or tangent", "choices": ("fixed", "tangent")})
 
     def __post_init__(self) -> None:
@@ -264,13 +325,13 @@ class FigureEight(_PhaseTrajectory):
     """A figure eight (lemniscate of Gerono) through the start point, posture fixed."""
 
     name: ClassVar[str] = "figure8"
-    width: float = _param(1.0, "half-length along x", "m", 0.0)
-    height: float = _param(0.5, "half-width along y", "m", 0.0)
-    period: float = _param(40.0, "time for one full eight", "s", 0.0)
-    x0: float = _param(0.0, "centre x", "m")
-    y0: float = _param(0.0, "centre y", "m")
-    phi0: float = _param(0.0, "posture", "rad")
-    ramp: float = _param(3.0, "time to reach full speed", "s", at_least=0.0)
+    width: float = _param(1.0, "half-length along x", "m", 0.0, at_most=SIZE_MAX)
+    height: float = _param(0.5, "half-width along y", "m", 0.0, at_most=SIZE_MAX)
+    period: float = _duration(40.0, "time for one full eight")
+    x0: float = _position(0.0, "centre x")
+    y0: float = _position(0.0, "centre y")
+    phi0: float = _angle(0.0, "posture")
+    ramp: float = _duration(3.0, "time to reach full speed", None, 0.0)
 
     def _rate(self) -> float:
         return 2 * math.pi / self.period
@@ -292,11 +353,11 @@ class Spin(_PhaseTrajectory):
     """Turning in place at ``x0``, ``y0`` at ``rate`` rad/s (negative turns clockwise)."""
 
     name: ClassVar[str] = "spin"
-    rate: float = _param(0.3, "yaw rate", "rad/s")
-    x0: float = _param(0.0, "x", "m")
-    y0: float = _param(0.0, "y", "m")
-    phi0: float = _param(0.0, "initial posture", "rad")
-    ramp: float = _param(3.0, "time to reach full rate", "s", at_least=0.0)
+    rate: float = _param(0.3, "yaw rate", "rad/s", at_least=-TURN_RATE_MAX, at_most=TURN_RATE_MAX)
+    x0: float = _position(0.0, "x")
+    y0: float = _position(0.0, "y")
+    phi0: float = _angle(0.0, "initial posture")
+    ramp: float = _duration(3.0, "time to reach full rate", None, 0.0)
 
     def _rate(self) -> float:
         return self.rate
@@ -338,9 +399,9 @@ class Waypoints(Trajectory):
         default=((0.0, 0.0, 0.0), (1.0, 0.0, 0.0), (1.0, 1.0, math.pi / 2), (0.0, 1.0, math.pi / 2), (0.0, 0.0, 0.0)),
         metadata={"help": "poses [x m, y m, phi rad], at least two"},
     )
-    speed: float = _param(0.1, "travel speed", "m/s", 0.0)
-    yaw_rate: float = _param(0.2, "turning rate", "rad/s", 0.0)
-    blend: float = _param(2.0, "corner blend time", "s", 0.0)
+    speed: float = _param(0.1, "travel speed", "m/s", 0.0, at_most=SPEED_MAX)
+    yaw_rate: float = _param(0.2, "turning rate", "rad/s", 0.0, at_most=TURN_RATE_MAX)
+    blend: float = _duration(2.0, "corner blend time", 1e-3)
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -352,12 +413,22 @@ class Waypoints(Trajectory):
             raise TrajectoryError(f"waypoints.points: need at least two [x, y, phi] poses, got shape {pts.shape}")
         if not np.all(np.isfinite(pts)):
             raise TrajectoryError("waypoints.points: every coordinate must be finite")
+        if len(pts) > POINTS_MAX:
+            raise TrajectoryError(f"waypoints.points: at most {POINTS_MAX} poses, got {len(pts)}")
+        if np.abs(pts[:, :2]).max() > WORKSPACE or np.abs(pts[:, 2]).max() > ANGLE_MAX:
+            raise TrajectoryError(f"waypoints.points: x and y must be within +-{WORKSPACE:g} m, phi within "
+                                  f"+-{ANGLE_MAX:g} rad")
         object.__setattr__(self, "points", tuple(tuple(float(v) for v in p) for p in pts))
 
     @property
     def nominal_duration(self) -> float:  # type: ignore[override]
         corners, _ = _blended_polyline(np.asarray(self.points), self.speed, self.yaw_rate, self.blend)
         return float(corners[-1] + 0.5 * self.blend)
+
+    def _peak_times(self) -> np.ndarray:
+        corners, _ = _blended_polyline(np.asarray(self.points), self.speed, self.yaw_rate, self.blend)
+        around = np.linspace(-0.5, 0.5, 41) * self.blend
+        return (corners[:, None] + around).ravel()
 
     def _evaluate(self, t):
         pts = np.asarray(self.points)
@@ -377,11 +448,11 @@ class Line(Waypoints):
 
     name: ClassVar[str] = "line"
     points: tuple = field(default=((0.0, 0.0, 0.0), (1.0, 0.0, 0.0)), metadata={"help": "derived", "derived": True})
-    length: float = _param(1.0, "distance", "m", 0.0)
-    direction: float = _param(0.0, "direction of travel from Xw", "rad")
-    x0: float = _param(0.0, "start x", "m")
-    y0: float = _param(0.0, "start y", "m")
-    phi0: float = _param(0.0, "posture", "rad")
+    length: float = _param(1.0, "distance", "m", 0.0, at_most=2 * WORKSPACE)
+    direction: float = _angle(0.0, "direction of travel from Xw")
+    x0: float = _position(0.0, "start x")
+    y0: float = _position(0.0, "start y")
+    phi0: float = _angle(0.0, "posture")
 
     def __post_init__(self) -> None:
         end = (
@@ -424,6 +495,9 @@ class Anchored(Trajectory):
 
     def to_dict(self) -> dict[str, Any]:
         return {**self.base.to_dict(), "t0": self.t0, "origin": list(self.origin)}
+
+    def _peak_times(self) -> np.ndarray:
+        return self.t0 + self.base._peak_times()
 
 
 TRAJECTORIES: dict[str, type[Trajectory]] = {
@@ -472,7 +546,7 @@ class TimeScaled(Trajectory):
 
     name: ClassVar[str] = "scaled"
     base: Trajectory = field(default_factory=Table3)
-    speed: float = _param(1.0, "speed factor", "", 0.0)
+    speed: float = _param(1.0, "speed factor", "", 0.0, at_most=100.0)
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -482,6 +556,9 @@ class TimeScaled(Trajectory):
     @property
     def nominal_duration(self) -> float:  # type: ignore[override]
         return float(self.base.nominal_duration) / self.speed
+
+    def _peak_times(self) -> np.ndarray:
+        return self.base._peak_times() / self.speed
 
     def _evaluate(self, t):
         pos, vel, acc = self.base.sample(self.speed * t)

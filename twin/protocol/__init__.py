@@ -1,15 +1,17 @@
 """The twin's wire protocol: key space, messages, validation, JSON schemas. Pure: no I/O.
 
-Everything a Zenoh message carries is parsed and checked here, in one place, so the server,
-the client library, the viewer, the recorder and the bridge agree on it:
+Every message is declared once, as a :class:`msgspec.Struct` with its types and bounds, and
+its validation, decoding and JSON schema all come from that declaration; so the server, the
+client library, the viewer, the recorder and the bridge agree on it:
 
 - :mod:`twin.protocol.keys`: the key space, built and parsed;
-- :mod:`twin.protocol.values`: the rules every value follows (:class:`ProtocolError`);
+- :mod:`twin.protocol.wire`: decoding and encoding, errors that name the field (:class:`ProtocolError`);
 - :mod:`twin.protocol.commands`: the command verbs and their payloads;
 - :mod:`twin.protocol.replies`: the replies to commands;
 - :mod:`twin.protocol.state`: state messages, one robot or a whole fleet;
 - :mod:`twin.protocol.info`: the info message;
 - :mod:`twin.protocol.hardware`: hardware-mode messages (D/A, counts, torques);
+- :mod:`twin.protocol.records`: what recordings hold beside the messages (a command and its reply);
 - :mod:`twin.protocol.schemas`: every JSON schema, for docs/protocol.md.
 
 Values are SI: m, rad, s, N m; frames as in docs/model.md section 1 (world Xw-Yw).
@@ -20,6 +22,7 @@ from twin.protocol.commands import (
     FRAMES,
     MAX_RATE,
     MAX_STEPS,
+    MIN_RATE,
     VERBS,
     Command,
     Pause,
@@ -33,16 +36,19 @@ from twin.protocol.commands import (
     Step,
     decode_command,
 )
-from twin.protocol.hardware import HW_SCHEMAS, HW_STATUSES, MAX_HW_PAYLOAD, CountsMessage, DacMessage, TorqueMessage
-from twin.protocol.info import INFO_SCHEMA, decode_info
+from twin.protocol.hardware import HW_STATUSES, MAX_HW_PAYLOAD, CountsMessage, DacMessage, TorqueMessage
+from twin.protocol.info import Info, decode_info
 from twin.protocol.keys import (
     ALIVE_ALL,
     FLEET,
+    FLEET_STATE,
     FLEET_STATE_ALL,
     INFO_ALL,
+    KINDS,
     PREFIX,
     STATE_ALL,
     STATE_TOPICS,
+    Key,
     alive_key,
     bridge_alive_key,
     check_robot_id,
@@ -52,27 +58,43 @@ from twin.protocol.keys import (
     fleet_state_key,
     info_key,
     parse_key,
+    robot_key,
     state_key,
     torque_key,
 )
-from twin.protocol.replies import REPLY_SCHEMA, decode_reply, encode_reply, error_reply, ok_reply
-from twin.protocol.schemas import SCHEMAS, hw_schemas_markdown, schemas_markdown
-from twin.protocol.state import (
+from twin.protocol.records import CommandRecord
+from twin.protocol.replies import Reply, busy_reply, decode_reply, encode_reply, error_reply, ok_reply
+from twin.protocol.schemas import (
+    COMMAND_RECORD_SCHEMA,
     FLEET_STATE_SCHEMA,
-    STATE_ARRAYS,
+    HW_SCHEMAS,
+    INFO_SCHEMA,
+    REPLY_SCHEMA,
+    SCHEMAS,
     STATE_SCHEMA,
+    hw_schemas_markdown,
+    schemas_markdown,
+)
+from twin.protocol.state import (
+    FLEET_PER_ROBOT,
+    SCALARS,
+    STATE_ARRAYS,
     FleetState,
+    FleetStateMessage,
     State,
     encode_fleet_state,
     encode_states,
 )
-from twin.protocol.values import ENCODING, MAX_PAYLOAD, SCHEMA_VERSION, ProtocolError, parse_payload
+from twin.protocol.wire import ENCODING, MAX_PAYLOAD, SCHEMA_VERSION, ProtocolError, decode, encode, parse_payload
 
 __all__ = [
     "ALIVE_ALL",
     "CLOCK_VERBS",
+    "COMMAND_RECORD_SCHEMA",
     "ENCODING",
     "FLEET",
+    "FLEET_PER_ROBOT",
+    "FLEET_STATE",
     "FLEET_STATE_ALL",
     "FLEET_STATE_SCHEMA",
     "FRAMES",
@@ -80,12 +102,15 @@ __all__ = [
     "HW_STATUSES",
     "INFO_ALL",
     "INFO_SCHEMA",
+    "KINDS",
     "MAX_HW_PAYLOAD",
     "MAX_PAYLOAD",
     "MAX_RATE",
     "MAX_STEPS",
+    "MIN_RATE",
     "PREFIX",
     "REPLY_SCHEMA",
+    "SCALARS",
     "SCHEMAS",
     "SCHEMA_VERSION",
     "STATE_ALL",
@@ -94,11 +119,16 @@ __all__ = [
     "STATE_TOPICS",
     "VERBS",
     "Command",
+    "CommandRecord",
     "CountsMessage",
     "DacMessage",
     "FleetState",
+    "FleetStateMessage",
+    "Info",
+    "Key",
     "Pause",
     "ProtocolError",
+    "Reply",
     "Reset",
     "Resume",
     "SetGains",
@@ -111,13 +141,16 @@ __all__ = [
     "TorqueMessage",
     "alive_key",
     "bridge_alive_key",
+    "busy_reply",
     "check_robot_id",
     "cmd_key",
     "counts_key",
     "dac_key",
+    "decode",
     "decode_command",
     "decode_info",
     "decode_reply",
+    "encode",
     "encode_fleet_state",
     "encode_reply",
     "encode_states",
@@ -128,6 +161,7 @@ __all__ = [
     "ok_reply",
     "parse_key",
     "parse_payload",
+    "robot_key",
     "schemas_markdown",
     "state_key",
     "torque_key",

@@ -1,41 +1,42 @@
-"""Commands: what ``omnitwin/<id>/cmd/<verb>`` takes, each verb a validated dataclass.
+"""Commands: what ``omnitwin/<id>/cmd/<verb>`` takes, each verb declared once with its bounds.
 
-A query's payload is a JSON object (or nothing), decoded by :func:`decode_command` into one
-of the dataclasses of :data:`VERBS`; a payload that breaks a rule raises
-:class:`~twin.protocol.values.ProtocolError` naming the verb and the field. Values are SI: m,
-rad, s, N m; frames as in docs/model.md section 1 (world Xw-Yw).
+Every verb is a :class:`msgspec.Struct` (or, for ``trajectory``, a tagged union of one per
+trajectory): its fields, types and ranges are the validation (:func:`decode_command`), the
+JSON schema (:mod:`twin.protocol.schemas`) and the documentation. A rule that a type cannot
+say (a rate of 0 or at least :data:`MIN_RATE`; at least one field) sits in the Struct's
+``__post_init__``, beside the declaration. A payload that breaks a rule raises
+:class:`~twin.protocol.wire.ProtocolError` naming the verb, the field and the range.
+
+Values are SI: m, rad, s, N m; frames as in docs/model.md section 1 (world Xw-Yw). The
+ranges come from :mod:`twin.model.limits`, :data:`twin.model.params.RANGES` and the
+trajectories' own parameter bounds; gains are also checked against the sampling period
+where the server applies them (:meth:`twin.model.control.Gains.sampled`).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Mapping
-from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Annotated, Any, ClassVar, Literal, Union
+
+import msgspec
+from msgspec import Meta, Struct
 
 from twin.model import trajectory as trajectories
-from twin.model.control import GainError, Gains
-from twin.model.models import MODELS
-from twin.model.params import ParameterError, RobotParams
-from twin.protocol.values import (
-    _NUMBER,
-    ProtocolError,
-    _array,
-    _fields,
-    _is_number,
-    _number,
-    _object,
-    _require_object,
-    _vector,
-    parse_payload,
-)
+from twin.model.control import KP_MAX, KV_MAX
+from twin.model.limits import ANGLE_MAX, SPEED_MAX, TURN_RATE_MAX, WORKSPACE
+from twin.model.params import RANGES, RobotParams
+from twin.protocol.wire import ProtocolError, bounded, decode, encode, integer
 
 __all__ = [
     "CLOCK_VERBS",
     "FRAMES",
     "MAX_RATE",
     "MAX_STEPS",
+    "MIN_RATE",
     "VERBS",
+    "WIRE_TYPES",
     "Command",
     "Pause",
     "Reset",
@@ -49,170 +50,200 @@ __all__ = [
     "decode_command",
 ]
 
-
 MAX_STEPS = 1_000_000
 """Largest ``n`` of one ``step`` command [periods]."""
 MAX_RATE = 1000.0
 """Largest real-time factor of a ``rate`` command."""
+MIN_RATE = 0.01
+"""Smallest real-time factor other than 0 (as fast as possible): 100 wall seconds per simulated second."""
 FRAMES = ("robot", "world")
 """Where a new trajectory starts: from the robot's current pose, or as defined in the world frame."""
 
+X = bounded(-WORKSPACE, WORKSPACE, "x [m]")
+Y = bounded(-WORKSPACE, WORKSPACE, "y [m]")
+Angle = bounded(-ANGLE_MAX, ANGLE_MAX, "angle [rad]")
+Speed = bounded(-SPEED_MAX, SPEED_MAX, "speed [m/s]")
+TurnRate = bounded(-TURN_RATE_MAX, TURN_RATE_MAX, "turn rate [rad/s]")
+Pose = Annotated[tuple[X, Y, Angle, Angle, Angle],
+                 Meta(description="pose [x m, y m, phi rad, phi1 rad, phi2 rad]")]
+Velocity = Annotated[tuple[Speed, Speed, TurnRate], Meta(description="velocity [x' m/s, y' m/s, phi' rad/s]")]
+Kp = bounded(0.0, KP_MAX, "Kp [1/s^2]", above=True)
+Kv = bounded(0.0, KV_MAX, "Kv [1/s]", above=True)
 
-@dataclass(frozen=True)
-class Command:
-    """A validated command. Subclasses set ``verb`` and ``schema`` and parse a payload."""
+
+class Command(Struct, frozen=True, forbid_unknown_fields=True, omit_defaults=True):
+    """A validated command; subclasses set ``verb``."""
 
     verb: ClassVar[str] = ""
-    schema: ClassVar[dict[str, Any]] = {}
-    fields_allowed: ClassVar[tuple[str, ...]] = ()
-
-    @classmethod
-    def from_payload(cls, payload: Mapping[str, Any]) -> Command:
-        _fields(cls.verb, payload, cls.fields_allowed)
-        return cls()
 
     def to_payload(self) -> dict[str, Any]:
-        """The JSON object that decodes back to this command."""
-        return {}
+        """The JSON object that decodes back to this command (lists, not tuples)."""
+        return msgspec.json.decode(encode(self))
 
 
-@dataclass(frozen=True)
-class Pause(Command):
+class Pause(Command, frozen=True):
     """Stop the server's clock (the whole fleet): ``t`` holds, the state keeps being published."""
 
     verb: ClassVar[str] = "pause"
-    schema: ClassVar[dict[str, Any]] = _object({}, description="Pause the shared clock (every robot).")
 
 
-@dataclass(frozen=True)
-class Resume(Command):
+class Resume(Command, frozen=True):
     """Run the server's clock again (the whole fleet)."""
 
     verb: ClassVar[str] = "resume"
-    schema: ClassVar[dict[str, Any]] = _object({}, description="Resume the shared clock (every robot).")
 
 
-@dataclass(frozen=True)
-class Step(Command):
-    """Advance the clock by exactly ``n`` periods, then pause (the whole fleet)."""
+class Step(Command, frozen=True):
+    """Advance the clock by exactly ``n`` periods, then pause (the whole fleet); replies when done."""
 
     verb: ClassVar[str] = "step"
-    fields_allowed: ClassVar[tuple[str, ...]] = ("n",)
-    schema: ClassVar[dict[str, Any]] = _object(
-        {"n": {"type": "integer", "minimum": 1, "maximum": MAX_STEPS, "default": 1, "description": "periods"}},
-        description="Advance the shared clock by n periods at the current rate, then pause; replies when done.",
-    )
-    n: int = 1
-
-    @classmethod
-    def from_payload(cls, payload: Mapping[str, Any]) -> Step:
-        _fields(cls.verb, payload, cls.fields_allowed)
-        n = payload.get("n", 1)
-        if not isinstance(n, int) or isinstance(n, bool):
-            raise ProtocolError(f"step: n: must be an integer number of periods, got {n!r}")
-        if not 1 <= n <= MAX_STEPS:
-            raise ProtocolError(f"step: n: must be between 1 and {MAX_STEPS}, got {n}")
-        return cls(n)
-
-    def to_payload(self) -> dict[str, Any]:
-        return {"n": self.n}
+    n: integer(1, MAX_STEPS, "periods") = 1
 
 
-@dataclass(frozen=True)
-class Reset(Command):
-    """Put one robot at pose ``q0`` [x, y, phi, phi1, phi2] and velocity ``xv0`` [x', y', phi'],
-    wheels at zero; ``None`` means the robot's initial value. Time does not change."""
+class Reset(Command, frozen=True):
+    """Put one robot at pose ``q0`` and velocity ``xv0``, wheels at zero; a field left out
+    means the robot's initial value. Time and the trajectory do not change."""
 
     verb: ClassVar[str] = "reset"
-    fields_allowed: ClassVar[tuple[str, ...]] = ("q0", "xv0")
-    schema: ClassVar[dict[str, Any]] = _object(
-        {
-            "q0": _array(5, "pose [x m, y m, phi rad, phi1 rad, phi2 rad]; default: the robot's initial pose"),
-            "xv0": _array(3, "velocity [x' m/s, y' m/s, phi' rad/s]; default: the robot's initial velocity"),
-        },
-        description="Move one robot; the clock and its trajectory are unchanged.",
-    )
-    q0: tuple[float, ...] | None = None
-    xv0: tuple[float, ...] | None = None
+    q0: Pose | None = None
+    xv0: Velocity | None = None
 
-    @classmethod
-    def from_payload(cls, payload: Mapping[str, Any]) -> Reset:
-        _fields(cls.verb, payload, cls.fields_allowed)
-        q0 = payload.get("q0")
-        xv0 = payload.get("xv0")
-        return cls(
-            None if q0 is None else _vector("reset: q0", q0, 5),
-            None if xv0 is None else _vector("reset: xv0", xv0, 3),
-        )
+
+def _gain(name: str, value: float | list[float] | None) -> tuple[float, float, float] | None:
+    if value is None or isinstance(value, tuple):
+        return value
+    if isinstance(value, float):
+        return (value, value, value)
+    if len(value) != 3:
+        raise ValueError(f"{name}: must be one value or a list of three (x, y, phi), got {len(value)}")
+    return (value[0], value[1], value[2])
+
+
+class SetGains(Command, frozen=True):
+    """New controller gains for one robot (Eq 34), one value for every axis or three (x, y,
+    phi); a gain left out keeps its value. In effect from the next step. The server refuses
+    gains that make the sampled closed loop unstable at its period, and warns of poorly damped ones."""
+
+    verb: ClassVar[str] = "gains"
+    kp: Kp | list[Kp] | None = None
+    kv: Kv | list[Kv] | None = None
+
+    def __post_init__(self) -> None:
+        if self.kp is None and self.kv is None:
+            raise ValueError("give kp, kv or both")
+        msgspec.structs.force_setattr(self, "kp", _gain("kp", self.kp))
+        msgspec.structs.force_setattr(self, "kv", _gain("kv", self.kv))
 
     def to_payload(self) -> dict[str, Any]:
-        out: dict[str, Any] = {}
-        if self.q0 is not None:
-            out["q0"] = list(self.q0)
-        if self.xv0 is not None:
-            out["xv0"] = list(self.xv0)
-        return out
+        return {k: list(v) for k, v in (("kp", self.kp), ("kv", self.kv)) if v is not None}
 
 
-def _trajectory_schema() -> dict[str, Any]:
-    variants = []
-    for name in trajectories.TRAJECTORIES:
-        props: dict[str, Any] = {"name": {"const": name}}
-        for pname, meta in trajectories.parameters(name).items():
-            default = meta["default"]
-            help_text = meta.get("help", "")
-            if meta.get("unit"):
-                help_text += f" [{meta['unit']}]"
-            if "choices" in meta:
-                prop: dict[str, Any] = {"type": "string", "enum": list(meta["choices"])}
-            elif isinstance(default, tuple):
-                prop = {"type": "array", "items": _array(3, "[x m, y m, phi rad]"), "minItems": 2}
-                default = [list(p) for p in default]
-            else:
-                prop = dict(_NUMBER)
-                for bound in ("minimum", "exclusiveMinimum"):
-                    if bound in meta:
-                        prop[bound] = meta[bound]
-            prop["default"] = default
-            prop["description"] = help_text
-            props[pname] = prop
-        props["frame"] = {"enum": list(FRAMES), "default": "robot"}
-        variants.append(_object(props, required=["name"]))
-    return {
-        "type": "object",
-        "description": (
-            "Track a new trajectory from now on. frame 'robot' (default): its start pose is moved to the robot's "
-            "current pose; 'world': as defined in the world frame. Either way its time starts now."
-        ),
-        "oneOf": variants,
-    }
+ParamsPatch = msgspec.defstruct(
+    "ParamsPatch",
+    [(name, Annotated[float, Meta(ge=lo, le=hi, description=RobotParams.describe(name))] | None, None)
+     for name, (lo, hi) in RANGES.items()],
+    frozen=True, forbid_unknown_fields=True, omit_defaults=True,
+)
+ParamsPatch.__doc__ = "Some of Table 1's parameters, each within its range (twin.model.params.RANGES)."
 
 
-@dataclass(frozen=True)
-class SetTrajectory(Command):
+class SetParams(Command, frozen=True):
+    """New model parameters (Table 1 names) for one robot's plant and/or controller model;
+    fields left out keep their values."""
+
+    verb: ClassVar[str] = "params"
+    plant: ParamsPatch | None = None
+    controller: ParamsPatch | None = None
+
+    def __post_init__(self) -> None:
+        if self.plant is None and self.controller is None:
+            raise ValueError("give plant, controller or both")
+        for side in ("plant", "controller"):
+            patch = getattr(self, side)
+            if patch is not None and not self.changes(side):
+                raise ValueError(f"{side}: give at least one parameter")
+
+    def changes(self, side: str) -> dict[str, float]:
+        """The parameters given for ``side`` ("plant" or "controller"), by name."""
+        patch = getattr(self, side)
+        return {} if patch is None else {k: v for k, v in msgspec.structs.asdict(patch).items() if v is not None}
+
+
+class SetRate(Command, frozen=True):
+    """The real-time factor of the server's clock (the whole fleet): simulated seconds per wall
+    second, 0 (as fast as possible) or between :data:`MIN_RATE` and :data:`MAX_RATE`."""
+
+    verb: ClassVar[str] = "rate"
+    factor: Annotated[float, Meta(ge=0.0, le=MAX_RATE, description="simulated s per wall s; 0 = as fast as possible",
+                                  extra_json_schema={"anyOf": [{"const": 0}, {"minimum": MIN_RATE}]})]
+
+    def __post_init__(self) -> None:
+        if 0.0 < self.factor < MIN_RATE:
+            raise ValueError(f"factor: must be 0 (as fast as possible) or between {MIN_RATE:g} and {MAX_RATE:g}, "
+                             f"got {self.factor!r}")
+
+
+ModelName = Literal["exact", "paper"]
+
+
+class SetModel(Command, frozen=True):
+    """Another dynamic model (a name of :data:`twin.model.MODELS`) for the plant and/or the
+    controller, parameters kept. The fleet is stepped as one batch, so it acts on every robot."""
+
+    verb: ClassVar[str] = "model"
+    plant: ModelName | None = None
+    controller: ModelName | None = None
+
+    def __post_init__(self) -> None:
+        if self.plant is None and self.controller is None:
+            raise ValueError("give plant, controller or both")
+
+
+# -- trajectories: one wire type per trajectory, from its own parameters --------------------------
+
+
+def _parameter_type(name: str, meta: Mapping[str, Any]) -> Any:
+    description = meta.get("help", "") + (f" [{meta['unit']}]" if meta.get("unit") else "")
+    if "choices" in meta:
+        return Annotated[Literal[tuple(meta["choices"])], Meta(description=description)]  # type: ignore[misc]
+    if name == "points":
+        point = tuple[X, Y, Angle]
+        return Annotated[list[point], Meta(min_length=2, max_length=trajectories.POINTS_MAX, description=description)]
+    bounds = {"gt": meta.get("exclusiveMinimum"), "ge": meta.get("minimum"), "le": meta.get("maximum")}
+    return Annotated[float, Meta(description=description, **{k: v for k, v in bounds.items() if v is not None})]
+
+
+def _default(value: Any) -> Any:
+    if isinstance(value, tuple):  # the points of a waypoints trajectory
+        points = [list(p) for p in value]
+        return msgspec.field(default_factory=lambda: [list(p) for p in points])
+    return value
+
+
+def _trajectory_struct(name: str) -> type[Struct]:
+    params = trajectories.parameters(name)
+    fields = [(p, _parameter_type(p, meta), _default(meta["default"])) for p, meta in params.items()]
+    fields.append(("frame", Annotated[Literal[FRAMES], Meta(description="robot: start from the robot's pose; world: "
+                                                                       "as defined in the world frame")], "robot"))
+    cls = msgspec.defstruct(f"{name.capitalize()}Trajectory", fields, tag_field="name", tag=name, frozen=True,
+                            forbid_unknown_fields=True, kw_only=True)
+    cls.__doc__ = f"Track the {name} trajectory from now on."
+    return cls
+
+
+TRAJECTORY_MESSAGES: tuple[type[Struct], ...] = tuple(_trajectory_struct(n) for n in trajectories.TRAJECTORIES)
+TrajectoryMessage = Union[TRAJECTORY_MESSAGES]  # noqa: UP007  (a runtime union of generated types)
+
+
+@dataclasses.dataclass(frozen=True)
+class SetTrajectory:
     """Track ``trajectory`` from now on; ``frame`` ``robot`` starts it from the robot's current
-    pose (:class:`twin.model.trajectory.Anchored`), ``world`` as defined in the world frame."""
+    pose (:class:`twin.model.trajectory.Anchored`), ``world`` as defined in the world frame.
+    On the wire: ``{"name": ..., its parameters, "frame": ...}`` (:data:`TrajectoryMessage`)."""
 
-    verb: ClassVar[str] = "trajectory"
-    schema: ClassVar[dict[str, Any]] = _trajectory_schema()
     trajectory: trajectories.Trajectory = dataclasses.field(default_factory=trajectories.Table3)
     frame: str = "robot"
-
-    @classmethod
-    def from_payload(cls, payload: Mapping[str, Any]) -> SetTrajectory:
-        _require_object(cls.verb, payload)  # the fields are the trajectory's: make() checks them
-        params = dict(payload)
-        name = params.pop("name", None)
-        frame = params.pop("frame", "robot")
-        if name is None:
-            raise ProtocolError(f"trajectory: name: required; one of {', '.join(trajectories.TRAJECTORIES)}")
-        if frame not in FRAMES:
-            raise ProtocolError(f"trajectory: frame: must be one of {', '.join(FRAMES)}, got {frame!r}")
-        try:
-            traj = trajectories.make(name, **params)
-        except trajectories.TrajectoryError as exc:
-            raise ProtocolError(f"trajectory: {exc}") from None
-        return cls(traj, frame)
+    verb: ClassVar[str] = "trajectory"
 
     def to_payload(self) -> dict[str, Any]:
         d = self.trajectory.to_dict()
@@ -221,167 +252,55 @@ class SetTrajectory(Command):
         return {**d, "frame": self.frame}
 
 
-def _gain_schema(description: str) -> dict[str, Any]:
-    return {"oneOf": [{"type": "number", "exclusiveMinimum": 0}, {**_array(3, "x, y, phi"), "items":
-            {"type": "number", "exclusiveMinimum": 0}}], "description": description}
+def _trajectory_command(message: Struct) -> SetTrajectory:
+    params = {k: v for k, v in msgspec.structs.asdict(message).items() if k != "frame"}
+    if "points" in params:
+        params["points"] = tuple(tuple(p) for p in params["points"])
+    name = type(message).__struct_config__.tag
+    try:
+        traj = trajectories.make(name, **params).check_motion()
+    except trajectories.TrajectoryError as exc:
+        raise ProtocolError(f"trajectory: {exc}") from None
+    return SetTrajectory(traj, message.frame)
 
 
-@dataclass(frozen=True)
-class SetGains(Command):
-    """New controller gains for one robot: Kp [1/s^2] and Kv [1/s] per axis (x, y, phi);
-    a gain left out keeps its value. In effect from the next step."""
-
-    verb: ClassVar[str] = "gains"
-    fields_allowed: ClassVar[tuple[str, ...]] = ("kp", "kv")
-    schema: ClassVar[dict[str, Any]] = _object(
-        {"kp": _gain_schema("Kp [1/s^2]: one value for every axis or three"),
-         "kv": _gain_schema("Kv [1/s]: one value for every axis or three")},
-        description="Set one robot's gains (Eq 34); at least one of kp, kv.",
-        minProperties=1,
-    )
-    kp: tuple[float, float, float] | None = None
-    kv: tuple[float, float, float] | None = None
-
-    @classmethod
-    def from_payload(cls, payload: Mapping[str, Any]) -> SetGains:
-        _fields(cls.verb, payload, cls.fields_allowed)
-        if not payload:
-            raise ProtocolError("gains: give kp, kv or both")
-        out: dict[str, tuple[float, float, float]] = {}
-        for name in cls.fields_allowed:
-            if name not in payload:
-                continue
-            value = payload[name]
-            vec = (_number(f"gains: {name}", value),) * 3 if _is_number(value) else _vector(f"gains: {name}", value, 3)
-            try:
-                Gains(**{name: vec})  # the controller's own checks: finite and positive
-            except GainError as exc:
-                raise ProtocolError(f"gains: {exc}") from None
-            out[name] = vec  # type: ignore[assignment]
-        return cls(**out)
-
-    def to_payload(self) -> dict[str, Any]:
-        return {k: list(v) for k, v in (("kp", self.kp), ("kv", self.kv)) if v is not None}
-
-
-def _params_schema(description: str) -> dict[str, Any]:
-    props = {n: {"type": "number", "exclusiveMinimum": 0, "description": RobotParams.describe(n)}
-             for n in RobotParams.names()}
-    return _object(props, description=description, minProperties=1)
-
-
-@dataclass(frozen=True)
-class SetParams(Command):
-    """New model parameters (Table 1 names) for one robot's plant and/or controller model;
-    fields left out keep their values."""
-
-    verb: ClassVar[str] = "params"
-    fields_allowed: ClassVar[tuple[str, ...]] = ("plant", "controller")
-    schema: ClassVar[dict[str, Any]] = _object(
-        {"plant": _params_schema("the plant's parameters that change"),
-         "controller": _params_schema("the controller model's parameters that change")},
-        description="Rebuild one robot's plant and/or controller model with some parameters changed.",
-        minProperties=1,
-    )
-    plant: Mapping[str, float] | None = None
-    controller: Mapping[str, float] | None = None
-
-    @classmethod
-    def from_payload(cls, payload: Mapping[str, Any]) -> SetParams:
-        _fields(cls.verb, payload, cls.fields_allowed)
-        if not payload:
-            raise ProtocolError("params: give plant, controller or both")
-        out: dict[str, dict[str, float]] = {}
-        for side in cls.fields_allowed:
-            if side not in payload:
-                continue
-            values = payload[side]
-            if not isinstance(values, Mapping) or not values:
-                raise ProtocolError(f"params: {side}: must be an object of parameter values, got {values!r}")
-            try:
-                RobotParams.from_dict(values)  # the model's own checks: known names, finite, positive
-            except ParameterError as exc:
-                raise ProtocolError(f"params: {side}.{exc}") from None
-            out[side] = {k: float(v) for k, v in values.items()}
-        return cls(**out)
-
-    def to_payload(self) -> dict[str, Any]:
-        return {k: dict(v) for k, v in (("plant", self.plant), ("controller", self.controller)) if v is not None}
-
-
-@dataclass(frozen=True)
-class SetRate(Command):
-    """The real-time factor of the server's clock (the whole fleet): simulated seconds per wall
-    second; 0 runs as fast as possible."""
-
-    verb: ClassVar[str] = "rate"
-    fields_allowed: ClassVar[tuple[str, ...]] = ("factor",)
-    schema: ClassVar[dict[str, Any]] = _object(
-        {"factor": {"type": "number", "minimum": 0, "maximum": MAX_RATE,
-                    "description": "simulated s per wall s; 0 = as fast as possible"}},
-        required=["factor"], description="Set the shared clock's real-time factor (every robot).",
-    )
-    factor: float = 1.0
-
-    @classmethod
-    def from_payload(cls, payload: Mapping[str, Any]) -> SetRate:
-        _fields(cls.verb, payload, cls.fields_allowed)
-        if "factor" not in payload:
-            raise ProtocolError("rate: factor: required (simulated seconds per wall second; 0 = as fast as possible)")
-        factor = _number("rate: factor", payload["factor"])
-        if not 0.0 <= factor <= MAX_RATE:
-            raise ProtocolError(f"rate: factor: must be between 0 and {MAX_RATE:g}, got {factor:g}")
-        return cls(factor)
-
-    def to_payload(self) -> dict[str, Any]:
-        return {"factor": self.factor}
-
-
-@dataclass(frozen=True)
-class SetModel(Command):
-    """Another dynamic model (a name of :data:`twin.model.MODELS`) for the plant and/or the
-    controller, parameters kept. The fleet is stepped as one batch, so it acts on every robot."""
-
-    verb: ClassVar[str] = "model"
-    fields_allowed: ClassVar[tuple[str, ...]] = ("plant", "controller")
-    schema: ClassVar[dict[str, Any]] = _object(
-        {side: {"enum": sorted(MODELS), "description": f"the {side}'s dynamic model"} for side in fields_allowed},
-        description="Rebuild the plant and/or controller of every robot with another dynamic model.",
-        minProperties=1,
-    )
-    plant: str | None = None
-    controller: str | None = None
-
-    @classmethod
-    def from_payload(cls, payload: Mapping[str, Any]) -> SetModel:
-        _fields(cls.verb, payload, cls.fields_allowed)
-        if not payload:
-            raise ProtocolError("model: give plant, controller or both")
-        for side, name in payload.items():
-            if not isinstance(name, str) or name not in MODELS:
-                raise ProtocolError(f"model: {side}: unknown model {name!r}; known: {', '.join(sorted(MODELS))}")
-        return cls(**payload)
-
-    def to_payload(self) -> dict[str, Any]:
-        return {k: v for k, v in (("plant", self.plant), ("controller", self.controller)) if v is not None}
-
-
-VERBS: dict[str, type[Command]] = {
+VERBS: dict[str, type] = {
     cls.verb: cls for cls in (Pause, Resume, Step, Reset, SetTrajectory, SetGains, SetParams, SetRate, SetModel)
 }
-"""Every command verb and its dataclass."""
+"""Every command verb and its command type."""
+WIRE_TYPES: dict[str, Any] = {verb: (TrajectoryMessage if cls is SetTrajectory else cls) for verb, cls in VERBS.items()}
+"""Every verb's payload type on the wire (what its JSON schema is made from)."""
 
 CLOCK_VERBS = frozenset({"pause", "resume", "step", "rate"})
 """Verbs acting on the server's single clock, hence on every robot it serves."""
 
 
-def decode_command(verb: str, payload: Mapping[str, Any] | bytes | str | None) -> Command:
-    """Validate a command: ``payload`` is a dict (from a GUI) or raw bytes (from Zenoh)."""
+def _refuse_non_finite(verb: str, value: Any, where: str = "") -> None:
+    """NaN or infinity in a payload given as a dict (JSON has neither, and the encoder would
+    silently write them as null)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        raise ProtocolError(f"{verb}: {where or 'payload'}: must be a finite number, got {value!r}")
+    if isinstance(value, Mapping):
+        for key, item in value.items():
+            _refuse_non_finite(verb, item, f"{where}.{key}" if where else str(key))
+    elif isinstance(value, (list, tuple)):
+        for i, item in enumerate(value):
+            _refuse_non_finite(verb, item, f"{where}[{i}]")
+
+
+def decode_command(verb: str, payload: Mapping[str, Any] | bytes | bytearray | memoryview | str | None
+                   ) -> Command | SetTrajectory:
+    """Validate a command: ``payload`` is a dict (from a GUI) or raw JSON bytes (from Zenoh);
+    nothing, or an empty payload, is ``{}``."""
     if verb not in VERBS:
         raise ProtocolError(f"unknown verb {verb!r}; known: {', '.join(VERBS)}")
-    if payload is None or isinstance(payload, (bytes, bytearray, memoryview, str)):
+    if isinstance(payload, Mapping):
+        _refuse_non_finite(verb, payload)
         try:
-            payload = parse_payload(payload)
-        except ProtocolError as exc:
-            raise ProtocolError(f"{verb}: {exc}") from None
-    return VERBS[verb].from_payload(payload)
+            payload = encode(payload)
+        except (TypeError, OverflowError, msgspec.EncodeError) as exc:
+            raise ProtocolError(f"{verb}: payload is not JSON-able: {exc}") from None
+    elif payload is not None and not isinstance(payload, (bytes, bytearray, memoryview, str)):
+        raise ProtocolError(f"{verb}: payload must be a JSON object, got {type(payload).__name__}")
+    message = decode(payload, WIRE_TYPES[verb], verb, empty=b"{}")
+    return _trajectory_command(message) if verb == "trajectory" else message

@@ -8,30 +8,20 @@ into wheel torques for the server's plant:
 - ``omnitwin/<id>/hw/counts``     bridge -> controller: :class:`CountsMessage`, pulses per period
 - ``omnitwin/<id>/plant/torque``  bridge -> server: :class:`TorqueMessage`, the drives' wheel torques
 - ``omnitwin/<id>/bridge/alive``  liveliness token held while the bridge runs
+
+Each message is a :class:`msgspec.Struct` declared once with its bounds; ``from_json``
+refuses what breaks them (naming the field), ``to_json`` encodes.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import json
-from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Annotated, ClassVar, Literal
 
-from twin.protocol.values import (
-    _ENCODER,
-    SCHEMA_VERSION,
-    ProtocolError,
-    _array,
-    _finite_float,
-    _number,
-    _object,
-    _refuse_constant,
-    _vector,
-)
+from msgspec import Meta, Struct
 
-__all__ = ["HW_SCHEMAS", "HW_STATUSES", "MAX_HW_PAYLOAD", "CountsMessage", "DacMessage", "TorqueMessage"]
+from twin.protocol.wire import SCHEMA_VERSION, decode, encode
 
+__all__ = ["HW_STATUSES", "MAX_HW_PAYLOAD", "CountsMessage", "DacMessage", "TorqueMessage"]
 
 HW_STATUSES = ("ok", "hold", "watchdog")
 """What the drives did in a period: ``ok`` a fresh command, ``hold`` no command this period (the
@@ -39,102 +29,46 @@ D/A holds its voltage, no torque), ``watchdog`` the controller silent too long (
 
 MAX_HW_PAYLOAD = 4096
 """Largest hw/dac, hw/counts or plant/torque payload accepted [bytes]."""
+VOLTAGE_MAX = 100.0
+"""Largest |voltage| a message may carry [V] (the board clips to its own range, +-8 V)."""
+TORQUE_MAX = 100.0
+"""Largest |torque| a torque message may carry [N m] (the plant clamps to the drive limit anyway)."""
+PULSES_MAX = 2**62
+"""Largest |count| of a pulse counter."""
+
+_Seq = Annotated[int, Meta(ge=0, le=2**53, description="the sampling instant k of the server's state it answers")]
+_Pulses = Annotated[int, Meta(ge=-PULSES_MAX, le=PULSES_MAX)]
+_Volts = Annotated[float, Meta(ge=-VOLTAGE_MAX, le=VOLTAGE_MAX)]
+_Torque = Annotated[float, Meta(ge=-TORQUE_MAX, le=TORQUE_MAX)]
+_Text = Annotated[str, Meta(min_length=1, max_length=64)]
+_Status = Literal[HW_STATUSES]
+_Schema = Literal[SCHEMA_VERSION]
 
 
-def _hw_object(what: str, raw: bytes | bytearray | memoryview | str, fields: Sequence[str],
-               optional: Sequence[str] = ()) -> dict[str, Any]:
-    """A hw payload as a dict with exactly ``fields`` (plus any of ``optional``)."""
-    data = raw.encode() if isinstance(raw, str) else bytes(raw)
-    if len(data) > MAX_HW_PAYLOAD:
-        raise ProtocolError(f"{what}: payload too large: {len(data)} bytes, the limit is {MAX_HW_PAYLOAD}")
-    try:
-        d = json.loads(data, parse_constant=_refuse_constant, parse_float=_finite_float)
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ProtocolError(f"{what}: not valid JSON: {exc}") from None
-    except ProtocolError as exc:
-        raise ProtocolError(f"{what}: {exc}") from None
-    except RecursionError:
-        raise ProtocolError(f"{what}: nested too deeply") from None
-    if not isinstance(d, dict):
-        raise ProtocolError(f"{what}: must be a JSON object, got {type(d).__name__}")
-    missing = [f for f in fields if f not in d]
-    if missing:
-        raise ProtocolError(f"{what}: missing fields {', '.join(missing)}")
-    unknown = [k for k in d if k not in fields and k not in optional]
-    if unknown:
-        raise ProtocolError(f"{what}: unknown fields {', '.join(map(str, unknown))}")
-    if d["schema"] != SCHEMA_VERSION:
-        raise ProtocolError(f"{what}: schema version {d['schema']!r}, this side speaks {SCHEMA_VERSION}")
-    return d
-
-
-def _hw_seq(where: str, value: Any) -> int:
-    if not isinstance(value, int) or isinstance(value, bool) or value < 0:
-        raise ProtocolError(f"{where}: must be a non-negative integer, got {value!r}")
-    return value
-
-
-def _hw_ints(where: str, value: Any, size: int) -> tuple[int, ...]:
-    if (not isinstance(value, list) or len(value) != size
-            or not all(isinstance(v, int) and not isinstance(v, bool) for v in value)):
-        raise ProtocolError(f"{where}: must be a list of {size} integers, got {value!r}")
-    return tuple(value)
-
-
-def _hw_bools(where: str, value: Any, size: int) -> tuple[bool, ...]:
-    if not isinstance(value, list) or len(value) != size or not all(isinstance(v, bool) for v in value):
-        raise ProtocolError(f"{where}: must be a list of {size} booleans, got {value!r}")
-    return tuple(value)
-
-
-def _hw_text(where: str, value: Any, choices: Sequence[str] | None = None) -> str:
-    if not isinstance(value, str) or not 0 < len(value) <= 64:
-        raise ProtocolError(f"{where}: must be a string of 1-64 characters, got {value!r}")
-    if choices is not None and value not in choices:
-        raise ProtocolError(f"{where}: must be one of {', '.join(choices)}, got {value!r}")
-    return value
-
-
-_INT = {"type": "integer"}
-_SEQ = {"type": "integer", "minimum": 0, "description": "the sampling instant k of the server's state it answers"}
-_SCHEMA_FIELD = {"const": SCHEMA_VERSION}
-
-
-def _int_array(size: int, description: str) -> dict[str, Any]:
-    return {"type": "array", "items": _INT, "minItems": size, "maxItems": size, "description": description}
-
-
-@dataclass(frozen=True)
-class DacMessage:
-    """``omnitwin/<id>/hw/dac``: the voltages a controller writes to the D/A for period ``seq``."""
-
-    seq: int
-    v: tuple[float, float, float, float]
-    source: str = "controller"
-
-    schema: ClassVar[dict[str, Any]] = _object(
-        {
-            "schema": _SCHEMA_FIELD,
-            "seq": _SEQ,
-            "v": _array(4, "D/A voltages [V_r1, V_l1, V_r2, V_l2] V; clipped to the board's range"),
-            "source": {"type": "string", "maxLength": 64, "description": "who writes (free text, for logs)"},
-        },
-        required=["schema", "seq", "v"],
-        description="omnitwin/<id>/hw/dac: four D/A voltages for the period that starts at instant seq.",
-    )
+class _Message(Struct, frozen=True, forbid_unknown_fields=True):
+    what: ClassVar[str] = ""
 
     @classmethod
-    def from_json(cls, raw: bytes | bytearray | memoryview | str) -> DacMessage:
-        d = _hw_object("hw/dac", raw, ("schema", "seq", "v"), ("source",))
-        return cls(_hw_seq("hw/dac: seq", d["seq"]), _vector("hw/dac: v", d["v"], 4),
-                   _hw_text("hw/dac: source", d.get("source", "controller")))
+    def from_json(cls, raw: bytes | bytearray | memoryview | str):
+        """Decode and check one message; :class:`~twin.protocol.wire.ProtocolError` if it breaks a rule."""
+        return decode(raw, cls, cls.what, limit=MAX_HW_PAYLOAD)
 
     def to_json(self) -> bytes:
-        return _ENCODER.encode({"schema": SCHEMA_VERSION, "seq": self.seq, "v": list(self.v), "source": self.source})
+        return encode(self)
 
 
-@dataclass(frozen=True)
-class CountsMessage:
+class DacMessage(_Message, frozen=True):
+    """``omnitwin/<id>/hw/dac``: the voltages a controller writes to the D/A for period ``seq``."""
+
+    what: ClassVar[str] = "hw/dac"
+    seq: _Seq
+    v: Annotated[tuple[_Volts, _Volts, _Volts, _Volts],
+                 Meta(description="D/A voltages [V_r1, V_l1, V_r2, V_l2] V; clipped to the board's range")]
+    source: Annotated[_Text, Meta(description="who writes (free text, for logs)")] = "controller"
+    schema: _Schema = SCHEMA_VERSION
+
+
+class CountsMessage(_Message, frozen=True):
     """``omnitwin/<id>/hw/counts``: what the board's pulse counters read at instant ``seq``.
 
     ``wheel`` and ``steer`` are the pulses of the last period (P of Eq 42, Ps of Eq 43);
@@ -146,102 +80,31 @@ class CountsMessage:
     ``voltage`` is the D/A output of the previous period.
     """
 
-    seq: int
-    t: float
-    boot: str
-    resets: int
-    wheel: tuple[int, int, int, int]
-    steer: tuple[int, int]
-    wheel_total: tuple[int, int, int, int]
-    steer_total: tuple[int, int]
-    status: str
-    voltage: tuple[float, float, float, float]
-    saturated: tuple[bool, bool, bool, bool]
-
-    schema: ClassVar[dict[str, Any]] = _object(
-        {
-            "schema": _SCHEMA_FIELD,
-            "seq": _SEQ,
-            "t": {"type": "number", "description": "simulated time of the instant [s]"},
-            "boot": {"type": "string", "description": "this run of the bridge; a new value means a new power-up"},
-            "resets": {"type": "integer", "minimum": 0,
-                       "description": "the twin's resets of this robot; a change restarts the counters"},
-            "wheel": _int_array(4, "pulses during the last period [P_r1, P_l1, P_r2, P_l2] (Eq 42)"),
-            "steer": _int_array(2, "steering pulses during the last period [Ps_1, Ps_2] (Eq 43)"),
-            "wheel_total": _int_array(4, "free-running wheel counters [pulses]"),
-            "steer_total": _int_array(2, "free-running steering counters [pulses]"),
-            "status": {"enum": list(HW_STATUSES), "description": "what the drives did in the last period"},
-            "voltage": _array(4, "D/A output in the last period [V]"),
-            "saturated": {"type": "array", "items": {"type": "boolean"}, "minItems": 4, "maxItems": 4,
-                          "description": "which D/A channels were at a rail in the last period"},
-        },
-        required=["schema", "seq", "t", "boot", "resets", "wheel", "steer", "wheel_total", "steer_total", "status",
-                  "voltage", "saturated"],
-        description="omnitwin/<id>/hw/counts: the encoder counters at instant seq (published by the bridge).",
-    )
-
-    @classmethod
-    def from_json(cls, raw: bytes | bytearray | memoryview | str) -> CountsMessage:
-        names = ("schema", "seq", "t", "boot", "resets", "wheel", "steer", "wheel_total", "steer_total", "status",
-                 "voltage", "saturated")
-        d = _hw_object("hw/counts", raw, names)
-        return cls(
-            _hw_seq("hw/counts: seq", d["seq"]), _number("hw/counts: t", d["t"]),
-            _hw_text("hw/counts: boot", d["boot"]), _hw_seq("hw/counts: resets", d["resets"]),
-            _hw_ints("hw/counts: wheel", d["wheel"], 4), _hw_ints("hw/counts: steer", d["steer"], 2),
-            _hw_ints("hw/counts: wheel_total", d["wheel_total"], 4),
-            _hw_ints("hw/counts: steer_total", d["steer_total"], 2),
-            _hw_text("hw/counts: status", d["status"], HW_STATUSES),
-            _vector("hw/counts: voltage", d["voltage"], 4),
-            _hw_bools("hw/counts: saturated", d["saturated"], 4),
-        )
-
-    def to_json(self) -> bytes:
-        out = {"schema": SCHEMA_VERSION, **dataclasses.asdict(self)}
-        return _ENCODER.encode({k: list(v) if isinstance(v, tuple) else v for k, v in out.items()})
+    what: ClassVar[str] = "hw/counts"
+    seq: _Seq
+    t: Annotated[float, Meta(ge=0.0, le=1e12, description="simulated time of the instant [s]")]
+    boot: Annotated[_Text, Meta(description="this run of the bridge; a new value means a new power-up")]
+    resets: Annotated[int, Meta(ge=0, le=2**53, description="the twin's resets of this robot")]
+    wheel: Annotated[tuple[_Pulses, _Pulses, _Pulses, _Pulses],
+                     Meta(description="pulses during the last period [P_r1, P_l1, P_r2, P_l2] (Eq 42)")]
+    steer: Annotated[tuple[_Pulses, _Pulses], Meta(description="steering pulses during the last period (Eq 43)")]
+    wheel_total: Annotated[tuple[_Pulses, _Pulses, _Pulses, _Pulses], Meta(description="free-running wheel counters")]
+    steer_total: Annotated[tuple[_Pulses, _Pulses], Meta(description="free-running steering counters")]
+    status: Annotated[_Status, Meta(description="what the drives did in the last period")]
+    voltage: Annotated[tuple[_Volts, _Volts, _Volts, _Volts], Meta(description="D/A output in the last period [V]")]
+    saturated: Annotated[tuple[bool, bool, bool, bool],
+                         Meta(description="which D/A channels were at a rail in the last period")]
+    schema: _Schema = SCHEMA_VERSION
 
 
-@dataclass(frozen=True)
-class TorqueMessage:
+class TorqueMessage(_Message, frozen=True):
     """``omnitwin/<id>/plant/torque``: the wheel torques the drives deliver over period ``seq``."""
 
-    seq: int
-    boot: str
-    u: tuple[float, float, float, float]
-    status: str
-    voltage: tuple[float, float, float, float]
-
-    schema: ClassVar[dict[str, Any]] = _object(
-        {
-            "schema": _SCHEMA_FIELD,
-            "seq": _SEQ,
-            "boot": {"type": "string", "description": "the bridge run that sends it"},
-            "u": _array(4, "wheel torques [u_r1, u_l1, u_r2, u_l2] N m, held over the period"),
-            "status": {"enum": list(HW_STATUSES), "description": "ok, hold (no command: no torque) or watchdog"},
-            "voltage": _array(4, "the D/A output over the period [V]"),
-        },
-        required=["schema", "seq", "boot", "u", "status", "voltage"],
-        description="omnitwin/<id>/plant/torque: the drives' torques for the period that starts at instant seq.",
-    )
-
-    @classmethod
-    def from_json(cls, raw: bytes | bytearray | memoryview | str) -> TorqueMessage:
-        d = _hw_object("plant/torque", raw, ("schema", "seq", "boot", "u", "status", "voltage"))
-        return cls(
-            _hw_seq("plant/torque: seq", d["seq"]), _hw_text("plant/torque: boot", d["boot"]),
-            _vector("plant/torque: u", d["u"], 4),
-            _hw_text("plant/torque: status", d["status"], HW_STATUSES),
-            _vector("plant/torque: voltage", d["voltage"], 4),
-        )
-
-    def to_json(self) -> bytes:
-        out = {"schema": SCHEMA_VERSION, **dataclasses.asdict(self)}
-        return _ENCODER.encode({k: list(v) if isinstance(v, tuple) else v for k, v in out.items()})
-
-
-HW_SCHEMAS: dict[str, dict[str, Any]] = {
-    "hw/dac": DacMessage.schema,
-    "hw/counts": CountsMessage.schema,
-    "plant/torque": TorqueMessage.schema,
-}
-"""The hardware-emulation messages' JSON schemas, by key suffix."""
+    what: ClassVar[str] = "plant/torque"
+    seq: _Seq
+    boot: Annotated[_Text, Meta(description="the bridge run that sends it")]
+    u: Annotated[tuple[_Torque, _Torque, _Torque, _Torque],
+                 Meta(description="wheel torques [u_r1, u_l1, u_r2, u_l2] N m, held over the period")]
+    status: Annotated[_Status, Meta(description="ok, hold (no command: no torque) or watchdog")]
+    voltage: Annotated[tuple[_Volts, _Volts, _Volts, _Volts], Meta(description="the D/A output over the period [V]")]
+    schema: _Schema = SCHEMA_VERSION

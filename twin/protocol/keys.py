@@ -17,17 +17,21 @@
 from __future__ import annotations
 
 import re
+from typing import NamedTuple
 
-from twin.protocol.values import ProtocolError
+from twin.protocol.wire import ProtocolError
 
 __all__ = [
     "ALIVE_ALL",
     "FLEET",
+    "FLEET_STATE",
     "FLEET_STATE_ALL",
     "INFO_ALL",
+    "KINDS",
     "PREFIX",
     "STATE_ALL",
     "STATE_TOPICS",
+    "Key",
     "alive_key",
     "bridge_alive_key",
     "check_robot_id",
@@ -37,14 +41,13 @@ __all__ = [
     "fleet_state_key",
     "info_key",
     "parse_key",
+    "robot_key",
     "state_key",
     "torque_key",
 ]
 
 PREFIX = "omnitwin"
 
-
-# -- key space ---------------------------------------------------------------------------
 
 _ROBOT_ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
 
@@ -71,24 +74,70 @@ def check_robot_id(robot_id: str) -> str:
     return robot_id
 
 
+KINDS = ("state", "cmd", "info", "alive", "hw/dac", "hw/counts", "plant/torque", "bridge/alive")
+"""What a robot's key may carry: the chunks after ``omnitwin/<id>/`` (``cmd`` is followed by a verb)."""
+FLEET_STATE = "fleet/state"
+"""The kind of ``omnitwin/@fleet/<server>/state``."""
+
+
+class Key(NamedTuple):
+    """A parsed key: the robot id (None for a fleet key), its kind (:data:`KINDS` or
+    :data:`FLEET_STATE`), the verb of a ``cmd`` key (possibly several chunks), and the server
+    name of a fleet key."""
+
+    robot: str | None
+    kind: str
+    verb: str | None = None
+    server: str | None = None
+
+
+def robot_key(robot_id: str, kind: str, verb: str | None = None) -> str:
+    """``omnitwin/<id>/<kind>`` (``.../cmd/<verb>`` for commands; ``verb`` may be ``**``)."""
+    if kind not in KINDS:
+        raise ProtocolError(f"unknown key kind {kind!r}; known: {', '.join(KINDS)}")
+    if (kind == "cmd") != (verb is not None):
+        raise ProtocolError("a cmd key needs a verb, and only a cmd key takes one")
+    return f"{PREFIX}/{check_robot_id(robot_id)}/{kind}" + (f"/{verb}" if verb is not None else "")
+
+
 def state_key(robot_id: str) -> str:
     """``omnitwin/<id>/state``."""
-    return f"{PREFIX}/{check_robot_id(robot_id)}/state"
+    return robot_key(robot_id, "state")
 
 
 def cmd_key(robot_id: str, verb: str) -> str:
     """``omnitwin/<id>/cmd/<verb>``; ``verb`` may be ``**`` for a queryable serving every verb."""
-    return f"{PREFIX}/{check_robot_id(robot_id)}/cmd/{verb}"
+    return robot_key(robot_id, "cmd", verb)
 
 
 def info_key(robot_id: str) -> str:
     """``omnitwin/<id>/info``."""
-    return f"{PREFIX}/{check_robot_id(robot_id)}/info"
+    return robot_key(robot_id, "info")
 
 
 def alive_key(robot_id: str) -> str:
     """``omnitwin/<id>/alive``."""
-    return f"{PREFIX}/{check_robot_id(robot_id)}/alive"
+    return robot_key(robot_id, "alive")
+
+
+def dac_key(robot_id: str) -> str:
+    """``omnitwin/<id>/hw/dac``."""
+    return robot_key(robot_id, "hw/dac")
+
+
+def counts_key(robot_id: str) -> str:
+    """``omnitwin/<id>/hw/counts``."""
+    return robot_key(robot_id, "hw/counts")
+
+
+def torque_key(robot_id: str) -> str:
+    """``omnitwin/<id>/plant/torque``."""
+    return robot_key(robot_id, "plant/torque")
+
+
+def bridge_alive_key(robot_id: str) -> str:
+    """``omnitwin/<id>/bridge/alive``."""
+    return robot_key(robot_id, "bridge/alive")
 
 
 def fleet_state_key(server: str) -> str:
@@ -101,35 +150,21 @@ def fleet_state_key(server: str) -> str:
     return f"{PREFIX}/{FLEET}/{server}/state"
 
 
-def parse_key(key: str) -> tuple[str, str, str | None]:
-    """Split a concrete key into (robot id, kind, verb): kind is state, cmd, info or alive;
-    verb is the rest of a ``cmd`` key (possibly several chunks), else None."""
+def parse_key(key: str) -> Key:
+    """The one parser of the key space: any concrete key of the twin as a :class:`Key`;
+    :class:`ProtocolError` for a key outside it."""
     parts = str(key).split("/")
     if len(parts) < 3 or parts[0] != PREFIX:
         raise ProtocolError(f"not an {PREFIX} key: {key!r}")
-    robot, kind = check_robot_id(parts[1]), parts[2]
-    if kind == "cmd" and len(parts) >= 4:
-        return robot, kind, "/".join(parts[3:])
-    if kind in ("state", "info", "alive") and len(parts) == 3:
-        return robot, kind, None
-    raise ProtocolError(f"unknown key {key!r}: expected {PREFIX}/<id>/state, /cmd/<verb>, /info or /alive")
-
-
-def dac_key(robot_id: str) -> str:
-    """``omnitwin/<id>/hw/dac``."""
-    return f"{PREFIX}/{check_robot_id(robot_id)}/hw/dac"
-
-
-def counts_key(robot_id: str) -> str:
-    """``omnitwin/<id>/hw/counts``."""
-    return f"{PREFIX}/{check_robot_id(robot_id)}/hw/counts"
-
-
-def torque_key(robot_id: str) -> str:
-    """``omnitwin/<id>/plant/torque``."""
-    return f"{PREFIX}/{check_robot_id(robot_id)}/plant/torque"
-
-
-def bridge_alive_key(robot_id: str) -> str:
-    """``omnitwin/<id>/bridge/alive``."""
-    return f"{PREFIX}/{check_robot_id(robot_id)}/bridge/alive"
+    if parts[1] == FLEET:
+        if len(parts) == 4 and parts[3] == "state":
+            return Key(None, FLEET_STATE, None, fleet_state_key(parts[2]).split("/")[2])
+        raise ProtocolError(f"unknown fleet key {key!r}: expected {PREFIX}/{FLEET}/<server>/state")
+    robot, rest = check_robot_id(parts[1]), parts[2:]
+    if rest[0] == "cmd" and len(rest) >= 2 and all(rest[1:]):
+        return Key(robot, "cmd", "/".join(rest[1:]))
+    kind = "/".join(rest)
+    if kind in KINDS and kind != "cmd":
+        return Key(robot, kind)
+    raise ProtocolError(f"unknown key {key!r}: expected {PREFIX}/<id>/ followed by "
+                        f"{', '.join(k if k != 'cmd' else 'cmd/<verb>' for k in KINDS)}")

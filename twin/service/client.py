@@ -38,10 +38,14 @@ from twin.infra import (
     tokens,
 )
 from twin.protocol import FleetState, State
+from twin.protocol.guard import Ignored, SequenceGuard
 
 __all__ = ["StateStream", "Subscription", "TwinClient", "TwinClientError"]
 
 log = logging.getLogger(__name__)
+
+MAX_STREAMS = 4096
+"""Most robots (or servers) one subscription follows the tick numbers of."""
 
 
 class TwinClientError(RuntimeError):
@@ -204,11 +208,13 @@ class TwinClient:
 
         With ``callback``, it is called with each decoded :class:`~twin.protocol.State` from a
         Zenoh thread (return quickly); without, the states are buffered in the returned
-        :class:`StateStream`. Messages that do not decode are counted in ``bad_messages``.
+        :class:`StateStream`. Messages that do not decode, or whose tick number is far from
+        their stream's (one per robot: :class:`twin.protocol.guard.SequenceGuard`), are counted in
+        ``bad_messages`` and dropped.
         """
         rid = self.robot if robot is None else robot
         key = protocol.STATE_ALL if rid == "*" else protocol.state_key(rid)
-        return self._subscribe(key, State.from_json, callback, maxlen)
+        return self._subscribe(key, State.from_json, callback, maxlen, lambda s: s.robot)
 
     def subscribe_fleet(self, callback: Callable[[FleetState], None] | None = None, server: str = "*",
                         maxlen: int = 1000) -> Subscription | StateStream:
@@ -216,20 +222,32 @@ class TwinClient:
         publishing one): every robot of a server in one :class:`~twin.protocol.FleetState` per
         tick, from a server run with ``--state fleet`` or ``both``. Otherwise as :meth:`subscribe`."""
         key = protocol.FLEET_STATE_ALL if server == "*" else protocol.fleet_state_key(server)
-        return self._subscribe(key, FleetState.from_json, callback, maxlen)
+        return self._subscribe(key, FleetState.from_json, callback, maxlen, lambda f: f.server)
 
     def _subscribe(self, key: str, decode: Callable[[bytes], Any], callback: Callable[[Any], None] | None,
-                   maxlen: int) -> Subscription | StateStream:
+                   maxlen: int, stream_of: Callable[[Any], str]) -> Subscription | StateStream:
         stream = StateStream(maxlen) if callback is None else None
         target = stream._push if stream is not None else callback
         holder: list[Subscription] = []
+        guards: dict[str, SequenceGuard] = {}
+        ignored = Ignored(log.warning, f"states on {key}")
 
         def on_sample(sample: Any) -> None:
             try:
                 state = decode(sample.payload.to_bytes())
             except protocol.ProtocolError as exc:
                 holder[0].bad_messages += 1
-                log.warning("undecodable state on %s: %s", sample.key_expr, exc)
+                ignored.note(exc)
+                return
+            name = stream_of(state)
+            guard = guards.get(name)
+            if guard is None:
+                if len(guards) >= MAX_STREAMS:  # a flood of made-up names: start over rather than grow
+                    guards.clear()
+                guard = guards[name] = SequenceGuard()
+            if not guard.accept(state.seq):
+                holder[0].bad_messages += 1
+                ignored.note(f"{name}: tick {state.seq} is far from the stream's ({guard.newest})")
                 return
             target(state)  # type: ignore[misc]
 

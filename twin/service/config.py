@@ -11,6 +11,7 @@ from typing import Any
 from twin import protocol
 from twin.infra import DEFAULT_ENDPOINT, SessionError, make_config
 from twin.model.control import Gains
+from twin.model.limits import check_period
 from twin.model.models import MODELS
 from twin.model.params import RobotParams
 from twin.service.hardware_mode import HardwareConfig
@@ -64,6 +65,9 @@ class ServerConfig:
     loop may fall behind before it skips slots. Zenoh (``zenoh`` False serves in-process
     only): ``listen`` and ``connect`` endpoints, ``zenoh_config`` a Zenoh JSON5 file;
     ``command_timeout`` [s] a command waits for the loop before it is withdrawn;
+    ``command_queue`` commands that may wait for the loop (past it a command is refused at once
+    as busy); ``max_message_size`` [bytes] the largest message the server's Zenoh session
+    takes in (Zenoh drops a larger one before it is assembled);
     ``publish_backlog`` robot states the publisher may hold before dropping ticks (at most
     4096 ticks). State out: ``state_topics`` "robot" (``omnitwin/<id>/state``, one message
     per robot per tick), "fleet" (``omnitwin/@fleet/<name>/state``, one message per tick for
@@ -95,6 +99,8 @@ class ServerConfig:
     connect: Sequence[str] = ()
     zenoh_config: str | Path | None = None
     command_timeout: float = 5.0
+    command_queue: int = 1024
+    max_message_size: int = 4 << 20
     publish_backlog: int = 65536
     state_topics: str = "robot"
     name: str = "twin"
@@ -128,8 +134,6 @@ class ServerConfig:
                 raise ValueError(f"{side}_params must be RobotParams, got {type(params).__name__}")
         put("kp", _gain("kp", self.kp))
         put("kv", _gain("kv", self.kv))
-        if self.period is not None:
-            _positive("period", self.period)
         _count("substeps", self.substeps)
         rate = _positive("rate", self.rate, allow_zero=True)
         if rate > protocol.MAX_RATE:
@@ -138,6 +142,13 @@ class ServerConfig:
             _positive("duration", self.duration, allow_zero=True)
         _positive("max_lag", self.max_lag)
         _positive("command_timeout", self.command_timeout)
+        _count("command_queue", self.command_queue)
+        _count("max_message_size", self.max_message_size)
+        if self.max_message_size < 2 * protocol.MAX_PAYLOAD:
+            raise ValueError(f"max_message_size must be at least {2 * protocol.MAX_PAYLOAD} bytes, "
+                             f"got {self.max_message_size}")
+        if self.period is not None:
+            check_period(self.period)
         _count("publish_backlog", self.publish_backlog)
         if self.state_topics not in protocol.STATE_TOPICS:
             raise ValueError(f"state_topics must be one of {', '.join(protocol.STATE_TOPICS)}, "

@@ -17,9 +17,11 @@ from twin import protocol, sim
 from twin.model import trajectory as trajectories
 from twin.model.control import Gains, ResolvedAccelerationController
 from twin.model.dynamics import Model
+from twin.model.limits import Envelope, check_period
 from twin.model.models import make_model
 from twin.model.params import RobotParams
 from twin.service.config import ServerConfig
+from twin.sim.runs import DEFAULT_ENVELOPE
 
 __all__ = ["Fleet"]
 
@@ -29,15 +31,21 @@ class Fleet:
 
     The simulation is always built as a fleet (q0 of shape (N, 5)), so its outputs carry the
     robot axis; :class:`twin.sim.Simulation` runs a fleet of one on its faster float path.
+
+    Faults: after every step :meth:`check` holds any robot that left ``envelope`` (diverged)
+    where it was before that step, and ``faults[i]`` says why; its torques read 0 (the drives
+    are stopped) and it does not move until a reset. The gains are checked against the period
+    (:meth:`twin.model.control.Gains.sampled`); ``warnings`` holds what the initial ones drew.
     """
 
-    def __init__(self, config: ServerConfig, ids: list[str]) -> None:
+    def __init__(self, config: ServerConfig, ids: list[str], envelope: Envelope = DEFAULT_ENVELOPE) -> None:
         sc = sim.scenario(config.scenario)
         self.scenario = sc
         self.ids = ids
         n = len(ids)
-        period = sc.period if config.period is None else config.period
+        period = check_period(sc.period if config.period is None else config.period)
         gains = Gains(sc.kp if config.kp is None else config.kp, sc.kv if config.kv is None else config.kv)
+        self.warnings = gains.sampled(period)
         self.kp = np.tile(gains.kp, (n, 1))
         self.kv = np.tile(gains.kv, (n, 1))
         self.plant_params = [config.plant_params or sc.plant_params] * n
@@ -66,6 +74,8 @@ class Fleet:
             self._model(config.plant, self.plant_params), controller, trajs, self.q0, self.xv0,
             period=period, substeps=config.substeps,
         )
+        self.envelope = envelope
+        self.faults = [""] * n
         self._changes = 0
         self._cache: tuple[tuple[int, int], sim.Sample] | None = None
 
@@ -83,10 +93,30 @@ class Fleet:
         key = (self.sim.k, self._changes)
         if self._cache is None or self._cache[0] != key:
             raw = self.sim.observe()
+            held = self.sim.held
+            if held.any():  # a stopped robot's drives deliver nothing
+                u = raw.u.copy()
+                u[held] = 0.0
+                raw = raw._replace(u=u)
             for a in raw[2:]:
                 a.setflags(write=False)
             self._cache = (key, raw)
         return self._cache[1]
+
+    def check(self) -> list[int]:
+        """Hold every robot that left the envelope at this instant (where it was one step
+        before), and say why in ``faults``; returns the indices newly faulted."""
+        s = self.sample()
+        outside = self.envelope.outside(s.q, s.xv, s.w, s.u) & ~self.sim.held
+        if not outside.any():
+            return []
+        newly = [int(i) for i in np.flatnonzero(outside)]
+        for i in newly:
+            reason = self.envelope.reason(s.q[i], s.xv[i], s.w[i], s.u[i]) or "diverged"
+            self.faults[i] = f"{reason} (at t = {s.t:g} s; stopped where it was at t = {s.t - self.period:g} s)"
+        self.sim.hold(newly, restore=True)
+        self._changes += 1
+        return newly
 
     # -- per-robot commands: each validates everything before it changes anything ------------
 
@@ -94,6 +124,8 @@ class Fleet:
         q0 = self.q0[i] if cmd.q0 is None else np.array(cmd.q0)
         xv0 = self.xv0[i] if cmd.xv0 is None else np.array(cmd.xv0)
         self.sim.reset(q0, xv0, robots=[i])
+        self.sim.hold([i], held=False)  # a reset recovers a faulted robot
+        self.faults[i] = ""
         self._changes += 1
         return {"q": q0.tolist(), "xv": xv0.tolist()}
 
@@ -115,19 +147,20 @@ class Fleet:
             kp[i] = cmd.kp
         if cmd.kv is not None:
             kv[i] = cmd.kv
+        warnings = Gains(kp[i], kv[i]).sampled(self.period)  # GainError (refused) if unstable
         self.sim.set_gains(Gains(kp, kv))
         self.kp, self.kv = kp, kv
         self._changes += 1
-        return {"gains": self.gains(i)}
+        return {"gains": self.gains(i), **({"warnings": warnings} if warnings else {})}
 
     def set_params(self, i: int, cmd: protocol.SetParams) -> dict[str, Any]:
         plant_params, controller_params = list(self.plant_params), list(self.controller_params)
         plant = controller = None
         if cmd.plant is not None:
-            plant_params[i] = plant_params[i].replace(**cmd.plant)
+            plant_params[i] = plant_params[i].replace(**cmd.changes("plant"))
             plant = self._model(self.plant_name, plant_params)
         if cmd.controller is not None:
-            controller_params[i] = controller_params[i].replace(**cmd.controller)
+            controller_params[i] = controller_params[i].replace(**cmd.changes("controller"))
             controller = self._model(self.controller_name, controller_params)
         if plant is not None:
             self.sim.set_plant(plant)
@@ -162,6 +195,7 @@ class Fleet:
             "gains": self.gains(i),
             "trajectory": dict(self.trajectory_info[i]),
             "initial": {"q0": self.q0[i].tolist(), "xv0": self.xv0[i].tolist()},
+            "fault": self.faults[i],
             "keys": {"state": protocol.state_key(rid), "cmd": protocol.cmd_key(rid, "<verb>"),
                      "info": protocol.info_key(rid), "alive": protocol.alive_key(rid)},
         }

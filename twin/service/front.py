@@ -13,10 +13,16 @@ replay) on an open Zenoh session:
   the twin's thread waits for room instead. Puts use congestion control BLOCK: Zenoh's DROP
   was tried and rejected, it lost about one state in 10 000 of a 100-robot fleet on a
   loaded machine, without a trace;
-- commands in: ``omnitwin/<id>/cmd/<verb>`` goes to ``twin.submit``; the reply is sent when
-  the future resolves, by a small pool (:class:`twin.infra.ReplyPool`). A command still
-  waiting for the loop after ``command_timeout`` is withdrawn, and the reply says so; it is
-  then never applied;
+- commands in: one queryable on ``omnitwin/*/cmd/**`` and one on ``omnitwin/*/info`` (not
+  one per robot), each with a bounded ring buffer in Zenoh and a thread of its own that
+  takes the queries one at a time. So a flood of queries costs a bounded amount before it
+  reaches Python (past :data:`QUERY_BUFFER` waiting queries Zenoh drops the oldest, which
+  their queriers see as no reply), and the twin's loop keeps its period. A payload larger
+  than :data:`twin.protocol.MAX_PAYLOAD` is refused from its length, without being copied.
+  A command goes to ``twin.submit``; the reply is sent when its future resolves
+  (:class:`twin.infra.ReplyPool`); one still waiting for the loop after ``command_timeout``
+  is withdrawn, and the reply says so: it is then never applied. A query for a robot this
+  twin does not serve gets no reply from it (another server may serve it);
 - ``omnitwin/<id>/info`` replies ``twin.info(id)``; ``omnitwin/<id>/alive`` is held while
   the front is open.
 
@@ -26,10 +32,11 @@ The front does not own the session: whoever opened it closes it, after :meth:`Ze
 from __future__ import annotations
 
 import collections
-import functools
+import logging
 import math
 import threading
 import time
+from collections.abc import Callable
 
 import zenoh
 
@@ -38,10 +45,14 @@ from twin.infra import Declarations, ReplyPool, reply
 from twin.service.interface import Twin
 from twin.service.snapshot import Snapshot, encode_fleet_snapshot, encode_snapshot
 
-__all__ = ["ZenohFront"]
+__all__ = ["MAX_BACKLOG_TICKS", "QUERY_BUFFER", "ZenohFront"]
+
+log = logging.getLogger(__name__)
 
 MAX_BACKLOG_TICKS = 4096
 """Most ticks the publisher holds, whatever the fleet's size."""
+QUERY_BUFFER = 1024
+"""Most queries of one kind (commands, info) waiting in Zenoh for the front's thread."""
 
 
 class ZenohFront:
@@ -71,7 +82,9 @@ class ZenohFront:
         self._publishers: list[zenoh.Publisher] = []
         self._fleet_publisher: zenoh.Publisher | None = None
         self._replies = ReplyPool(protocol.encode_reply, name="omnitwin-reply")
+        self._served = set(self.robot_ids)
         self._thread = threading.Thread(target=self._publish_loop, name="omnitwin-publish", daemon=True)
+        self._query_threads: list[threading.Thread] = []
 
     def open(self) -> ZenohFront:
         """Declare everything and start publishing the twin's ticks."""
@@ -82,12 +95,17 @@ class ZenohFront:
             for rid in self.robot_ids:
                 if self.state_topics != "fleet":
                     self._publishers.append(d.publisher(protocol.state_key(rid)))
-                d.queryable(protocol.cmd_key(rid, "**"), functools.partial(self._on_command, rid))
-                d.queryable(protocol.info_key(rid), functools.partial(self._on_info, rid))
                 d.token(protocol.alive_key(rid))
+            for key, handle in ((f"{protocol.PREFIX}/*/cmd/**", self._on_command),
+                                (f"{protocol.PREFIX}/*/info", self._on_info)):
+                queryable = d.add(self.session.declare_queryable(key, zenoh.handlers.RingChannel(QUERY_BUFFER)))
+                self._query_threads.append(threading.Thread(target=self._serve_queries, args=(queryable, handle),
+                                                            name=f"omnitwin-{key.rsplit('/', 1)[-1]}", daemon=True))
         except BaseException:
             d.close()
             raise
+        for thread in self._query_threads:
+            thread.start()
         self._thread.start()
         self.twin.add_observer(self._on_snapshot)
         return self
@@ -100,8 +118,10 @@ class ZenohFront:
             self._cond.notify_all()
         if self._thread.is_alive():
             self._thread.join(2.0)
+        self._declared.close()  # ends the query threads: their channels close
+        for thread in self._query_threads:
+            thread.join(2.0)
         self._replies.close()
-        self._declared.close()
 
     # -- state out ------------------------------------------------------------------------
 
@@ -139,16 +159,58 @@ class ZenohFront:
 
     # -- queries in ---------------------------------------------------------------------------
 
-    def _on_info(self, robot_id: str, query: zenoh.Query) -> None:
-        reply(query, protocol.info_key(robot_id), protocol.encode_reply(self.twin.info(robot_id)))
+    def _serve_queries(self, queryable: zenoh.Queryable, handle: Callable[[zenoh.Query], bool]) -> None:
+        """Take queries from ``queryable``'s ring buffer until it is undeclared."""
+        while True:
+            try:
+                query = queryable.handler.recv()
+            except zenoh.ZError:  # undeclared: the channel is closed
+                return
+            handed_over = False
+            try:
+                handed_over = handle(query)
+            except Exception:  # a bug: log it, drop the query, keep serving
+                log.exception("handling a query on %s failed", query.key_expr)
+            finally:
+                if not handed_over:
+                    query.drop()  # finalised: the querier stops waiting for more replies
 
-    def _on_command(self, robot_id: str, query: zenoh.Query) -> None:
+    def _robots(self, key_expr: zenoh.KeyExpr, kind: str) -> list[str]:
+        """The served robots a query's key expression is for (one, or several for a wildcard)."""
+        key = str(key_expr)
+        if "*" not in key and "$" not in key:
+            try:
+                parsed = protocol.parse_key(key)
+            except protocol.ProtocolError:
+                return []
+            return [parsed.robot] if parsed.robot in self._served and parsed.kind == kind else []
+        return [rid for rid in self.robot_ids if key_expr.intersects(
+            zenoh.KeyExpr(protocol.info_key(rid) if kind == "info" else protocol.cmd_key(rid, "**")))]
+
+    def _on_info(self, query: zenoh.Query) -> bool:
+        for rid in self._robots(query.key_expr, "info"):
+            reply(query, protocol.info_key(rid), protocol.encode_reply(self.twin.info(rid)), final=False)
+        return False
+
+    def _on_command(self, query: zenoh.Query) -> bool:
         key = str(query.key_expr)
+        robots = self._robots(query.key_expr, "cmd")
+        if not robots:
+            return False
         parts = key.split("/")
         verb = "/".join(parts[3:]) if len(parts) >= 4 and parts[2] == "cmd" else key
-        reply_key = protocol.cmd_key(robot_id, verb) if verb in protocol.VERBS else key
-        raw = query.payload.to_bytes() if query.payload is not None else None
-        future = self.twin.submit(robot_id, verb, raw)
+        payload = query.payload
+        size = 0 if payload is None else len(payload)
+        if size > protocol.MAX_PAYLOAD:  # refused from its length: never copied, never parsed
+            refusal = protocol.encode_reply(protocol.error_reply(
+                f"{verb}: payload too large: {size} bytes, the limit is {protocol.MAX_PAYLOAD}"))
+            for rid in robots:
+                reply(query, protocol.cmd_key(rid, verb) if verb in protocol.VERBS else key, refusal, final=False)
+            return False
+        raw = payload.to_bytes() if payload is not None else None
         withdrawn = protocol.encode_reply(protocol.error_reply(
             f"{verb}: not applied: the twin did not take it within {self.command_timeout:g} s, so it was withdrawn"))
-        self._replies.answer(query, reply_key, future, self.command_timeout, withdrawn)
+        answers = [(protocol.cmd_key(rid, verb) if verb in protocol.VERBS else key, self.twin.submit(rid, verb, raw),
+                    withdrawn) for rid in robots]
+        self._replies.answer(query, answers, self.command_timeout)
+        return True

@@ -54,6 +54,7 @@ import zenoh
 
 from twin import __version__, protocol
 from twin.infra import SessionError, open_session
+from twin.model.control import GainError
 from twin.service.config import ServerConfig
 from twin.service.fleet import Fleet
 from twin.service.front import ZenohFront
@@ -66,6 +67,8 @@ __all__ = ["ServerError", "TwinServer"]
 log = logging.getLogger(__name__)
 
 RUNNING, PAUSED, STEPPING = "running", "paused", "stepping"
+APPLY_AT_ONCE = 256
+"""Most commands the loop applies in one wake-up."""
 
 
 class ServerError(RuntimeError):
@@ -131,7 +134,7 @@ class TwinServer:
         self._skipped = 0
         self._reanchor = False
         self._finished = False
-        self._commands: queue.SimpleQueue = queue.SimpleQueue()
+        self._commands: queue.Queue = queue.Queue(maxsize=self.config.command_queue)
         self._submit_lock = threading.Lock()
         self._wake = threading.Event()
         self._done = threading.Event()
@@ -140,6 +143,8 @@ class TwinServer:
         self._observers = Observers("observer")
         self._command_observers = Observers("command observer")
         self._latest: Snapshot | None = None
+        self._last_publish = -math.inf  # monotonic time of the last snapshot handed out
+        self._extra_due: float | None = None  # when a snapshot of commands' effects is to be handed out
         self._lateness = _Ring(100_000)
         self._work = _Ring(100_000)
         self._thread: threading.Thread | None = None
@@ -158,7 +163,8 @@ class TwinServer:
         if self.config.zenoh:
             cfg = self.config
             try:
-                self._session = open_session(cfg.listen, cfg.connect, cfg.zenoh_config)
+                self._session = open_session(cfg.listen, cfg.connect, cfg.zenoh_config,
+                                             max_message_size=cfg.max_message_size)
             except SessionError as exc:
                 self._done.set()
                 raise ServerError(str(exc)) from None
@@ -272,7 +278,12 @@ class TwinServer:
             if self._stopping:
                 fut.set_result(protocol.error_reply("server stopped"))
                 return fut
-            self._commands.put((index, cmd, fut))
+            try:
+                self._commands.put_nowait((index, cmd, fut))
+            except queue.Full:
+                fut.set_result(protocol.busy_reply(
+                    f"{verb}: busy: {self.config.command_queue} commands are waiting for the loop; try again"))
+                return fut
         self._wake.set()
         return fut
 
@@ -358,7 +369,7 @@ class TwinServer:
         while not self._stopping:
             period = self._wall_period()
             deadline = anchor + j * period
-            on_time = self._sleep_until(deadline) if period > 0 else True
+            on_time = self._wait_until(deadline) if period > 0 else True
             if self._stopping:
                 break
             started = time.monotonic()
@@ -382,16 +393,43 @@ class TwinServer:
                     self._skipped += int(behind / period)
                     anchor, j = ended, 0
 
-    def _sleep_until(self, deadline: float) -> bool:
-        """Sleep to ``deadline``; False if woken early (stop, or a command while paused)."""
+    def _wait_until(self, deadline: float) -> bool:
+        """Wait for ``deadline``, serving commands as they arrive (within one wake-up, whatever
+        the rate); False if the clock changed meanwhile (the caller ticks and re-anchors) or
+        the server is stopping. A clock change ticks at once, but never sooner than a period
+        after the last snapshot, so a flood of clock commands costs at most one tick a period."""
         while True:
-            remaining = deadline - time.monotonic()
-            if remaining <= 0:
-                return True
-            if self._wake.wait(remaining):
+            now = time.monotonic()
+            if self._reanchor:
+                deadline = min(deadline, max(now, self._last_publish + self.period))
+            if self._extra_due is not None and now >= self._extra_due:
+                self._publish_extra()
+            wake_at = deadline if self._extra_due is None else min(deadline, self._extra_due)
+            if now >= wake_at:
+                if now >= deadline:
+                    return not self._reanchor
+                continue
+            if self._wake.wait(wake_at - now):
                 self._wake.clear()
-                if self._stopping or (self._clock == PAUSED and not self._commands.empty()):
+                if self._stopping:
                     return False
+                self._serve_commands(deadline)
+
+    def _serve_commands(self, deadline: float) -> None:
+        """Apply what is queued now, between ticks; if that changed the twin and the next tick
+        is more than a period away, hand out its effects before it (at most one snapshot a
+        period, however many commands came)."""
+        if self._drain_commands() and not self._reanchor and self._extra_due is None:
+            due = max(time.monotonic(), self._last_publish + self.period)
+            if due < deadline:
+                self._extra_due = due
+
+    def _publish_extra(self) -> None:
+        """Hand out a snapshot of the current instant without stepping (commands' effects)."""
+        self._extra_due = None
+        snapshot = self._snapshot(0.0)
+        self._latest = snapshot
+        self._notify(snapshot)
 
     def _tick(self, late: float) -> None:
         """One tick: drain commands -> controller + plant step -> snapshot -> observers."""
@@ -399,6 +437,7 @@ class TwinServer:
         if self._clock != PAUSED and self._seq > 0:
             self._step()
             self._after_step()
+        self._extra_due = None  # this tick shows everything applied so far
         snapshot = self._snapshot(late)
         self._latest = snapshot
         self._notify(snapshot)
@@ -411,6 +450,9 @@ class TwinServer:
             self._hardware.step(self._fleet.sim, self._wall_period())
 
     def _after_step(self) -> None:
+        for i in self._fleet.check():  # robots that left the envelope: held where they were
+            log.warning("robot %s stopped: %s", self.robot_ids[i], self._fleet.faults[i])
+            self._info[i] = self._fleet.robot_info(i)
         k = self._fleet.sim.k
         if self._clock == STEPPING and self._step_target is not None and k >= self._step_target:
             self._set_clock(PAUSED)
@@ -425,13 +467,19 @@ class TwinServer:
             applied.setflags(write=False)
             sample = sample._replace(u=applied)
             hardware = self._hardware.status()
+        faults = self._fleet.faults
+        bridge_faults = hardware.pop("fault", (False,) * len(faults))
+        reasons = tuple(reason or ("bridge lost: the wheels are braked to rest" if lost else "")
+                        for reason, lost in zip(faults, bridge_faults))
         snap = Snapshot(
             seq=self._seq, k=sample.k, t=sample.t, wall=time.time(), period=self.period,
             robot_ids=tuple(self.robot_ids), sample=sample, running=self._clock != PAUSED, clock=self._clock,
             mode=self.mode, rate=self._rate, overruns=self._overruns, skipped=self._skipped, late=late,
-            lockstep=self.config.lockstep, resets=tuple(self._resets), **hardware,
+            lockstep=self.config.lockstep, resets=tuple(self._resets), fault=tuple(bool(r) for r in reasons),
+            fault_reason=reasons, **hardware,
         )
         self._seq += 1
+        self._last_publish = time.monotonic()
         return snap
 
     def _notify(self, snapshot: Snapshot) -> None:
@@ -439,25 +487,38 @@ class TwinServer:
 
     # -- commands, applied by the loop at a step boundary -----------------------------------
 
-    def _drain_commands(self) -> None:
-        while True:
+    def _drain_commands(self) -> bool:
+        """Apply the queued commands, at most :data:`APPLY_AT_ONCE` (the rest wait for the next
+        wake-up, so a flood never costs the loop a period); True if any was applied."""
+        changed: set[int] = set()
+        every = False
+        applied = 0
+        while applied < APPLY_AT_ONCE:
             try:
                 index, cmd, fut = self._commands.get_nowait()
             except queue.Empty:
-                return
+                break
             if not fut.set_running_or_notify_cancel():
-                continue
+                continue  # withdrawn at its deadline: never applied
+            applied += 1
             try:
                 reply = self._apply(index, cmd, fut)
+            except GainError as exc:  # gains the sampled loop cannot take: refused, nothing changed
+                reply = protocol.error_reply(f"gains: {exc}")
             except Exception as exc:  # a bug, not bad input (that was refused in submit)
                 log.exception("applying %s to %s failed", cmd.verb, self.robot_ids[index])
                 reply = protocol.error_reply(f"{cmd.verb}: internal error: {exc}")
             if reply is not None:
                 fut.set_result(reply)
-            if isinstance(cmd, protocol.SetModel):  # every robot's models changed
-                self._info = [self._fleet.robot_info(i) for i in range(len(self.robot_ids))]
+            if isinstance(cmd, protocol.SetModel):
+                every = True
             elif cmd.verb not in protocol.CLOCK_VERBS:
-                self._info[index] = self._fleet.robot_info(index)
+                changed.add(index)
+        for i in range(len(self.robot_ids)) if every else changed:
+            self._info[i] = self._fleet.robot_info(i)
+        if not self._commands.empty():
+            self._wake.set()  # more to do at the next wake-up
+        return applied > 0
 
     def _apply(self, index: int, cmd: protocol.Command, fut: concurrent.futures.Future) -> dict[str, Any] | None:
         """Apply one command; the reply, or None when it comes later (a step)."""
@@ -466,8 +527,9 @@ class TwinServer:
         elif isinstance(cmd, protocol.Resume):
             self._set_clock(RUNNING)
         elif isinstance(cmd, protocol.SetRate):
-            self._rate = cmd.factor
-            self._reanchor = True
+            if cmd.factor != self._rate:
+                self._rate = cmd.factor
+                self._reanchor = True
         elif isinstance(cmd, protocol.Step):
             if self._clock == STEPPING:
                 return protocol.error_reply(
@@ -497,8 +559,9 @@ class TwinServer:
         """Change the clock's state; leaving ``stepping`` answers the pending step."""
         leaving_step = self._clock == STEPPING and clock != STEPPING
         target = self._step_target
+        if clock != self._clock:
+            self._reanchor = True
         self._clock = clock
-        self._reanchor = True
         if leaving_step:
             done = target is not None and self._fleet.sim.k >= target
             extra = {} if done else {"note": f"interrupted ({clock}) before k = {target}"}

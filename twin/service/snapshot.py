@@ -32,9 +32,9 @@ class Snapshot:
     per snapshot, paused ticks included), ``t = k * period`` [s], ``wall`` is ``time.time()``
     [s], ``late`` how late the tick started after its deadline [s]. Per robot: ``resets``
     since start; in hardware mode ``bridge`` (what the bridge did for the period that ended
-    here), ``fault`` (the bridge is lost: braking) and ``missed`` deadlines, and the sample's
-    ``u`` is the torque the bridge's drives held over that period. ``replay`` marks a tick
-    played back from a recording.
+    here) and ``missed`` deadlines, and the sample's ``u`` is the torque the bridge's drives
+    held over that period. ``fault`` says which robots are stopped (diverged, or their bridge
+    lost) and ``fault_reason`` why. ``replay`` marks a tick played back from a recording.
     """
 
     seq: int
@@ -55,6 +55,7 @@ class Snapshot:
     resets: tuple[int, ...] = ()
     bridge: tuple[str, ...] = ()
     fault: tuple[bool, ...] = ()
+    fault_reason: tuple[str, ...] = ()
     missed: tuple[int, ...] = ()
     replay: bool = False
 
@@ -72,9 +73,11 @@ def encode_fleet_snapshot(snap: Snapshot, server: str, dropped: int = 0) -> byte
 
 def _state_fields(snap: Snapshot, dropped: int) -> dict[str, Any]:
     s = snap.sample
-    per_robot: dict[str, Any] = {"resets": snap.resets or (0,) * len(snap.robot_ids)}
+    n = len(snap.robot_ids)
+    per_robot: dict[str, Any] = {"resets": snap.resets or (0,) * n, "fault": snap.fault or (False,) * n,
+                                 "fault_reason": snap.fault_reason or ("",) * n}
     if snap.bridge:
-        per_robot.update(bridge=snap.bridge, fault=snap.fault, missed=snap.missed)
+        per_robot.update(bridge=snap.bridge, missed=snap.missed)
     return dict(
         arrays={name: getattr(s, name) for name in TICK_ARRAYS},
         seq=snap.seq, k=snap.k, t=snap.t, wall=snap.wall, period=snap.period, running=snap.running,
@@ -106,5 +109,5 @@ def snapshot_from_states(robot_ids: Sequence[str], states: Mapping[str, Mapping[
         sample=sample, running=running, clock=clock, mode=str(first.get("mode", "ideal")), rate=rate,
         overruns=int(first.get("overruns", 0)), skipped=0, late=float(first.get("late", 0.0)),
         lockstep=bool(first.get("lockstep", False)), resets=per_robot("resets", 0),
-        bridge=per_robot("bridge", "none") if hardware else (), fault=per_robot("fault", False) if hardware else (),
-        missed=per_robot("missed", 0) if hardware else (), replay=replay)
+        bridge=per_robot("bridge", "none") if hardware else (), fault=per_robot("fault", False),
+        fault_reason=per_robot("fault_reason", ""), missed=per_robot("missed", 0) if hardware else (), replay=replay)

@@ -151,12 +151,13 @@ _saved_cache_dir = numba.config.CACHE_DIR
 numba.config.CACHE_DIR = str(cache_dir())  # read once, by the decorators below
 try:
     @_jit
-    def integrate(plant, Ks, Y, U, h, n, F, first):
+    def integrate(plant, Ks, Y, U, h, n, F, first, limit):
         """Advance every robot n RK4 steps of h [s] with its torques held, in place.
 
         plant: :data:`KINDS` code; Ks: :func:`constants` of the plant, (1,) or (N,); Y: state
-        (12, N) [q, xv, wheel angles]; U: torques (4, 1) or (4, N) [N m]; F (10, N): the
-        plant's caster frames at Y (from :func:`control`), used for the first stage if ``first``.
+        (12, N) [q, xv, wheel angles]; U: torques (4, 1) or (4, N) [N m], each clamped to
+        +-``limit`` (the drives' limit); F (10, N): the plant's caster frames at Y (from
+        :func:`control`), used for the first stage if ``first``.
         """
         y, k1, k2, k3, k4, stage = np.empty(12), np.empty(12), np.empty(12), np.empty(12), np.empty(12), np.empty(12)
         u = np.empty(4)
@@ -164,6 +165,8 @@ try:
             K = Ks[0 if Ks.shape[0] == 1 else i]
             y[:] = Y[:, i]
             u[:] = U[:, 0 if U.shape[1] == 1 else i]
+            for j in range(4):
+                u[j] = min(max(u[j], -limit), limit)
             for step in range(n):  # twin.sim._rk4, term by term
                 if first and step == 0:
                     f = (F[0, i], F[1, i], F[2, i], F[3, i], F[4, i], F[5, i], F[6, i], F[7, i], F[8, i], F[9, i])
@@ -184,8 +187,9 @@ try:
             Y[:, i] = y
 
     @_jit
-    def control(model, Ks, Y, D, KP, KV, U, E, F):
-        """Resolved acceleration control (Eqs 33-35) for every robot, into U (4, N) and E (3, N).
+    def control(model, Ks, Y, D, KP, KV, U, E, F, limit):
+        """Resolved acceleration control (Eqs 33-35) for every robot, into U (4, N) and E (3, N);
+        the torques as the drives deliver them, clamped to +-``limit``.
 
         model: :data:`KINDS` code of the controller's model; Ks: its :func:`constants`; Y: state
         (12, N); D: desired pose, velocity, acceleration (9, 1) or (9, N); KP, KV: gains (3, 1)
@@ -206,7 +210,8 @@ try:
                 u = _paper.paper_torques(K.platform, K.paper1, K.paper2, f, y[7], a[0], a[1], a[2])
             else:
                 u = _exact.exact_torques(K.platform, K.exact1, K.exact2, f, y[7], a[0], a[1], a[2])
-            U[0, i], U[1, i], U[2, i], U[3, i] = u
+            for j in range(4):
+                U[j, i] = min(max(u[j], -limit), limit)
             E[0, i], E[1, i], E[2, i] = e
 finally:
     numba.config.CACHE_DIR = _saved_cache_dir
@@ -235,8 +240,8 @@ def warm_up() -> float:
     one = np.ones((3, 1))
     F = np.empty((10, 1))
     for code in KINDS.values():
-        control(code, Ks, Y, np.zeros((9, 1)), one, one, np.empty((4, 1)), np.empty((3, 1)), F)
-        integrate(code, Ks, Y, np.zeros((4, 1)), 0.02, 1, F, True)
+        control(code, Ks, Y, np.zeros((9, 1)), one, one, np.empty((4, 1)), np.empty((3, 1)), F, 0.5)
+        integrate(code, Ks, Y, np.zeros((4, 1)), 0.02, 1, F, True, 0.5)
     return time.perf_counter() - start
 
 

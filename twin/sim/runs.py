@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from twin.model.limits import Envelope
 from twin.sim.fields import ROW_SLICES, TICK_ARRAYS, describe
 
 if TYPE_CHECKING:
@@ -61,7 +62,8 @@ class _RunMethods:
 
 
 Run = dataclasses.make_dataclass(
-    "Run", [("scenario", str), ("period", float), ("t", np.ndarray), *((name, np.ndarray) for name in TICK_ARRAYS)],
+    "Run", [("scenario", str), ("period", float), ("t", np.ndarray), *((name, np.ndarray) for name in TICK_ARRAYS),
+            ("fault", str, dataclasses.field(default=""))],
     bases=(_RunMethods,))
 Run.__module__ = __name__
 Run.__doc__ = (
@@ -69,24 +71,62 @@ Run.__doc__ = (
     f"table with time first: {describe()} for one robot (shape (K+1, size)); a fleet adds the robot axis after time.")
 
 
-def run(sim: Simulation, duration: float, progress: Callable[[int], None] | None = None) -> Run:
+CHECK_EVERY = 50
+"""Sampling instants between two checks of the envelope in :func:`run`."""
+DEFAULT_ENVELOPE = Envelope()
+
+
+def run(sim: Simulation, duration: float, progress: Callable[[int], None] | None = None,
+        envelope: Envelope | None = DEFAULT_ENVELOPE) -> Run:
     """Step ``sim`` for ``duration`` seconds and record every instant, both ends included.
 
-    ``progress``, if given, is called with the number of periods done every few hundred.
+    ``progress``, if given, is called with the number of periods done every few hundred. The
+    run is checked against ``envelope`` as it goes (None: not at all): when a robot leaves it
+    (diverged: non-finite, or too fast), the run stops at the first instant outside, which
+    is the last one recorded, and ``fault`` says why.
     """
     if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration >= 0):
         raise ValueError(f"duration must be a non-negative number of seconds, got {duration!r}")
     steps = round(duration / sim.period)
-    rows = []
+    rows: list = []
+    fault = ""
     for k in range(steps + 1):
         rows.append(sim.row())
+        if envelope is not None and (k % CHECK_EVERY == 0 or k == steps):
+            bad = _first_outside(envelope, rows, k + 1 - (k % CHECK_EVERY if k % CHECK_EVERY else CHECK_EVERY), sim)
+            if bad is not None:
+                index, reason = bad
+                del rows[index + 1:]
+                fault = f"stopped at t = {index * sim.period:g} s: {reason}"
+                break
         if k < steps:
             sim.step()
         if progress is not None and (k % 250 == 0 or k == steps):
             progress(k)
-    data = np.array(rows) if sim.single else np.array([np.broadcast_arrays(*r) for r in rows])
-    if sim.fleet and sim.single:
-        data = data[:, :, None]
+    data = _rows(rows, sim)
     parts = {name: np.moveaxis(data[:, cols], 1, -1) for name, cols in ROW_SLICES.items()}
     t = data[:, 0, 0] if sim.fleet else data[:, 0]
-    return Run("", sim.period, t, **parts)
+    return Run("", sim.period, t, **parts, fault=fault)
+
+
+def _rows(rows: list, sim: Simulation) -> np.ndarray:
+    """Rows of :meth:`Simulation.row` as one array (K, ROW_SIZE) or (K, ROW_SIZE, N)."""
+    data = np.array(rows) if sim.single else np.array([np.broadcast_arrays(*r) for r in rows])
+    return data[:, :, None] if sim.fleet and sim.single else data
+
+
+def _first_outside(envelope: Envelope, rows: list, start: int, sim: Simulation) -> tuple[int, str] | None:
+    """The first recorded instant from ``start`` on where a robot is outside ``envelope``, and why."""
+    start = max(0, start)
+    data = _rows(rows[start:], sim)
+    if not sim.fleet:
+        data = data[:, :, None]
+    n = data.shape[2]
+    flat = {name: np.moveaxis(data[:, sl], 1, -1).reshape(-1, sl.stop - sl.start) for name, sl in ROW_SLICES.items()}
+    bad = envelope.outside(flat["q"], flat["xv"], flat["w"], flat["u"])
+    if not bad.any():
+        return None
+    first = int(np.argmax(bad))  # row-major: the earliest instant, then the first robot at it
+    j, i = divmod(first, n)
+    reason = envelope.reason(*(flat[name][first] for name in ("q", "xv", "w", "u")))
+    return start + j, (f"robot {i}: " if sim.fleet else "") + str(reason)

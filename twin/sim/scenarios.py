@@ -94,7 +94,8 @@ def build(
 
     ``plant`` and ``controller`` name the models (see :data:`twin.model.MODELS`);
     ``n_robots`` makes a fleet of identical robots starting at the scenario's pose;
-    ``backend`` as in :class:`Simulation`.
+    ``backend`` as in :class:`Simulation`. Gains that make the sampled loop unstable at the
+    scenario's period are refused (:meth:`twin.model.control.Gains.sampled`, ``GainError``).
     """
     sc = scenario(spec) if isinstance(spec, str) else spec
     sc = replace(sc, kp=sc.kp if kp is None else kp, kv=sc.kv if kv is None else kv)
@@ -106,5 +107,6 @@ def build(
         q0 = np.tile(q0, (n_robots, 1))
         xv0 = np.tile(xv0, (n_robots, 1))
     gains = Gains(sc.kp, sc.kv)
+    gains.sampled(sc.period)
     return Simulation(plant_model, ResolvedAccelerationController(ctrl_model, gains), sc.trajectory, q0, xv0,
                       period=sc.period, substeps=substeps, backend=backend)

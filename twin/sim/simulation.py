@@ -28,6 +28,7 @@ from twin.model import trajectory
 from twin.model.control import Gains, ResolvedAccelerationController
 from twin.model.dynamics import Model
 from twin.model.kinematics import caster_frame_velocities, wheel_rates_from_frame
+from twin.model.limits import DRIVE_TORQUE_LIMIT
 from twin.model.models import MODELS
 from twin.sim.fields import ROW_SLICES, Sample
 
@@ -111,10 +112,14 @@ class Simulation:
     period : sampling period T [s].
     substeps : RK4 steps per period.
     backend : ``auto``, ``compiled`` or ``python`` (see the module's docstring).
+    torque_limit : the drives' limit [N m]: every torque the plant is given, the controller's
+        or another's (:meth:`advance`), is clamped to +-limit (default
+        :data:`twin.model.limits.DRIVE_TORQUE_LIMIT`).
 
     The plant, the controller's model and its gains change only through :meth:`set_plant`,
     :meth:`set_controller_model` and :meth:`set_gains`, which keep what is precomputed from
-    them right; ``plant`` and ``controller`` are read-only.
+    them right; ``plant`` and ``controller`` are read-only. :meth:`hold` stops some robots
+    where they are (a fault): they are neither driven nor integrated until released.
     """
 
     def __init__(
@@ -127,7 +132,10 @@ class Simulation:
         period: float = 0.02,
         substeps: int = 1,
         backend: str = "auto",
+        torque_limit: float = DRIVE_TORQUE_LIMIT,
     ) -> None:
+        if not (isinstance(torque_limit, (int, float)) and torque_limit > 0):
+            raise ValueError(f"torque_limit must be a positive number of N m, got {torque_limit!r}")
         if not (isinstance(period, (int, float)) and math.isfinite(period) and period > 0):
             raise ValueError(f"period must be a positive number of seconds, got {period!r}")
         if not (isinstance(substeps, int) and substeps >= 1):
@@ -142,7 +150,10 @@ class Simulation:
         self.single = self.n_robots == 1  # one robot runs on Python floats, a fleet on arrays
         self.period = float(period)
         self.substeps = substeps
+        self.torque_limit = float(torque_limit)
         self.k = 0
+        self._held: np.ndarray | None = None  # robots stopped where they are (None: none)
+        self._y_previous: Any = None  # the state before the last step
         self._output_at: _ControlOutput | None = None
         self._plant_frame_at: tuple[int, tuple] | None = None
         self._compiled_control: _CompiledControl | None = None
@@ -321,14 +332,47 @@ class Simulation:
                 kp, kv = self._gain_components
                 frame = self._plant_frame() if self._same_geometry else None
                 u, e = self._controller.compute(math if self.single else np, self._y, xd, xvd, xad, kp, kv, frame)
+                u = self._clamp(u)
             else:
                 U, E, F = np.empty((4, self.n_robots)), np.empty((3, self.n_robots)), np.empty((10, self.n_robots))
                 self._compiled.control(kernels.controller, kernels.controller_constants, self._state_array(), desired,
-                                       *self._gain_columns, U, E, F)
+                                       *self._gain_columns, U, E, F, self.torque_limit)
                 u, e = (U[:, 0].tolist(), E[:, 0].tolist()) if self.single else (tuple(U), tuple(E))
                 self._compiled_control = _CompiledControl(self.k, u, U, F if self._same_geometry else None)
             out = self._output_at = _ControlOutput(self.k, u, e, xd, xvd, xad)
         return out
+
+    def _clamp(self, u: Sequence[Any]) -> Any:
+        """Torques per component clamped to the drives' limit (the same values when inside it)."""
+        limit = self.torque_limit
+        if self.single:
+            return [min(max(x, -limit), limit) for x in u]
+        return tuple(np.clip(np.asarray(x, dtype=float), -limit, limit) for x in u)
+
+    def hold(self, robots: Any, held: bool = True, restore: bool = False) -> None:
+        """Stop the robots of index ``robots`` where they are (``held``), or release them.
+
+        A held robot is neither driven nor integrated: its state stays as it is, step after
+        step, until it is released (after a reset, say). With ``restore``, it is first put back
+        to its state before the last step (the step that took it out of its envelope).
+        """
+        idx = np.atleast_1d(robots).astype(int)
+        mask = np.zeros(self.n_robots, dtype=bool) if self._held is None else self._held.copy()
+        if restore and held and self._y_previous is not None:
+            if self.single:
+                self._y = list(self._y_previous)
+            else:
+                y = np.array(self._y)
+                y[:, idx] = np.asarray(self._y_previous)[:, idx]
+                self._y = y
+            self._state_changed()
+        mask[idx] = held
+        self._held = mask if mask.any() else None
+
+    @property
+    def held(self) -> np.ndarray:
+        """Which robots are held (a bool array of the fleet's size)."""
+        return np.zeros(self.n_robots, dtype=bool) if self._held is None else self._held.copy()
 
     def _state_array(self) -> np.ndarray:
         """The state as a C-contiguous (12, N) array (for one robot, a copy kept until the state changes)."""
@@ -368,11 +412,17 @@ class Simulation:
             self.advance(self._output().u)
 
     def advance(self, u: Sequence[Any]) -> None:
-        """Integrate one period with torques u held (per component), bypassing the controller."""
+        """Integrate one period with torques u held (per component, clamped to the drives'
+        limit), bypassing the controller; held robots stay where they are."""
         h = self.period / self.substeps
         kernels = self._kernels
+        previous = self._y
+        if self._held is not None and self.single:  # the one robot is held: time passes, nothing moves
+            self.k += 1
+            self._output_at = None
+            return
         if kernels is None:
-            u = tuple(u)
+            u = tuple(self._clamp(u)) if self._output_at is None or u is not self._output_at.u else tuple(u)
             xp = math if self.single else np
             plant = self._plant
             first = plant.rates(xp, self._y, u, self._plant_frame())
@@ -392,11 +442,14 @@ class Simulation:
             y = self._state_array().copy()
             reuse = frames is not None
             self._compiled.integrate(kernels.plant, kernels.plant_constants, y, torques, h, self.substeps,
-                                     frames if reuse else _NO_FRAMES, reuse)
+                                     frames if reuse else _NO_FRAMES, reuse, self.torque_limit)
             if self.single:
                 self._y, self._y_column = y[:, 0].tolist(), y
             else:
                 self._y = y
+        if self._held is not None:  # a fleet with some robots held: put them back
+            self._y[:, self._held] = np.asarray(previous)[:, self._held]
+        self._y_previous = previous
         self.k += 1
         self._output_at = None
 

@@ -247,7 +247,7 @@ class ControlPanel:
         return future
 
     def _notify(self, client: Any, verb: str, message: str) -> None:
-        self.last_error = f"{verb}: {message}"
+        self.last_error = message if message.startswith(f"{verb}: ") else f"{verb}: {message}"
         if client is not None:
             client.add_notification(f"{verb} refused", message, color="red", auto_close_seconds=8.0)
 
