@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import threading
 import time
 
@@ -46,9 +47,10 @@ def test_the_session_is_closed_on_every_exit_path(server):
 
 def test_refused_commands_raise_with_the_servers_message(server):
     with TwinClient(connect=server.config.listen[0], robot="robot1") as client:
-        with pytest.raises(TwinClientError, match=r"robot1: gains: kp\[1\]: must be a number in \(0, 10000\], got -1"):
+        refusal = "robot1: gains: kp[1]: must be a number in (0, 10000], got -1"
+        with pytest.raises(TwinClientError, match=re.escape(refusal)):
             client.gains(kp=[1, -1, 1])
-        with pytest.raises(TwinClientError, match="name: must be one of .*, got 'loop'"):
+        with pytest.raises(TwinClientError, match=r"name: must be one of .*, got 'loop'"):
             client.trajectory("loop")
         reply = client.request("gains", {"kp": 0})
         assert reply["ok"] is False and "must be a number in (0, 10000]" in reply["error"]

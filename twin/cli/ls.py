@@ -69,7 +69,7 @@ def ls(args: argparse.Namespace) -> int:
         i = info.get(rid, {})
         rows.append({"robot": rid, "bridge": rid in listing.bridges, "server": _server_label(i.get("fleet", [rid])),
                      "clock": i.get("clock"), "t": i.get("t"), "mode": "replay" if i.get("replay") else i.get("mode"),
-                     "scenario": i.get("scenario")})
+                     "scenario": i.get("scenario"), "fault": i.get("fault", "")})
     orphans = [b for b in listing.bridges if b not in listing.robots]
     if args.json:
         print(json.dumps({"robots": rows, "bridges": listing.bridges, "bridges_without_robot": orphans}, indent=1))
@@ -77,12 +77,12 @@ def ls(args: argparse.Namespace) -> int:
     if not rows and not orphans:
         print("no robots or bridges live")
         return 0
-    header = f"{'ROBOT':16} {'SERVER':24} {'CLOCK':9} {'T [s]':>10} {'MODE':9} {'SCENARIO':10} BRIDGE"
+    header = f"{'ROBOT':16} {'SERVER':24} {'CLOCK':9} {'T [s]':>10} {'MODE':9} {'SCENARIO':10} {'BRIDGE':6} FAULT"
     print(header)
     for r in rows:
         t = "" if r["t"] is None else f"{r['t']:.2f}"
         print(f"{r['robot']:16} {r['server']:24} {r['clock'] or '?':9} {t:>10} {r['mode'] or '?':9} "
-              f"{r['scenario'] or '?':10} {'yes' if r['bridge'] else '-'}")
+              f"{r['scenario'] or '?':10} {'yes' if r['bridge'] else '-':6} {r['fault'] or '-'}")
     for b in orphans:
         print(f"{b:16} {'(no server)':24} {'':9} {'':>10} {'':9} {'':10} yes")
     return 0

@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from twin import protocol
 from twin.infra import DEFAULT_ENDPOINT, SessionError, make_config
 from twin.model.control import Gains
-from twin.model.limits import check_period
+from twin.model.limits import Envelope, check_period
 from twin.model.models import MODELS
 from twin.model.params import RobotParams
 from twin.service.hardware_mode import HardwareConfig
@@ -65,9 +65,11 @@ class ServerConfig:
     loop may fall behind before it skips slots. Zenoh (``zenoh`` False serves in-process
     only): ``listen`` and ``connect`` endpoints, ``zenoh_config`` a Zenoh JSON5 file;
     ``command_timeout`` [s] a command waits for the loop before it is withdrawn;
-    ``command_queue`` commands that may wait for the loop (past it a command is refused at once
-    as busy); ``max_message_size`` [bytes] the largest message the server's Zenoh session
-    takes in (Zenoh drops a larger one before it is assembled);
+    ``envelope`` where a robot may be before it counts as diverged and is stopped
+    (:class:`twin.model.limits.Envelope`); ``command_queue`` commands that may wait for the
+    loop (past it a command is refused at once as busy); ``max_message_size`` [bytes] the
+    largest message the server's Zenoh session takes in (Zenoh drops a larger one before it
+    is assembled);
     ``publish_backlog`` robot states the publisher may hold before dropping ticks (at most
     4096 ticks). State out: ``state_topics`` "robot" (``omnitwin/<id>/state``, one message
     per robot per tick), "fleet" (``omnitwin/@fleet/<name>/state``, one message per tick for
@@ -100,6 +102,7 @@ class ServerConfig:
     zenoh_config: str | Path | None = None
     command_timeout: float = 5.0
     command_queue: int = 1024
+    envelope: Envelope = field(default_factory=Envelope)
     max_message_size: int = 4 << 20
     publish_backlog: int = 65536
     state_topics: str = "robot"

@@ -68,7 +68,8 @@ def infos(session: zenoh.Session, robots: list[str] | None = None, timeout: floa
 def check_health(session: zenoh.Session, robot: str | None = None, bridge: str | None = None,
                  timeout: float = 3.0) -> tuple[bool, str]:
     """Is a twin serving here? With ``robot``, that robot's info queryable must answer; with
-    neither, any robot's; with ``bridge``, that robot's bridge token must be held.
+    neither, any robot's; with ``bridge``, that robot's bridge token must be held. A robot
+    that is stopped (a fault: diverged, or its bridge lost) is unhealthy.
     Returns (healthy, one line saying why)."""
     if bridge is not None:
         listing = live(session, timeout)
@@ -84,6 +85,11 @@ def check_health(session: zenoh.Session, robot: str | None = None, bridge: str |
     if bad:
         return False, f"{', '.join(bad)}: info has schema {found[bad[0]].get('schema')!r}, " \
                       f"this omnitwin speaks {protocol.SCHEMA_VERSION}"
+    faulted = {r: info["fault"] for r, info in found.items() if info.get("fault")}
+    if faulted:
+        rid, why = next(iter(faulted.items()))
+        more = f" (and {len(faulted) - 1} more)" if len(faulted) > 1 else ""
+        return False, f"{rid} is stopped: {why}{more}"
     first = found[robot] if robot is not None else next(iter(found.values()))
     return True, (f"{len(found)} robot(s) answer info; {first['robot']}: clock {first.get('clock')}, "
                   f"t = {first.get('t', 0.0):.2f} s, overruns {first.get('overruns')}")

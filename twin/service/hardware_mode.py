@@ -127,6 +127,7 @@ class HardwareMode:
                 continue
             msg = self.links[i].wait(k, deadline) if ready[i] else None
             u[i] = self.supervisors[i].update(msg, self.links[i].alive, np.asarray(sample.w[i]))
+        np.clip(u, -simulation.torque_limit, simulation.torque_limit, out=u)  # what the drives can deliver
         self.applied = u
         simulation.advance(tuple(u[0].tolist()) if simulation.single else tuple(u.T.copy()))
 

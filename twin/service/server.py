@@ -117,7 +117,7 @@ class TwinServer:
         duration = self.config.duration
         self.robot_ids: list[str] = self.config.ids()
         self._index = {rid: i for i, rid in enumerate(self.robot_ids)}
-        self._fleet = Fleet(self.config, self.robot_ids)
+        self._fleet = Fleet(self.config, self.robot_ids, self.config.envelope)
         self.period: float = self._fleet.period
         self.mode = self.config.mode
         self._hardware: HardwareMode | None = None
