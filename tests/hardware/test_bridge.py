@@ -59,14 +59,14 @@ def test_hw_messages_round_trip_and_match_their_schemas(msg):
 
 @pytest.mark.parametrize(("raw", "message"), [
     (b"{", "not valid JSON"),
-    (b"[1, 2]", "must be object, not array"),
+    (b"[1, 2]", "must be an object, not a list"),
     (b'{"schema": 1, "seq": 1}', "v: required"),
     (b'{"schema": 2, "seq": 1, "v": [1, 2, 3, 4]}', "schema: must be one of 1"),
     (b'{"schema": 1, "seq": -1, "v": [1, 2, 3, 4]}', "seq: must be an integer between 0 and"),
-    (b'{"schema": 1, "seq": true, "v": [1, 2, 3, 4]}', "seq: must be int, not bool"),
-    (b'{"schema": 1, "seq": 1.5, "v": [1, 2, 3, 4]}', "seq: must be int, not float"),
+    (b'{"schema": 1, "seq": true, "v": [1, 2, 3, 4]}', "seq: must be an integer, not true or false"),
+    (b'{"schema": 1, "seq": 1.5, "v": [1, 2, 3, 4]}', "seq: must be an integer, not a number"),
     (b'{"schema": 1, "seq": 1, "v": [1, 2, 3]}', "v: must be a list of 4 values"),
-    (b'{"schema": 1, "seq": 1, "v": [1, 2, 3, "4"]}', r"v\[3\]: must be float, not str"),
+    (b'{"schema": 1, "seq": 1, "v": [1, 2, 3, "4"]}', r"v\[3\]: must be a number, not a text"),
     (b'{"schema": 1, "seq": 1, "v": [1, 2, 3, NaN]}', "not valid JSON"),
     (b'{"schema": 1, "seq": 1, "v": [1, 2, 3, 1e999]}', r"v\[3\]: must be a finite number"),
     (b'{"schema": 1, "seq": 1, "v": [1, 2, 3, 1e6]}', r"v\[3\]: must be a number between -100 and 100"),

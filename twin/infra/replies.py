@@ -95,12 +95,14 @@ class ReplyPool:
 
     def _run(self) -> None:
         while True:
+            expired = []
             with self._lock:
                 now = time.monotonic()
                 while self._deadlines and (self._deadlines[0][0] <= now or self._deadlines[0][2].done()):
-                    _, _, future = heapq.heappop(self._deadlines)
-                    future.cancel()  # fails, harmlessly, for a future running or done
+                    expired.append(heapq.heappop(self._deadlines)[2])
                 wait = self._deadlines[0][0] - now if self._deadlines else None
+            for future in expired:  # outside the lock: cancelling runs the done-callbacks
+                future.cancel()  # fails, harmlessly, for a future running or done
             try:
                 item = self._done.get(timeout=wait)
             except queue.Empty:

@@ -16,6 +16,7 @@ sqrt(Kp) and damping ratio Kv / (2 sqrt(Kp)).
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from types import ModuleType
@@ -104,26 +105,29 @@ class Gains:
         ratio of the sampled loop is that of s = ln(z) / T for its eigenvalues z
         (docs/protocol.md, "Gains").
         """
-        T = float(period)
-        warnings = []
-        for axis, kp, kv in zip(("x", "y", "phi"), np.atleast_2d(self.kp).T, np.atleast_2d(self.kv).T):
-            kp, kv = np.asarray(kp), np.asarray(kv)
-            low, high = kp * T / 2, 2 / T
-            if np.any(kv <= low) or np.any(kv >= high):
-                i = int(np.argmax((kv <= low) | (kv >= high)))
-                raise GainError(f"gains on {axis}: Kp {kp.flat[i]:g}, Kv {kv.flat[i]:g} make the sampled loop unstable "
-                                f"at T = {T:g} s: it needs Kp T/2 < Kv < 2/T, here {low.flat[i]:g} < Kv < {high:g}")
-            zeta = float(np.min(_sampled_damping(kp, kv, T)))
-            if zeta < POORLY_DAMPED:
-                warnings.append(f"gains on {axis}: the sampled loop is poorly damped at T = {T:g} s "
-                                f"(damping ratio {zeta:.2f} < {POORLY_DAMPED:g})")
-        return warnings
+        verdict = _sampled_verdict(tuple(np.ravel(self.kp).tolist()), tuple(np.ravel(self.kv).tolist()), float(period))
+        if isinstance(verdict, str):
+            raise GainError(verdict)
+        return list(verdict)
 
-    def __eq__(self, other: object) -> bool:
-        return isinstance(other, Gains) and np.array_equal(self.kp, other.kp) and np.array_equal(self.kv, other.kv)
 
-    def __hash__(self) -> int:
-        return hash((self.kp.tobytes(), self.kv.tobytes()))
+@functools.lru_cache(maxsize=256)
+def _sampled_verdict(kp_flat: tuple[float, ...], kv_flat: tuple[float, ...], T: float) -> tuple[str, ...] | str:
+    """:meth:`Gains.sampled` for gains given flat (x, y, phi per robot): the warnings, or why the
+    loop is unstable; cached, since a server checks the same gains over and over."""
+    kp_all, kv_all = np.reshape(kp_flat, (-1, 3)), np.reshape(kv_flat, (-1, 3))
+    warnings = []
+    for axis, kp, kv in zip(("x", "y", "phi"), kp_all.T, kv_all.T):
+        low, high = kp * T / 2, 2 / T
+        if np.any(kv <= low) or np.any(kv >= high):
+            i = int(np.argmax((kv <= low) | (kv >= high)))
+            return (f"gains on {axis}: Kp {kp[i]:g}, Kv {kv[i]:g} make the sampled loop unstable at T = {T:g} "
+                             f"s: it needs Kp T/2 < Kv < 2/T, here {low[i]:g} < Kv < {high:g}")
+        zeta = float(np.min(_sampled_damping(kp, kv, T)))
+        if zeta < POORLY_DAMPED:
+            warnings.append(f"gains on {axis}: the sampled loop is poorly damped at T = {T:g} s "
+                            f"(damping ratio {zeta:.2f} < {POORLY_DAMPED:g})")
+    return tuple(warnings)
 
 
 def _sampled_damping(kp: np.ndarray, kv: np.ndarray, T: float) -> np.ndarray:

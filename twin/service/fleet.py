@@ -21,7 +21,6 @@ from twin.model.limits import Envelope, check_period
 from twin.model.models import make_model
 from twin.model.params import RobotParams
 from twin.service.config import ServerConfig
-from twin.sim.runs import DEFAULT_ENVELOPE
 
 __all__ = ["Fleet"]
 
@@ -38,7 +37,7 @@ class Fleet:
     (:meth:`twin.model.control.Gains.sampled`); ``warnings`` holds what the initial ones drew.
     """
 
-    def __init__(self, config: ServerConfig, ids: list[str], envelope: Envelope = DEFAULT_ENVELOPE) -> None:
+    def __init__(self, config: ServerConfig, ids: list[str], envelope: Envelope | None = None) -> None:
         sc = sim.scenario(config.scenario)
         self.scenario = sc
         self.ids = ids
@@ -74,7 +73,7 @@ class Fleet:
             self._model(config.plant, self.plant_params), controller, trajs, self.q0, self.xv0,
             period=period, substeps=config.substeps,
         )
-        self.envelope = envelope
+        self.envelope = envelope or Envelope()
         self.faults = [""] * n
         self._changes = 0
         self._cache: tuple[tuple[int, int], sim.Sample] | None = None

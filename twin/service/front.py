@@ -174,6 +174,7 @@ class ZenohFront:
             finally:
                 if not handed_over:
                     query.drop()  # finalised: the querier stops waiting for more replies
+            time.sleep(0)  # let the twin's loop have the interpreter between two queries of a flood
 
     def _robots(self, key_expr: zenoh.KeyExpr, kind: str) -> list[str]:
         """The served robots a query's key expression is for (one, or several for a wildcard)."""
