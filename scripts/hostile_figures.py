@@ -30,9 +30,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from tests.serving import start_process  # noqa: E402
-from twin import protocol  # noqa: E402
-from twin.infra import open_session, query  # noqa: E402
+from tests.serving import start_process
+from twin import protocol
+from twin.infra import open_session, query
 
 
 def rss_mb(pid: int) -> float:

@@ -24,8 +24,8 @@ import zenoh
 
 from tests.serving import running_server, start_process, wait_for
 from twin import protocol, sim
-from twin.hardware.bridge import BridgeCore
 from twin.hardware.board import BoardParams
+from twin.hardware.bridge import BridgeCore
 from twin.hardware.controller_link import BoardClient
 from twin.hardware.plant_link import PlantLink
 from twin.infra import open_session, query
