@@ -58,7 +58,6 @@ def main() -> int:
             big = b" " * (args.size << 20)
             with concurrent.futures.ThreadPoolExecutor(4) as pool:
                 answers = list(pool.map(lambda _: query(session, key, big, timeout=30), range(4)))
-            del big
             after = rss_mb(proc.pid)
             got = [a[0].error or json.loads(a[0].payload)["error"][:40] if a else "nothing" for a in answers]
             print(f"oversize: 4 x {args.size} MB: server RSS {before:.0f} -> {after:.0f} MB; replies: {got}")
