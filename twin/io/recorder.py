@@ -36,7 +36,10 @@ class Recorder:
     ``observe(snapshot)`` (the server's observer call) and ``command(...)`` only put their
     argument on an unbounded queue and return; the writer thread encodes and writes, in the
     order they were queued, so nothing is lost or reordered and the loop never waits on the
-    disk. ``encode(snapshot)`` turns a snapshot into ``(key, message, sequence)`` triples.
+    disk. The writer thread also flushes the file when the writer's ``flush_after`` bound
+    (0.5 s) is due, a new message or not (a quiet stream is flushed too), so a recorder killed
+    with ``kill -9`` loses at most that much (plus what was still queued: normally nothing).
+    ``encode(snapshot)`` turns a snapshot into ``(key, message, sequence)`` triples.
     ``gaps`` counts state sequence numbers that jumped (a snapshot the server never gave).
     """
 
@@ -88,32 +91,45 @@ class Recorder:
 
     def _run(self) -> None:
         commands = 0
+        due: float | None = None  # seconds until the writer's next flush, None: nothing waits
         while True:
-            item = self._queue.get()
+            try:
+                item = self._queue.get(timeout=due)
+            except queue.Empty:  # nothing came for a while (a quiet stream): flush what waits
+                item = None
             if item is _STOP:
                 return
             if self.error is not None:
+                due = None
                 continue  # keep draining so the producers never block; the error is reported
-            what, stamp, value = item
             try:
-                if what == "state":
-                    seq = getattr(value, "seq", None)
-                    if seq is not None:
-                        if self._last_seq is not None and seq != self._last_seq + 1:
-                            self.gaps += 1
-                        self._last_seq = seq
-                    for key, message, sequence in self._encode(value):
-                        self.writer.write(key, message, stamp, sequence)
-                elif what == "command":
-                    robot, verb, request, reply, t = value
-                    self.writer.write_command(robot, verb, request, reply, stamp, commands, t)
-                    commands += 1
-                else:
-                    key, message, sequence = value
-                    self.writer.write(key, message, stamp, sequence)
+                if item is not None:
+                    commands = self._write(item, commands)
+                due = self.writer.flush_if_due()
             except Exception as exc:  # a full disk: stop writing, keep the loop alive, report it
                 self.error = exc
+                due = None
                 log.error("recording to %s failed, nothing more is written: %s", self.writer.path, exc)
+
+    def _write(self, item: Any, commands: int) -> int:
+        """Write one queued item; returns the count of commands written so far."""
+        what, stamp, value = item
+        if what == "state":
+            seq = getattr(value, "seq", None)
+            if seq is not None:
+                if self._last_seq is not None and seq != self._last_seq + 1:
+                    self.gaps += 1
+                self._last_seq = seq
+            for key, message, sequence in self._encode(value):
+                self.writer.write(key, message, stamp, sequence)
+        elif what == "command":
+            robot, verb, request, reply, t = value
+            self.writer.write_command(robot, verb, request, reply, stamp, commands, t)
+            commands += 1
+        else:
+            key, message, sequence = value
+            self.writer.write(key, message, stamp, sequence)
+        return commands
 
     def close(self, timeout: float | None = None) -> None:
         """Write what is queued (after calling ``on_close``, if set), then close the file."""

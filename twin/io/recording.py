@@ -17,6 +17,13 @@ served twin, simulated time (since t = 0) for a headless run. A metadata record 
 :class:`RecordingError` for a missing, foreign or truncated file (``recover=True`` reads the
 complete part of a truncated one). :mod:`twin.io.recorder` records a running twin,
 :mod:`twin.io.runs` a headless run.
+
+Crash safety: the writer hands every message to the operating system within ``flush_after``
+(0.5 s) of wall time: it closes the open chunk (each chunk is compressed on its own) and
+flushes the file, so a writer killed with ``kill -9`` loses at most that much, and the file
+is a sequence of complete MCAP records up to the cut. The standard ``mcap`` reader in stream
+mode (``mcap.stream_reader.StreamReader``) yields every one of them, then raises at the cut
+(no footer); ``open_recording(path, recover=True)`` reads the same part quietly.
 """
 
 from __future__ import annotations
@@ -25,7 +32,8 @@ import json
 import logging
 import os
 import threading
-from collections.abc import Iterable, Iterator, Mapping
+import time
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
@@ -53,6 +61,7 @@ log = logging.getLogger(__name__)
 
 MAGIC = b"\x89MCAP0\r\n"  # first and last 8 bytes of every MCAP file
 METADATA_NAME = "omnitwin"
+FLUSH_AFTER = 0.5  # wall seconds a written message may wait before it is handed to the OS
 
 COMMAND_SCHEMA: dict[str, Any] = {
     "$schema": "https://json-schema.org/draft/2020-12/schema",
@@ -118,6 +127,27 @@ def _schema_for(key: str) -> tuple[str, dict[str, Any]]:
     return f"omnitwin.{kind.replace('/', '.')}", protocol.HW_SCHEMAS.get(kind, ANY_OBJECT_SCHEMA)
 
 
+class _CountingStream:
+    """The file as the mcap Writer sees it: ``tell`` counts the bytes it was given (the file
+    is new, so that is the offset; no ``lseek`` per call) and ``written`` tells the writer
+    when the mcap Writer wrote a chunk of its own (the chunk size was reached)."""
+
+    def __init__(self, file: IO[bytes]) -> None:
+        self._file = file
+        self.written = 0
+
+    def write(self, data: bytes) -> int:
+        self._file.write(data)
+        self.written += len(data)
+        return len(data)
+
+    def tell(self) -> int:
+        return self.written
+
+    def flush(self) -> None:
+        self._file.flush()
+
+
 class RecordingWriter:
     """Write an MCAP recording, one channel per key.
 
@@ -127,8 +157,16 @@ class RecordingWriter:
     clock : ``"wall"`` (log times since the Unix epoch) or ``"sim"`` (since t = 0).
     metadata : extra string fields for the ``omnitwin`` metadata record.
     schemas : JSON schema per kind of key (see :func:`key_kind`), overriding the protocol's.
-    chunk_size : bytes per compressed chunk; a writer killed before :meth:`close` loses at most
-        the last chunk (``open_recording(..., recover=True)`` reads the rest).
+    chunk_size : bytes per compressed chunk (the most; a flush closes a chunk sooner).
+    flush_after : the longest a written message waits in memory [wall s, monotonic]: once the
+        oldest message not yet handed to the OS is this old, the open chunk is finished and
+        the file flushed (to the page cache, not fsynced: that survives ``kill -9``, not a
+        power cut). Checked on every :meth:`write` and by :meth:`flush_if_due`, which a
+        writer fed from a thread calls when no message comes (:class:`twin.io.recorder.Recorder`
+        does). A writer killed before :meth:`close` loses at most this much; the file reads
+        to its last complete record (``open_recording(..., recover=True)``, or the ``mcap``
+        library's ``StreamReader``). None: only full chunks are written before :meth:`close`.
+    monotonic : the clock of ``flush_after`` [s] (a fake one in tests).
     """
 
     def __init__(
@@ -139,20 +177,30 @@ class RecordingWriter:
         metadata: Mapping[str, str] | None = None,
         schemas: Mapping[str, Mapping[str, Any]] | None = None,
         chunk_size: int = 256 * 1024,
+        flush_after: float | None = FLUSH_AFTER,
+        monotonic: Callable[[], float] = time.monotonic,
     ) -> None:
         if clock not in ("wall", "sim"):
             raise ValueError(f"clock must be 'wall' or 'sim', got {clock!r}")
+        if flush_after is not None and not flush_after > 0:
+            raise ValueError(f"flush_after must be positive seconds or None, got {flush_after!r}")
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._file: IO[bytes] = open(self.path, "wb")
+        self._stream = _CountingStream(self._file)
         self._schemas = dict(schemas or {})
         self._schema_ids: dict[str, int] = {}
         self._channels: dict[str, int] = {}
         self._lock = threading.Lock()
-        self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        self.flush_after = flush_after
+        self._monotonic = monotonic
+        self._pending_since: float | None = None  # when the oldest message not in the OS was written
+        self.flushes = 0
+        self._writer = Writer(self._stream, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self._writer.start(profile="", library=f"omnitwin {__version__}")
         meta = {"clock": clock, "version": __version__, **{k: str(v) for k, v in (metadata or {}).items()}}
         self._writer.add_metadata(METADATA_NAME, meta)
+        self._writer.flush()  # the header and the metadata reach the OS at once
         self.count = 0
         self.closed = False
 
@@ -178,9 +226,43 @@ class RecordingWriter:
         with self._lock:
             if self.closed:
                 raise RecordingError(f"recording {self.path} is closed")
+            before = self._stream.written
             channel = self._channel(key)
             self._writer.add_message(channel, int(log_time), data, int(log_time), sequence=int(sequence))
             self.count += 1
+            now = self._monotonic()
+            if self._stream.written != before:
+                # the chunk size was reached: the mcap Writer wrote the chunk, with this message
+                # or just before it; the tail of it still in the file's buffer goes to the OS too
+                self._file.flush()
+                self._pending_since = now
+            elif self._pending_since is None:
+                self._pending_since = now
+            elif self.flush_after is not None and now - self._pending_since >= self.flush_after:
+                self._flush()
+
+    def _flush(self) -> None:
+        self._writer.flush()  # finishes the open chunk and flushes the file to the OS
+        self._pending_since = None
+        self.flushes += 1
+
+    def flush(self) -> None:
+        """Finish the open chunk and hand everything written to the OS now (no fsync)."""
+        with self._lock:
+            if not self.closed:
+                self._flush()
+
+    def flush_if_due(self) -> float | None:
+        """Flush if the oldest message not yet handed to the OS is ``flush_after`` old; return
+        how long [s] until the next flush is due, or None if no message waits (or no bound)."""
+        with self._lock:
+            if self.closed or self._pending_since is None or self.flush_after is None:
+                return None
+            wait = self._pending_since + self.flush_after - self._monotonic()
+            if wait > 0:
+                return wait
+            self._flush()
+            return None
 
     def write_command(
         self, robot: str, verb: str, request: Any, reply: Mapping[str, Any], log_time: int,
