@@ -46,7 +46,6 @@ from mcap.writer import CompressionType, Writer
 from twin import __version__, protocol
 
 __all__ = [
-    "COMMAND_SCHEMA",
     "MAGIC",
     "Record",
     "RecordingError",
@@ -63,24 +62,6 @@ MAGIC = b"\x89MCAP0\r\n"  # first and last 8 bytes of every MCAP file
 METADATA_NAME = "omnitwin"
 FLUSH_AFTER = 0.5  # wall seconds a written message may wait before it is handed to the OS
 
-COMMAND_SCHEMA: dict[str, Any] = {
-    "$schema": "https://json-schema.org/draft/2020-12/schema",
-    "title": "omnitwin command",
-    "description": "A command sent to omnitwin/<id>/cmd/<verb> and the reply it got.",
-    "type": "object",
-    "properties": {
-        "verb": {"type": "string"},
-        "request": {"description": "the request's JSON payload (null for none)"},
-        "reply": {
-            "type": "object",
-            "properties": {"ok": {"type": "boolean"}, "error": {"type": "string"}},
-            "required": ["ok"],
-        },
-        "t": {"type": "number", "description": "simulated time when the reply was made [s]"},
-    },
-    "required": ["verb", "request", "reply"],
-}
-
 ANY_OBJECT_SCHEMA: dict[str, Any] = {"type": "object"}
 
 
@@ -91,22 +72,21 @@ class RecordingError(Exception):
 
 def robot_of(key: str) -> str | None:
     """The robot id of a key ``omnitwin/<id>/...``, or None for a key outside the twin's space."""
-    parts = key.split("/")
-    return parts[1] if len(parts) >= 3 and parts[0] == "omnitwin" else None
+    try:
+        return protocol.parse_key(key).robot
+    except protocol.ProtocolError:
+        return None
 
 
 def key_kind(key: str) -> str:
-    """What a key carries: ``state``, ``info``, ``command``, or the rest of the key after the
-    robot id (``hw/dac``, ``hw/counts``, ``plant/torque``...)."""
-    parts = key.split("/")
-    if len(parts) < 3 or parts[0] != "omnitwin":
+    """What a key carries: ``state``, ``info``, ``command``, ``hw/dac``, ``hw/counts``,
+    ``plant/torque``... (:func:`twin.protocol.parse_key`'s kinds, ``cmd`` called ``command``),
+    or the key itself for one outside the twin's space."""
+    try:
+        kind = protocol.parse_key(key).kind
+    except protocol.ProtocolError:
         return key
-    rest = parts[2:]
-    if rest in (["state"], ["info"]):
-        return rest[0]
-    if rest[0] == "cmd":
-        return "command"
-    return "/".join(rest)
+    return "command" if kind == "cmd" else kind
 
 
 def _schema_for(key: str) -> tuple[str, dict[str, Any]]:
@@ -118,12 +98,8 @@ def _schema_for(key: str) -> tuple[str, dict[str, Any]]:
     if kind == "info":
         return "omnitwin.Info", protocol.SCHEMAS["info"]
     if kind == "command":
-        verb = key.split("/", 3)[3]
-        request = protocol.SCHEMAS.get(f"cmd/{verb}", {"description": "a verb the twin does not know"})
-        schema = {**COMMAND_SCHEMA, "title": f"omnitwin command {verb}",
-                  "properties": {**COMMAND_SCHEMA["properties"], "request": request,
-                                 "reply": protocol.REPLY_SCHEMA}}
-        return f"omnitwin.cmd.{verb}", schema
+        verb = protocol.parse_key(key).verb or ""
+        return f"omnitwin.cmd.{verb}", protocol.command_record_schema(verb)
     return f"omnitwin.{kind.replace('/', '.')}", protocol.HW_SCHEMAS.get(kind, ANY_OBJECT_SCHEMA)
 
 

@@ -72,6 +72,7 @@ from twin.protocol.schemas import (
     REPLY_SCHEMA,
     SCHEMAS,
     STATE_SCHEMA,
+    command_record_schema,
     hw_schemas_markdown,
     schemas_markdown,
 )
@@ -144,6 +145,7 @@ __all__ = [
     "busy_reply",
     "check_robot_id",
     "cmd_key",
+    "command_record_schema",
     "counts_key",
     "dac_key",
     "decode",

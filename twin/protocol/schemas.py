@@ -20,8 +20,19 @@ from twin.protocol.records import CommandRecord
 from twin.protocol.replies import Reply
 from twin.protocol.state import FleetStateMessage, State
 
-__all__ = ["COMMAND_RECORD_SCHEMA", "FLEET_STATE_SCHEMA", "HW_SCHEMAS", "INFO_SCHEMA", "REPLY_SCHEMA", "SCHEMAS",
-           "STATE_SCHEMA", "hw_schemas_markdown", "schema_of", "schemas_markdown"]
+__all__ = [
+    "COMMAND_RECORD_SCHEMA",
+    "FLEET_STATE_SCHEMA",
+    "HW_SCHEMAS",
+    "INFO_SCHEMA",
+    "REPLY_SCHEMA",
+    "SCHEMAS",
+    "STATE_SCHEMA",
+    "command_record_schema",
+    "hw_schemas_markdown",
+    "schema_of",
+    "schemas_markdown",
+]
 
 
 def schema_of(type_: Any, description: str | None = None) -> dict[str, Any]:
@@ -61,6 +72,21 @@ HW_SCHEMAS: dict[str, dict[str, Any]] = {
 
 COMMAND_RECORD_SCHEMA: dict[str, Any] = schema_of(CommandRecord)
 """A recorded command with its reply (a recording's ``omnitwin/<id>/cmd/<verb>`` channels)."""
+
+def command_record_schema(verb: str) -> dict[str, Any]:
+    """The schema of a recording's ``omnitwin/<id>/cmd/<verb>`` channel: a :class:`CommandRecord`.
+    Its request is the payload as it came: any JSON, or ``{"unparsed": text}`` for what was
+    not JSON; when the reply says ``ok``, it is that verb's payload (or nothing, ``null``)."""
+    record = json.loads(json.dumps(COMMAND_RECORD_SCHEMA))
+    defs = record.pop("$defs", {})
+    request = SCHEMAS.get(f"cmd/{verb}", {"description": "a verb the twin does not know"})
+    request = {k: v for k, v in json.loads(json.dumps(request)).items() if k != "$schema"}
+    defs.update(request.pop("$defs", {}))
+    record["title"] = f"omnitwin command {verb}"
+    record["if"] = {"properties": {"reply": {"properties": {"ok": {"const": True}}}}}
+    record["then"] = {"properties": {"request": {"anyOf": [request, {"type": "null"}]}}}
+    return {**record, **({"$defs": defs} if defs else {})}
+
 
 STATE_SCHEMA = SCHEMAS["state"]
 FLEET_STATE_SCHEMA = SCHEMAS["fleet/state"]
