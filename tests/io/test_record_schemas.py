@@ -38,7 +38,7 @@ def test_every_recorded_message_matches_its_channel_schema(tmp_path: Path) -> No
             elif isinstance(record, Channel):
                 channels[record.id] = (record.topic, schemas[record.schema_id])
             elif isinstance(record, Message):
-                topic, schema = channels[record.channel_id]
+                _, schema = channels[record.channel_id]
                 jsonschema.validate(json.loads(record.data), schema)  # raises, naming the record, if not
                 checked += 1
     kinds = {topic.split("/", 2)[2] for topic, _ in channels.values()}
