@@ -248,7 +248,7 @@ class RecordingWriter:
         record: dict[str, Any] = {"verb": verb, "request": request, "reply": dict(reply)}
         if t is not None:
             record["t"] = t
-        self.write(f"omnitwin/{robot}/cmd/{verb}", record, log_time, sequence)
+        self.write(protocol.cmd_key(robot, verb), record, log_time, sequence)
 
     def close(self) -> None:
         """Write the summary and close the file (safe to call twice)."""
@@ -337,7 +337,7 @@ class RecordingReader:
         """The state messages, of every robot or of one."""
         if robot is None:
             return self.records(kinds=["state"])
-        return self.records(keys=[f"omnitwin/{robot}/state"])
+        return self.records(keys=[protocol.state_key(robot)])
 
 
 def _scan(path: Path, info: dict[str, Any] | None = None) -> Iterator[tuple[Channel, Message]]:

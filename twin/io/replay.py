@@ -82,7 +82,7 @@ class Player:
         self.loop = loop
         self.speed = float(speed)
         self.period = float(rec.metadata.get("period", 0.02))
-        self._keys = {f"omnitwin/{rid}/state": rid for rid in self.robot_ids}
+        self._keys = {protocol.state_key(rid): rid for rid in self.robot_ids}
         self._infos = self._initial_infos()
         self._observers = Observers("replay observer")
         self._lock = threading.Lock()
@@ -106,7 +106,7 @@ class Player:
         """The first recorded info of each robot, or one made from the metadata."""
         meta = self.rec.metadata
         infos: dict[str, dict[str, Any]] = {}
-        info_keys = {f"omnitwin/{rid}/info" for rid in self.robot_ids}
+        info_keys = {protocol.info_key(rid) for rid in self.robot_ids}
         if any(k in self.rec.keys for k in info_keys):
             for record in self.rec.records(keys=info_keys):
                 infos.setdefault(record.robot, record.data)  # type: ignore[arg-type]

@@ -58,7 +58,7 @@ def run_from_recording(rec: RecordingReader, robots: list[str] | None = None) ->
     if not ids:
         raise RecordingError(f"{rec.path} holds no state messages")
     by_seq: dict[int, dict[str, Any]] = {}
-    wanted = {f"omnitwin/{rid}/state": rid for rid in ids}
+    wanted = {protocol.state_key(rid): rid for rid in ids}
     for record in rec.records(keys=wanted):
         by_seq.setdefault(record.data.get("seq", record.sequence), {})[wanted[record.key]] = record.data
     seqs = [k for k in sorted(by_seq) if len(by_seq[k]) == len(ids)]

@@ -40,6 +40,7 @@ from twin.protocol.hardware import HW_STATUSES, MAX_HW_PAYLOAD, CountsMessage, D
 from twin.protocol.info import Info, decode_info
 from twin.protocol.keys import (
     ALIVE_ALL,
+    CMD_ALL,
     FLEET,
     FLEET_STATE,
     FLEET_STATE_ALL,
@@ -61,6 +62,7 @@ from twin.protocol.keys import (
     robot_key,
     state_key,
     torque_key,
+    verb_of,
 )
 from twin.protocol.records import CommandRecord
 from twin.protocol.replies import Reply, busy_reply, decode_reply, encode_reply, error_reply, ok_reply
@@ -91,6 +93,7 @@ from twin.protocol.wire import ENCODING, MAX_PAYLOAD, SCHEMA_VERSION, ProtocolEr
 __all__ = [
     "ALIVE_ALL",
     "CLOCK_VERBS",
+    "CMD_ALL",
     "COMMAND_RECORD_SCHEMA",
     "ENCODING",
     "FLEET",
@@ -167,4 +170,5 @@ __all__ = [
     "schemas_markdown",
     "state_key",
     "torque_key",
+    "verb_of",
 ]

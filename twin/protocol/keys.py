@@ -23,6 +23,7 @@ from twin.protocol.wire import ProtocolError
 
 __all__ = [
     "ALIVE_ALL",
+    "CMD_ALL",
     "FLEET",
     "FLEET_STATE",
     "FLEET_STATE_ALL",
@@ -44,6 +45,7 @@ __all__ = [
     "robot_key",
     "state_key",
     "torque_key",
+    "verb_of",
 ]
 
 PREFIX = "omnitwin"
@@ -57,6 +59,8 @@ ALIVE_ALL = f"{PREFIX}/*/alive"
 """Every served robot's liveliness token."""
 INFO_ALL = f"{PREFIX}/*/info"
 """Every robot's info queryable."""
+CMD_ALL = f"{PREFIX}/*/cmd/**"
+"""Every robot's every command (a queryable's key expression)."""
 FLEET = "@fleet"
 """The key chunk of fleet-level messages; verbatim in Zenoh (wildcards do not match it)."""
 FLEET_STATE_ALL = f"{PREFIX}/{FLEET}/*/state"
@@ -168,3 +172,11 @@ def parse_key(key: str) -> Key:
         return Key(robot, kind)
     raise ProtocolError(f"unknown key {key!r}: expected {PREFIX}/<id>/ followed by "
                         f"{', '.join(k if k != 'cmd' else 'cmd/<verb>' for k in KINDS)}")
+
+
+def verb_of(key_expr: str) -> str | None:
+    """The verb of a command key or key expression (``omnitwin/*/cmd/pause`` too), or None."""
+    prefix, sep, verb = str(key_expr).partition("/cmd/")
+    if not sep or not prefix.startswith(f"{PREFIX}/") or prefix.count("/") != 1 or not verb:
+        return None
+    return verb

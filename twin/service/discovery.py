@@ -38,11 +38,14 @@ def live(session: zenoh.Session, timeout: float = 2.0) -> Listing:
     """The liveliness tokens under ``omnitwin/``: which robots are served, which have a bridge."""
     robots, bridges, other = set(), set(), set()
     for key in tokens(session, f"{protocol.PREFIX}/**", timeout):
-        parts = key.split("/")
-        if len(parts) == 3 and parts[2] == "alive":
-            robots.add(parts[1])
-        elif len(parts) == 4 and parts[2:] == ["bridge", "alive"]:
-            bridges.add(parts[1])
+        try:
+            parsed = protocol.parse_key(key)
+        except protocol.ProtocolError:
+            parsed = None
+        if parsed is not None and parsed.kind == "alive":
+            robots.add(parsed.robot)
+        elif parsed is not None and parsed.kind == "bridge/alive":
+            bridges.add(parsed.robot)
         else:
             other.add(key)
     return Listing(sorted(robots), sorted(bridges), sorted(other))

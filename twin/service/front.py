@@ -96,8 +96,7 @@ class ZenohFront:
                 if self.state_topics != "fleet":
                     self._publishers.append(d.publisher(protocol.state_key(rid)))
                 d.token(protocol.alive_key(rid))
-            for key, handle in ((f"{protocol.PREFIX}/*/cmd/**", self._on_command),
-                                (f"{protocol.PREFIX}/*/info", self._on_info)):
+            for key, handle in ((protocol.CMD_ALL, self._on_command), (protocol.INFO_ALL, self._on_info)):
                 queryable = d.add(self.session.declare_queryable(key, zenoh.handlers.RingChannel(QUERY_BUFFER)))
                 self._query_threads.append(threading.Thread(target=self._serve_queries, args=(queryable, handle),
                                                             name=f"omnitwin-{key.rsplit('/', 1)[-1]}", daemon=True))
@@ -198,8 +197,7 @@ class ZenohFront:
         robots = self._robots(query.key_expr, "cmd")
         if not robots:
             return False
-        parts = key.split("/")
-        verb = "/".join(parts[3:]) if len(parts) >= 4 and parts[2] == "cmd" else key
+        verb = protocol.verb_of(key) or key
         payload = query.payload
         size = 0 if payload is None else len(payload)
         if size > protocol.MAX_PAYLOAD:  # refused from its length: never copied, never parsed
