@@ -260,19 +260,34 @@ def test_oversized_payloads_are_refused_before_they_cost_memory():
         proc.wait(15)
 
 
-def test_a_flood_of_commands_is_answered_busy_and_the_loop_keeps_ticking():
+def test_a_flood_of_commands_keeps_the_loop_on_its_period():
     with running_server(scenario="table3", rate=1.0, command_queue=32) as server, _client(server) as client:
         k0 = client.info()["k"]
         key = protocol.cmd_key("robot0", "gains")
         handlers = [client.session.get(key, payload=b'{"kp": 2}', timeout=10) for _ in range(2000)]
         replies = [protocol.decode_reply(r.ok.payload.to_bytes()) for h in handlers for r in h if r.ok is not None]
-        busy = sum(1 for r in replies if r.get("busy"))
-        applied = sum(1 for r in replies if r["ok"])
-        assert busy > 0 and applied > 0 and len(replies) <= 2000
-        assert all(r["ok"] or r.get("busy") for r in replies)
+        assert replies and all(r["ok"] or r.get("busy") for r in replies)
         wait_for(lambda: client.info()["k"] > k0 + 25, what="the loop to keep ticking")
         stats = server.stats()
         assert server.running and stats["overruns"] <= max(5, 0.1 * stats["ticks"])
+
+
+def test_past_a_full_queue_a_command_is_refused_at_once_as_busy():
+    held, release = threading.Event(), threading.Event()
+
+    def hold(snapshot):
+        if not release.is_set():
+            held.set()
+            release.wait(30)
+
+    with running_server(scenario="table3", rate=1.0, command_queue=8) as server:
+        server.add_observer(hold)
+        assert held.wait(10)
+        futures = [server.submit("robot0", "gains", {"kp": 2.0}) for _ in range(12)]
+        busy = [f.result(1) for f in futures[8:]]  # answered at once, the loop still held
+        assert all(not r["ok"] and r["busy"] and "busy" in r["error"] for r in busy)
+        release.set()
+        assert all(f.result(10)["ok"] for f in futures[:8])
 
 
 def test_commands_while_paused_add_at_most_one_tick_a_period():
