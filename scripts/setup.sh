@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # Set up omnitwin on a fresh machine: Chromium for the browser tests, a virtual environment
-# in .venv with the package and its test tools. Safe to run again; it only adds what is missing.
+# in .venv with the package and its test tools. Safe to run again: when pyproject.toml and the
+# Python are what they were at the last install, it does nothing and says nothing (the package
+# is installed in editable mode, so edited sources need no reinstall).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -23,8 +25,14 @@ for candidate in python3.11 python3.12 python3.13 python3; do
 done
 [ -n "$python" ] || { echo "setup: need Python >= 3.11" >&2; exit 1; }
 
+stamp=.venv/.omnitwin-installed
+want="$(sha256sum pyproject.toml | cut -d' ' -f1) $("$python" --version 2>&1)"
+if [ -x .venv/bin/python ] && [ -x .venv/bin/omnitwin ] && [ "$(cat "$stamp" 2>/dev/null)" = "$want" ]; then
+    exit 0  # installed, and nothing it was installed from has changed
+fi
 [ -x .venv/bin/python ] || "$python" -m venv .venv
-.venv/bin/python -m pip install -q --upgrade pip
-.venv/bin/python -m pip install -q -e '.[test]'
+.venv/bin/python -m pip install -q --disable-pip-version-check --upgrade pip
+.venv/bin/python -m pip install -q --disable-pip-version-check -e '.[test]'
 .venv/bin/python -m twin.sim.compiled  # compile the simulator's kernels once, ahead of the first run
+echo "$want" > "$stamp"
 echo "setup: done ($(.venv/bin/python --version), omnitwin $(.venv/bin/omnitwin --version | cut -d' ' -f2))"

@@ -42,11 +42,12 @@ def _open(args: argparse.Namespace):
 
     try:
         if args.zenoh_config is not None:
-            return open_session(connect=args.connect, config_file=args.zenoh_config)
+            return open_session(connect=args.connect, config_file=args.zenoh_config, open_timeout=args.timeout)
         connect = args.connect or [DEFAULT_ENDPOINT]
         # one endpoint (a router, or one server): a client sees all that node routes; several
         # (servers with no router between them): a peer linked to each sees them all
-        return open_session(connect=connect, mode="client" if len(connect) == 1 else "peer")
+        return open_session(connect=connect, mode="client" if len(connect) == 1 else "peer",
+                            open_timeout=args.timeout)
     except SessionError as exc:
         return exc
 

@@ -15,6 +15,7 @@ from typing import Any
 
 from twin.cli import CommandError, freeze_heap
 from twin.cli._common import non_negative, port
+from twin.cli.serve import check_viewer_address
 from twin.infra import DEFAULT_ENDPOINT
 
 KEYS = "space: pause/resume, + / -: speed x2 / /2, s: step, r: restart, q: quit"
@@ -100,6 +101,7 @@ def replay(args: argparse.Namespace) -> int:
         player = Player(rec, robots=robots, speed=args.speed, loop=args.loop, paused=args.paused)
     except (RecordingError, ReplayError, ValueError) as exc:
         raise CommandError(str(exc)) from None
+    check_viewer_address(args)
 
     session = None
     if not args.no_zenoh:
@@ -115,10 +117,13 @@ def replay(args: argparse.Namespace) -> int:
         if session is not None:
             player.serve(session)
         if not args.no_viewer:
-            from twin.viewer import Viewer, ViewerConfig
+            from twin.viewer import Viewer, ViewerConfig, ViewerError
 
-            viewer = Viewer(player, ViewerConfig(host=args.viewer_host, port=args.viewer_port,
-                                                 label="omnitwin replay")).start()
+            try:
+                viewer = Viewer(player, ViewerConfig(host=args.viewer_host, port=args.viewer_port,
+                                                     label="omnitwin replay")).start()
+            except ViewerError as exc:
+                raise CommandError(str(exc)) from None
         ids = player.robot_ids
         where = "not on Zenoh" if session is None else f"on {', '.join(listen) or args.zenoh_config}"
         print(f"omnitwin replay: {rec.path.name}, {rec.message_count} messages, robots {', '.join(ids)}; "

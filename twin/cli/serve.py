@@ -120,13 +120,46 @@ def _start_viewer(server: Any, args: argparse.Namespace) -> Any:
     if args.no_viewer:
         return None
     try:
-        from twin.viewer import Viewer, ViewerConfig
+        from twin.viewer import Viewer, ViewerConfig, ViewerError
     except ImportError as exc:
         log.warning("the viewer is not available (%s); running headless", exc)
         return None
-    viewer = Viewer(server, ViewerConfig(host=args.viewer_host, port=args.viewer_port)).start()
+    try:
+        viewer = Viewer(server, ViewerConfig(host=args.viewer_host, port=args.viewer_port)).start()
+    except ViewerError as exc:
+        raise CommandError(str(exc)) from None
     print(f"omnitwin serve: viewer on {viewer.url}", flush=True)
     return viewer
+
+
+def check_viewer_address(args: argparse.Namespace) -> None:
+    """Before anything starts: the viewer's address must be one this machine can listen on."""
+    if args.no_viewer:
+        return
+    try:
+        from twin.viewer import ViewerError, check_address
+    except ImportError:
+        return
+    try:
+        check_address(args.viewer_host, args.viewer_port)
+    except ViewerError as exc:
+        raise CommandError(str(exc)) from None
+
+
+def hints(server: Any, args: argparse.Namespace) -> None:
+    """What a user needs to hear once it is up: a bridge to start, a peer that does not answer."""
+    if args.mode == "hardware":
+        ids = server.robot_ids
+        robots = ids[0] if len(ids) == 1 else "ID (one per robot: " + ", ".join(ids[:3]) + (", ..." if len(ids) > 3
+                                                                                          else "") + ")"
+        print(f"omnitwin serve: hardware mode: waiting for the board; start `omnitwin bridge --robot {robots}`"
+              + (f" --connect {server.config.listen[0]}" if server.config.listen and server.config.listen[0] !=
+                 DEFAULT_ENDPOINT else ""), flush=True)
+    if args.connect and server.session is not None:
+        info = server.session.info
+        if not list(info.peers_zid()) and not list(info.routers_zid()):
+            log.warning("nothing answers at %s yet; Zenoh keeps trying to connect in the background",
+                        ", ".join(args.connect))
 
 
 def serve(args: argparse.Namespace) -> int:
@@ -134,6 +167,7 @@ def serve(args: argparse.Namespace) -> int:
     from twin.service import ServerError, TwinServer
 
     config = _config(args)
+    check_viewer_address(args)
     try:
         server = TwinServer(config)
     except ValueError as exc:
@@ -150,11 +184,13 @@ def serve(args: argparse.Namespace) -> int:
     stop = threading.Event()
     previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
     viewer = None
+    started = None
     try:
         try:
             server.start()
         except ServerError as exc:
             raise CommandError(str(exc)) from None
+        started = time.monotonic()
         if recorder is not None and server.session is not None:
             recorder.listen(server.session, server.robot_ids)
         ids = server.robot_ids
@@ -166,6 +202,7 @@ def serve(args: argparse.Namespace) -> int:
                  "both": f"omnitwin/<id>/state and {protocol.fleet_state_key(args.name)}"}[args.state]
         print(f"omnitwin serve: state on {state}, commands on omnitwin/<id>/cmd/<verb>, "
               "info on omnitwin/<id>/info", flush=True)
+        hints(server, args)
         viewer = _start_viewer(server, args)
         freeze_heap()
         while not stop.is_set() and not server.wait(0.1):
@@ -185,5 +222,6 @@ def serve(args: argparse.Namespace) -> int:
                   + (f" (recording failed: {recorder.error})" if recorder.error else ""), flush=True)
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-        log.info("stopped in %.2f s at t = %.2f s", time.monotonic() - t0,
-                 server.latest().t if server.latest() is not None else 0.0)
+        if started is not None:
+            log.info("stopped in %.2f s at t = %.2f s", time.monotonic() - t0,
+                     server.latest().t if server.latest() is not None else 0.0)

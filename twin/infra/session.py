@@ -76,11 +76,14 @@ def make_config(
     config_file: str | Path | None = None,
     mode: str = "peer",
     max_message_size: int | None = None,
+    open_timeout: float | None = None,
 ) -> zenoh.Config:
     """A ``mode`` (peer or client) config listening on ``listen`` and connecting to ``connect``.
 
     ``max_message_size`` [bytes] caps what the session takes in: Zenoh drops a larger message
-    while reassembling it, before it costs more memory than that.
+    while reassembling it, before it costs more memory than that. ``open_timeout`` [s] bounds
+    the handshake with each endpoint (Zenoh's default is 10 s: a frozen peer that accepts the
+    TCP connection and never answers holds the opening for that long).
 
     ``config_file`` (JSON5, Zenoh's own format) is read first; ``listen`` and ``connect``, when
     given, replace its endpoints. Without a file, scouting is off and a peer told no ``listen``
@@ -108,6 +111,8 @@ def make_config(
             listen = [EPHEMERAL_ENDPOINT]
     if max_message_size is not None:
         conf.insert_json5("transport/link/rx/max_message_size", json.dumps(int(max_message_size)))
+    if open_timeout is not None:
+        conf.insert_json5("transport/unicast/open_timeout", json.dumps(max(1, round(open_timeout * 1000))))
     for key, value in (("listen/endpoints", listen), ("connect/endpoints", connect)):
         endpoints = _endpoints(value)
         if endpoints:
@@ -126,13 +131,14 @@ def open_session(
     mode: str = "peer",
     wait: float = 0.0,
     max_message_size: int | None = None,
+    open_timeout: float | None = None,
 ) -> zenoh.Session:
     """Open a session (see :func:`make_config`); a clear :class:`SessionError` if it cannot.
 
     A Zenoh client cannot open until the node it connects to answers; with ``wait`` > 0 it
     tries again until ``wait`` seconds have passed (a peer opens at once and links later).
     """
-    conf = make_config(listen, connect, config_file, mode, max_message_size)
+    conf = make_config(listen, connect, config_file, mode, max_message_size, open_timeout)
     deadline = time.monotonic() + wait
     while True:
         try:

@@ -53,6 +53,11 @@ MAX_BACKLOG_TICKS = 4096
 """Most ticks the publisher holds, whatever the fleet's size."""
 QUERY_BUFFER = 1024
 """Most queries of one kind (commands, info) waiting in Zenoh for the front's thread."""
+QUERY_RATE = 2000.0
+"""Most queries of one kind the front's thread takes per second (in bursts of up to
+:data:`QUERY_BURST`); past it the thread waits, and Zenoh's buffer drops the oldest waiting
+queries, in Rust: a flood costs the interpreter, hence the twin's loop, a bounded share."""
+QUERY_BURST = 200
 
 
 class ZenohFront:
@@ -159,12 +164,21 @@ class ZenohFront:
     # -- queries in ---------------------------------------------------------------------------
 
     def _serve_queries(self, queryable: zenoh.Queryable, handle: Callable[[zenoh.Query], bool]) -> None:
-        """Take queries from ``queryable``'s ring buffer until it is undeclared."""
+        """Take queries from ``queryable``'s ring buffer until it is undeclared, at most
+        :data:`QUERY_RATE` a second."""
+        tokens, refilled = QUERY_BURST, time.monotonic()
         while True:
             try:
                 query = queryable.handler.recv()
             except zenoh.ZError:  # undeclared: the channel is closed
                 return
+            now = time.monotonic()
+            tokens = min(QUERY_BURST, tokens + (now - refilled) * QUERY_RATE)
+            refilled = now
+            if tokens < 1.0:  # over the rate: wait for a token (the ring drops what overflows meanwhile)
+                time.sleep((1.0 - tokens) / QUERY_RATE)
+                tokens, refilled = 1.0, time.monotonic()
+            tokens -= 1.0
             handed_over = False
             try:
                 handed_over = handle(query)
@@ -173,7 +187,6 @@ class ZenohFront:
             finally:
                 if not handed_over:
                     query.drop()  # finalised: the querier stops waiting for more replies
-            time.sleep(0)  # let the twin's loop have the interpreter between two queries of a flood
 
     def _robots(self, key_expr: zenoh.KeyExpr, kind: str) -> list[str]:
         """The served robots a query's key expression is for (one, or several for a wildcard)."""

@@ -67,8 +67,9 @@ __all__ = ["ServerError", "TwinServer"]
 log = logging.getLogger(__name__)
 
 RUNNING, PAUSED, STEPPING = "running", "paused", "stepping"
-APPLY_AT_ONCE = 256
-"""Most commands the loop applies in one wake-up."""
+APPLY_PER_PERIOD = 64
+"""Most commands the loop applies between two ticks; the rest wait in the queue (which,
+full, refuses at once as busy), so that a flood never costs the loop its period."""
 
 
 class ServerError(RuntimeError):
@@ -144,6 +145,7 @@ class TwinServer:
         self._command_observers = Observers("command observer")
         self._latest: Snapshot | None = None
         self._last_publish = -math.inf  # monotonic time of the last snapshot handed out
+        self._applied_since_tick = 0  # commands applied since the last tick
         self._extra_due: float | None = None  # when a snapshot of commands' effects is to be handed out
         self._lateness = _Ring(100_000)
         self._work = _Ring(100_000)
@@ -433,6 +435,7 @@ class TwinServer:
 
     def _tick(self, late: float) -> None:
         """One tick: drain commands -> controller + plant step -> snapshot -> observers."""
+        self._applied_since_tick = 0
         self._drain_commands()
         if self._clock != PAUSED and self._seq > 0:
             self._step()
@@ -488,12 +491,12 @@ class TwinServer:
     # -- commands, applied by the loop at a step boundary -----------------------------------
 
     def _drain_commands(self) -> bool:
-        """Apply the queued commands, at most :data:`APPLY_AT_ONCE` (the rest wait for the next
-        wake-up, so a flood never costs the loop a period); True if any was applied."""
+        """Apply the queued commands, up to :data:`APPLY_PER_PERIOD` since the last tick (the
+        rest wait for the next); True if any was applied."""
         changed: set[int] = set()
         every = False
         applied = 0
-        while applied < APPLY_AT_ONCE:
+        while self._applied_since_tick < APPLY_PER_PERIOD:
             try:
                 index, cmd, fut = self._commands.get_nowait()
             except queue.Empty:
@@ -501,6 +504,7 @@ class TwinServer:
             if not fut.set_running_or_notify_cancel():
                 continue  # withdrawn at its deadline: never applied
             applied += 1
+            self._applied_since_tick += 1
             try:
                 reply = self._apply(index, cmd, fut)
             except GainError as exc:  # gains the sampled loop cannot take: refused, nothing changed
@@ -516,7 +520,7 @@ class TwinServer:
                 changed.add(index)
         for i in range(len(self.robot_ids)) if every else changed:
             self._info[i] = self._fleet.robot_info(i)
-        if not self._commands.empty():
+        if not self._commands.empty() and self._applied_since_tick < APPLY_PER_PERIOD:
             self._wake.set()  # more to do at the next wake-up
         return applied > 0
 

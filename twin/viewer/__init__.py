@@ -10,9 +10,19 @@
 GUI, :mod:`twin.viewer.gui`) and :class:`LivePlots` (:mod:`twin.viewer.plots`).
 """
 
-from twin.viewer.app import Viewer, ViewerConfig
+from twin.viewer.app import Viewer, ViewerConfig, ViewerError, check_address
 from twin.viewer.gui import ControlPanel
 from twin.viewer.plots import LivePlots, PlotHistory
 from twin.viewer.scene import FleetScene, fleet_poses
 
-__all__ = ["ControlPanel", "FleetScene", "LivePlots", "PlotHistory", "Viewer", "ViewerConfig", "fleet_poses"]
+__all__ = [
+    "ControlPanel",
+    "FleetScene",
+    "LivePlots",
+    "PlotHistory",
+    "Viewer",
+    "ViewerConfig",
+    "ViewerError",
+    "check_address",
+    "fleet_poses",
+]

@@ -9,8 +9,10 @@ client that connects late is sent the whole current scene.
 
 from __future__ import annotations
 
+import errno
 import math
 import queue
+import socket
 import sys
 import threading
 import time
@@ -29,7 +31,34 @@ from twin.viewer.gui import ControlPanel
 from twin.viewer.plots import LivePlots
 from twin.viewer.scene import FleetScene
 
-__all__ = ["Viewer", "ViewerConfig"]
+__all__ = ["Viewer", "ViewerConfig", "ViewerError", "check_address"]
+
+
+class ViewerError(RuntimeError):
+    """The viewer cannot start: its address cannot be bound (a host that is not this
+    machine's, a name that does not resolve, a port in use)."""
+
+
+def check_address(host: str, port: int) -> None:
+    """``ViewerError`` unless ``host:port`` can be listened on now.
+
+    viser, given an address it cannot bind, tries the next 999 ports and then waits forever
+    for a server that never comes up; and given a port in use it moves to another one
+    silently. So the viewer checks first, and says what is wrong in one line.
+    """
+    try:
+        infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE)
+    except socket.gaierror as exc:
+        raise ViewerError(f"viewer host {host!r} does not resolve: {exc.strerror}") from None
+    family, kind, proto, _, address = infos[0]
+    with socket.socket(family, kind, proto) as probe:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            probe.bind(address)
+        except OSError as exc:
+            what = "is in use (pick another with --viewer-port)" if exc.errno == errno.EADDRINUSE else (
+                f"cannot be listened on: {exc.strerror}")
+            raise ViewerError(f"viewer address {host}:{port} {what}") from None
 
 
 @dataclass(frozen=True)
@@ -112,6 +141,7 @@ class Viewer:
         ids = list(self.twin.robot_ids)
         infos = [self.twin.info(rid) for rid in ids]
         cfg = self.config
+        check_address(cfg.host, cfg.port)
         self.server = viser.ViserServer(host=cfg.host, port=cfg.port, label=cfg.label, verbose=False)
         try:
             server = self.server
