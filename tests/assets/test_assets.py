@@ -8,8 +8,6 @@ import numpy as np
 import pytest
 
 from twin import assets
-
-# FIXME module import assets
 from twin.cli import main
 from twin.model.params import RobotParams
 

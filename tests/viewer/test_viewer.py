@@ -301,7 +301,7 @@ def test_panel_shows_changes_made_through_the_command_path(served):
     assert server.submit("robot0", "gains", {"kp": [4.0, 1.69, 1.69], "kv": [4.0, 2.6, 2.6]}).result(5)["ok"]
     # The panel's fields are updated one by one from an info poll: wait for each one seen.
     assert wait_for(lambda: panel.kp[0].value == 4.0 and panel.kv[0].value == 4.0
-                    and panel.loop_text[0].content == "ω_n = 2 rad/s, ζ = 1")
+                    and panel.loop_text[0].content.startswith("ω_n = 2 rad/s, ζ = 1;"))
     assert server.submit("robot0", "params", {"plant": {"m": 30.0, "k1": 3.0}}).result(5)["ok"]
     assert wait_for(lambda: panel.params["plant"]["m"].value == 30.0 and panel.k[0].value == 3.0
                     and panel.params["controller"]["m"].value == 22.0)

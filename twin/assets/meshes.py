@@ -43,6 +43,7 @@ __all__ = [
     "load_glb",
     "platform",
     "platform_underside",
+    "reach",
     "steering_axis",
     "wheel",
     "wheel_centres",
@@ -234,6 +235,23 @@ def build(params: RobotParams = RobotParams()) -> dict[str, trimesh.Scene]:
         "wheel2": wheel(params, 2),
         "ghost": ghost_scene,
     }
+
+
+def reach(params: RobotParams = RobotParams()) -> float:
+    """The radius [m] about the platform's point O (the origin of frame O) of a vertical
+    cylinder holding the whole robot at every caster angle: the platform's corners, and each
+    caster's parts and wheels swung about its steering axis."""
+    parts = build(params)
+    corners = parts["platform"].bounds[:, :2]
+    extent = float(np.max(np.hypot(corners[[0, 0, 1, 1], 0], corners[[0, 1, 0, 1], 1])))
+    for i in (1, 2):
+        bounds = parts[f"caster{i}"].bounds[:, :2]
+        swing = float(np.max(np.hypot(bounds[[0, 0, 1, 1], 0], bounds[[0, 1, 0, 1], 1])))
+        centres = wheel_centres(params, i)[:, :2]
+        r = getattr(params, f"r{i}")
+        swing = max(swing, float(np.max(np.hypot(np.abs(centres[:, 0]) + r, np.abs(centres[:, 1]) + WHEEL_WIDTH / 2))))
+        extent = max(extent, float(np.linalg.norm(steering_axis(params, i))) + swing)
+    return extent
 
 
 def glb(scene: trimesh.Scene) -> bytes:

@@ -6,8 +6,6 @@ import argparse
 from pathlib import Path
 
 from twin import assets
-
-# FIXME module import assets
 from twin.cli import CommandError
 from twin.cli._common import load_params
 from twin.model.params import RobotParams

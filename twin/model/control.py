@@ -85,6 +85,12 @@ class Gains:
         """Kv / (2 sqrt(Kp)) per axis [-] of the ideal closed loop (Eq 36)."""
         return self.kv / (2.0 * np.sqrt(self.kp))
 
+    def sampled_damping(self, period: float) -> np.ndarray:
+        """The damping ratio per axis [-] of the closed loop sampled at ``period`` T [s] (see
+        :meth:`sampled`): the smaller of its two poles', negative when the loop is unstable;
+        shape of ``kp``."""
+        return _sampled_damping(self.kp, self.kv, float(period)).reshape(self.kp.shape)
+
     def to_dict(self) -> dict[str, list]:
         return {"kp": self.kp.tolist(), "kv": self.kv.tolist()}
 

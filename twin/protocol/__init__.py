@@ -19,6 +19,7 @@ Values are SI: m, rad, s, N m; frames as in docs/model.md section 1 (world Xw-Yw
 
 from twin.protocol.commands import (
     CLOCK_VERBS,
+    DEFAULT_FRAME,
     FRAMES,
     MAX_RATE,
     MAX_STEPS,
@@ -95,6 +96,7 @@ __all__ = [
     "CLOCK_VERBS",
     "CMD_ALL",
     "COMMAND_RECORD_SCHEMA",
+    "DEFAULT_FRAME",
     "ENCODING",
     "FLEET",
     "FLEET_PER_ROBOT",

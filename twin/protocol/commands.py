@@ -31,6 +31,7 @@ from twin.protocol.wire import ProtocolError, bounded, decode, encode, integer
 
 __all__ = [
     "CLOCK_VERBS",
+    "DEFAULT_FRAME",
     "FRAMES",
     "MAX_RATE",
     "MAX_STEPS",
@@ -58,6 +59,8 @@ MIN_RATE = 0.01
 """Smallest real-time factor other than 0 (as fast as possible): 100 wall seconds per simulated second."""
 FRAMES = ("robot", "world")
 """Where a new trajectory starts: from the robot's current pose, or as defined in the world frame."""
+DEFAULT_FRAME = "robot"
+"""Where a trajectory starts when the command does not say: from where the robot is."""
 
 X = bounded(-WORKSPACE, WORKSPACE, "x [m]")
 Y = bounded(-WORKSPACE, WORKSPACE, "y [m]")
@@ -223,8 +226,9 @@ def _default(value: Any) -> Any:
 def _trajectory_struct(name: str) -> type[Struct]:
     params = trajectories.parameters(name)
     fields = [(p, _parameter_type(p, meta), _default(meta["default"])) for p, meta in params.items()]
-    fields.append(("frame", Annotated[Literal[FRAMES], Meta(description="robot: start from the robot's pose; world: "
-                                                                       "as defined in the world frame")], "robot"))
+    frame = Annotated[Literal[FRAMES], Meta(description="robot: start from the robot's pose; world: as defined "
+                                                        "in the world frame")]
+    fields.append(("frame", frame, DEFAULT_FRAME))
     cls = msgspec.defstruct(f"{name.capitalize()}Trajectory", fields, tag_field="name", tag=name, frozen=True,
                             forbid_unknown_fields=True, kw_only=True)
     cls.__doc__ = f"Track the {name} trajectory from now on."
@@ -242,7 +246,7 @@ class SetTrajectory:
     On the wire: ``{"name": ..., its parameters, "frame": ...}`` (:data:`TrajectoryMessage`)."""
 
     trajectory: trajectories.Trajectory = dataclasses.field(default_factory=trajectories.Table3)
-    frame: str = "robot"
+    frame: str = DEFAULT_FRAME
     verb: ClassVar[str] = "trajectory"
 
     def to_payload(self) -> dict[str, Any]:

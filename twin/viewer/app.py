@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 import viser
 
+from twin import assets
 from twin.model.params import RobotParams
 from twin.service.interface import Twin
 from twin.viewer.gui import ControlPanel
@@ -89,12 +90,30 @@ class ViewerConfig:
             raise ValueError(f"viewer port must be 0-65535, got {self.port!r}")
 
 
-def _framing(infos: list[dict[str, Any]]) -> tuple[np.ndarray, float]:
-    """Where the camera looks first (the middle of the fleet's start poses) and from how far [m]."""
-    starts = np.array([i["initial"]["q0"][:2] for i in infos if "initial" in i] or [[0.0, 0.0]])
-    centre = starts.mean(axis=0)
-    spread = float(np.max(np.linalg.norm(starts - centre, axis=1)))
-    return np.array([centre[0], centre[1], 0.1]), max(3.0, 1.6 * spread + 3.0)
+VIEW_DIRECTION = np.array([-0.55, -0.68, 0.48]) / np.linalg.norm([-0.55, -0.68, 0.48])
+"""From the target towards the camera when the viewer frames: behind and to the right of the
+robot's start heading (+Xw), about 29 degrees above the ground."""
+ASSUMED_ASPECT = 0.6
+"""The canvas's width over height the first camera is framed for, before a browser says (the
+canvas between the docked plots and panel of a 1280 x 800 window)."""
+FRAME_MARGIN = 1.15
+"""The framed circle's radius over the robots' reach: a little ground around them."""
+
+
+def framing(points: np.ndarray, reach: float, fov: float, aspect: float) -> tuple[np.ndarray, np.ndarray]:
+    """Camera position and look-at point [m, world frame] that show every robot whose point O
+    is in ``points`` (N, 2) [m] and whose parts are within ``reach`` [m] of it, for a camera of
+    vertical field of view ``fov`` [rad] on a canvas ``aspect`` = width / height.
+
+    The camera looks along :data:`VIEW_DIRECTION` at the middle of the robots' bounding box,
+    from just far enough that a sphere around them all fits the narrower field of view.
+    """
+    points = np.atleast_2d(np.asarray(points, dtype=float))
+    middle = (points.min(axis=0) + points.max(axis=0)) / 2
+    radius = FRAME_MARGIN * (float(np.max(np.linalg.norm(points - middle, axis=1))) + reach)
+    half = min(fov / 2, math.atan(math.tan(fov / 2) * aspect))
+    look_at = np.array([middle[0], middle[1], 0.15])
+    return look_at + radius / math.sin(half) * VIEW_DIRECTION, look_at
 
 
 def _params(info: dict[str, Any]) -> RobotParams:
@@ -123,6 +142,8 @@ class Viewer:
         self._stopped = threading.Event()
         self._thread: threading.Thread | None = None
         self._follow = False
+        self._framed: dict[int, tuple[float, np.ndarray]] = {}  # client: (aspect, position) framed for
+        self._frame_asked: dict[int, bool] = {}  # clients that asked to frame the selected robot
         self._errors: set[str] = set()
         self._observer = self.observe  # one bound method, so the twin can remove it by identity
         self._actions: queue.SimpleQueue[Callable[[], None]] = queue.SimpleQueue()  # GUI -> thread
@@ -146,9 +167,10 @@ class Viewer:
         try:
             server = self.server
             server.gui.configure_theme(control_width="large", dark_mode=False)
-            centre, distance = _framing(infos)
-            server.initial_camera.position = centre + distance * np.array([-0.55, -0.68, 0.48])
-            server.initial_camera.look_at = centre
+            self._starts = np.array([i["initial"]["q0"][:2] if "initial" in i else [0.0, 0.0] for i in infos])
+            self._reach = assets.reach(_params(infos[0]))
+            position, look_at = framing(self._starts, self._reach, server.initial_camera.fov, ASSUMED_ASPECT)
+            server.initial_camera.position, server.initial_camera.look_at = position, look_at
             self.scene = FleetScene(server, [_params(i) for i in infos], ids, trail_length=cfg.trail_length)
             self.panel = ControlPanel(server, self.twin, on_select=self._select, on_view=self._view)
             period = float(infos[0].get("period", 0.02))
@@ -156,6 +178,7 @@ class Viewer:
             with self.plot_panel.add_tab("Plots", viser.Icon.CHART_LINE):
                 self.plots = LivePlots(server.gui, window=cfg.plot_window, period=period)
             self.plot_panel.dock_left()
+            server.gui.main_panel.dock_right()
             self.plot_panel.set_width(400)
             self.panel.apply_info(infos[0])
         except BaseException:
@@ -222,6 +245,8 @@ class Viewer:
             self.scene.show_trails(bool(value))
         elif name == "clear_trails":
             self.scene.clear_trails()
+        elif name == "frame":
+            self._frame_asked[int(value)] = True
 
     def _run(self) -> None:
         cfg = self.config
@@ -242,6 +267,7 @@ class Viewer:
                     while not self._actions.empty():
                         self._actions.get_nowait()()
                     self._drain_plots()
+                    self._frame_clients()
                     snapshot = self._latest
                     if snapshot is not None and snapshot is not shown:
                         self._show(snapshot)
@@ -293,6 +319,32 @@ class Viewer:
         poses = self.scene.update(float(snapshot.t), np.atleast_2d(s.q), np.atleast_2d(s.theta), np.atleast_2d(s.xd))
         if self._follow:
             self._camera_follow(poses.platform_pos[self.scene.selected])
+
+    def _frame_clients(self) -> None:
+        """Frame the fleet for each browser that connected since, once its camera is known (the
+        canvas's shape decides the distance), and again when its canvas changes shape while the
+        camera is still where it was put; frame the selected robot for a browser that asked."""
+        assert self.server is not None and self.scene is not None
+        clients = self.server.get_clients()
+        for gone in set(self._framed) - set(clients):
+            del self._framed[gone]
+        for client_id, client in clients.items():
+            camera = client.camera
+            try:
+                fov, aspect, position = camera.fov, camera.aspect, np.asarray(camera.position)
+            except AssertionError:  # no camera message from this client yet
+                continue
+            asked = self._frame_asked.pop(client_id, False)
+            if client_id in self._framed and not asked:
+                framed_aspect, framed_position = self._framed[client_id]
+                moved = not np.allclose(position, framed_position, atol=1e-3)
+                if moved or math.isclose(aspect, framed_aspect, rel_tol=0.01):
+                    continue
+            points = self._starts if self.scene.poses is None else self.scene.poses.platform_pos[:, :2]
+            if asked:
+                points = points[self.scene.selected: self.scene.selected + 1]
+            camera.position, camera.look_at = framing(points, self._reach, fov, aspect)
+            self._framed[client_id] = (aspect, np.asarray(camera.position).copy())
 
     def _camera_follow(self, target: np.ndarray) -> None:
         assert self.server is not None

@@ -1,12 +1,15 @@
 """The control panel: every control sends a command through the twin's one command path.
 
 A change made here is a command like any Zenoh client's (``submit(robot, verb, payload)``);
-the panel never touches the simulation. It shows what the server reports instead of what was
-typed: :meth:`ControlPanel.apply_info` sets every control from the robot's ``info`` (called
-when a command is answered and every half second), so a change made by a Zenoh client shows
-here too. A control the user moved in the last second is left alone, so a slider does not
-jump back under the pointer while its command is on the way; a parameter or trajectory input
-keeps what was typed until its Apply button is pressed or the server's value changes.
+the panel never touches the simulation. It shows what the twin reports, not what was typed:
+:meth:`ControlPanel.apply_info` puts the robot's ``info`` into the controls (called when a
+command is answered and every half second), so a change made by a Zenoh client shows here
+too. A control is written only when the twin's value changed since it was last shown, or
+after the twin refused what the user typed there; and never within a second of the user
+moving it, so an input does not change under the cursor while its command is on the way. The
+inputs take any number: the twin decides, and a refusal is shown with its reason (as a
+notice to the user who sent it and on the panel's "refused" line) while the control returns
+to the twin's value. Their hints give the ranges the twin accepts.
 
 Controls: robot selector (a fleet), clock (play, pause, step, reset, real-time factor),
 view (camera follow, frames, trails), trajectory (every one of :mod:`twin.model.trajectory`, with
@@ -21,6 +24,7 @@ from __future__ import annotations
 
 import json
 import math
+import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import Future
@@ -29,9 +33,10 @@ from typing import Any
 import viser
 
 from twin.model import trajectory as trajectories
-from twin.model.control import GainError, Gains
+from twin.model.control import KP_MAX, KV_MAX, POORLY_DAMPED, GainError, Gains
 from twin.model.models import MODELS
-from twin.model.params import RobotParams
+from twin.model.params import RANGES, RobotParams
+from twin.protocol.commands import DEFAULT_FRAME, FRAMES, MAX_RATE, MIN_RATE
 from twin.service.interface import Twin
 
 __all__ = ["PAYLOAD_FOOTPRINT", "ControlPanel", "payload_inertia"]
@@ -39,6 +44,8 @@ __all__ = ["PAYLOAD_FOOTPRINT", "ControlPanel", "payload_inertia"]
 AXES = ("x", "y", "phi")
 MODES = ("ideal", "hardware")
 HOLD_AFTER_EDIT = 1.0  # seconds a control the user moved is not overwritten from info
+PRECISION = 6  # decimals a number input shows: the twin's values as they are, not rounded to a step
+_NOTHING = object()
 PAYLOAD_FOOTPRINT = (1.1, 0.6)
 """A payload is drawn as a uniform slab over the platform's footprint (Section 5.1) [m]."""
 
@@ -50,11 +57,24 @@ def payload_inertia(mass: float) -> float:
     return mass * (a * a + b * b) / 12.0
 
 
+def _range_hint(help_text: str | None, meta: dict[str, Any]) -> str:
+    """A trajectory parameter's help with the range the twin accepts, e.g. "travel speed, above 0, at most 5"."""
+    bounds = []
+    if "exclusiveMinimum" in meta:
+        bounds.append(f"above {meta['exclusiveMinimum']:g}")
+    elif "minimum" in meta:
+        bounds.append(f"at least {meta['minimum']:g}")
+    if "maximum" in meta:
+        bounds.append(f"at most {meta['maximum']:g}")
+    return ", ".join(filter(None, (help_text, *bounds)))
+
+
 class ControlPanel:
     """The GUI on ``server`` for ``backend``'s robots.
 
     ``on_select(index)`` is called when the user picks another robot; ``on_view`` with
-    ``("follow" | "frames" | "trails" | "clear_trails", value)`` for the view controls.
+    ``("follow" | "frames" | "trails" | "clear_trails", value)`` for the view controls and
+    ``("frame", client_id)`` for the browser that asked to frame the selected robot.
     """
 
     def __init__(
@@ -66,14 +86,18 @@ class ControlPanel:
         self.robot_ids = list(backend.robot_ids)
         self.on_select, self.on_view = on_select, on_view
         self.selected = 0
-        self._edited: dict[str, float] = {}
+        self._edited: dict[str, float] = {}  # control group: when the user last moved it [monotonic s]
+        self._shown: dict[str, Any] = {}  # control: the twin's value last put in it
+        self._refused: set[str] = set()  # control groups to rewrite from info: the twin refused them
+        self._refused_verb: str | None = None  # the verb of the refusal shown
         self._refresh_wanted = True
+        self._lock = threading.RLock()  # info (the viewer's thread) and GUI callbacks (viser's) both write controls
         self._info: dict[str, Any] = {}
         self._trajectory_seen: dict[str, Any] | None = None
-        self._seen_params: dict[str, dict[str, float]] = {}
         self.last_error: str | None = None
         gui = server.gui
         self.status = gui.add_markdown("connecting...")
+        self.refusal = gui.add_markdown("", visible=False)
         self.robot = gui.add_dropdown("Robot", self.robot_ids, initial_value=self.robot_ids[0],
                                       disabled=len(self.robot_ids) == 1, hint="the robot this panel acts on")
         self.robot.on_update(self._select)
@@ -98,8 +122,8 @@ class ControlPanel:
         self.step_n = gui.add_number("Step n", 1, min=1, max=100000, step=1, hint="periods per Step")
         self.reset = gui.add_button("Reset robot", icon=viser.Icon.REFRESH,
                                     hint="back to the initial pose, at rest; time goes on")
-        self.rate = gui.add_slider("Real-time factor", 0.0, 4.0, 0.05, 1.0,
-                                   marks=((0.0, "max"), 1.0, 2.0, 4.0), hint="0 = as fast as possible")
+        self.rate = self._number(gui, "Real-time factor", 1.0, 0.1,
+                                 f"simulated s per wall s: 0 (as fast as possible) or {MIN_RATE:g} to {MAX_RATE:g}")
         self.play.on_click(lambda e: self._send(e, "resume", {}))
         self.pause.on_click(lambda e: self._send(e, "pause", {}))
         self.step.on_click(lambda e: self._send(e, "step", {"n": int(self.step_n.value)}))
@@ -108,11 +132,14 @@ class ControlPanel:
 
     def _build_view(self, gui: viser.GuiApi) -> None:
         with gui.add_folder("View"):
+            self.frame_robot = gui.add_button("Frame robot", icon=viser.Icon.FOCUS_CENTERED,
+                                              hint="point the camera at the selected robot, close enough to see it")
             self.follow = gui.add_checkbox("Camera follow", False, hint="keep the selected robot in view")
             self.frames = gui.add_checkbox("Show frames", False, hint="platform frame O and caster frames Xi-Yi")
             self.trails = gui.add_checkbox("Show trails", True,
                                            hint="actual (blue), desired (green), steering axes 1 and 2")
             self.clear = gui.add_button("Clear trails")
+        self.frame_robot.on_click(lambda e: self.on_view("frame", e.client_id))
         self.follow.on_update(lambda e: self.on_view("follow", self.follow.value))
         self.frames.on_update(lambda e: self.on_view("frames", self.frames.value))
         self.trails.on_update(lambda e: self.on_view("trails", self.trails.value))
@@ -128,7 +155,7 @@ class ControlPanel:
     def _build_trajectory(self, gui: viser.GuiApi) -> None:
         names = list(trajectories.TRAJECTORIES)
         self.trajectory = gui.add_dropdown("Trajectory", names, initial_value=names[0])
-        self.frame = gui.add_dropdown("Start", ["robot", "world"], initial_value="robot",
+        self.frame = gui.add_dropdown("Start", list(FRAMES), initial_value=DEFAULT_FRAME,
                                       hint="robot: from the robot's pose now; world: as defined")
         self.trajectory_params = gui.add_folder("Parameters")
         self.apply_trajectory = gui.add_button("Track it", icon=viser.Icon.ROUTE)
@@ -138,14 +165,16 @@ class ControlPanel:
         self._fill_trajectory_inputs(self.trajectory.value, None)
 
     def _pick_trajectory(self, event: Any) -> None:
-        if event.client_id is not None:  # a user picked it: show its defaults
-            self._fill_trajectory_inputs(self.trajectory.value, None)
+        if event.client_id is not None:  # a user picked it: its defaults, as a command would have
+            with self._lock:
+                self._fill_trajectory_inputs(self.trajectory.value, None)
+                self.frame.value = DEFAULT_FRAME
 
     def _fill_trajectory_inputs(self, name: str, values: dict[str, Any] | None) -> None:
         """Inputs for trajectory ``name``'s parameters, set to ``values`` (default: its defaults)."""
         for handle in self.trajectory_inputs.values():
             handle.remove()
-        self.trajectory_inputs = {}
+        inputs: dict[str, Any] = {}
         gui = self.server.gui
         with self.trajectory_params:
             for pname, meta in trajectories.parameters(name).items():
@@ -157,39 +186,52 @@ class ControlPanel:
                 elif isinstance(meta["default"], (tuple, list)):
                     handle = gui.add_text(label, json.dumps([list(p) for p in value]), hint=hint)
                 else:
-                    low = meta.get("minimum", meta.get("exclusiveMinimum"))
-                    handle = gui.add_number(label, float(value), min=low, step=0.01, hint=hint)
-                self.trajectory_inputs[pname] = handle
+                    handle = self._number(gui, label, float(value), 0.01, _range_hint(hint, meta))
+                inputs[pname] = handle
+        self.trajectory_inputs = inputs
 
     def _build_gains(self, gui: viser.GuiApi) -> None:
         self.kp: list[Any] = []
         self.kv: list[Any] = []
         self.loop_text: list[Any] = []
         gui.add_markdown("Eq 34, a* = x_d'' + Kv e' + Kp e; per axis the ideal loop (Eq 36) has "
-                         "ω_n = sqrt(Kp) and ζ = Kv / (2 sqrt(Kp)).")
+                         "ω_n = sqrt(Kp) and ζ = Kv / (2 sqrt(Kp)). The twin refuses gains its "
+                         "sampled loop cannot hold at its period T (it needs Kp T/2 < Kv < 2/T).")
         for axis in AXES:
             with gui.add_folder(f"Axis {axis}"):
-                self.kp.append(gui.add_slider(f"Kp {axis}", 0.05, 25.0, 0.01, 1.69, hint="[1/s^2]"))
-                self.kv.append(gui.add_slider(f"Kv {axis}", 0.05, 25.0, 0.01, 2.6, hint="[1/s]"))
+                self.kp.append(self._number(gui, f"Kp {axis}", 1.69, 0.01, f"[1/s^2], above 0, at most {KP_MAX:g}"))
+                self.kv.append(self._number(gui, f"Kv {axis}", 2.6, 0.01, f"[1/s], above 0, at most {KV_MAX:g}"))
                 self.loop_text.append(gui.add_markdown(""))
         for handle in (*self.kp, *self.kv):
             handle.on_update(self._send_gains)
-        self._show_loop()
         with gui.add_folder("Driving gain factors (Eq 26)"):
-            self.k = [gui.add_slider(f"k{i}", 0.1, 5.0, 0.01, 2.6, hint="plant and controller together")
-                      for i in (1, 2)]
+            self.k = [self._number(gui, f"k{i}", 2.6, 0.01, "plant and controller together, "
+                                   f"{RANGES[f'k{i}'][0]:g} to {RANGES[f'k{i}'][1]:g}") for i in (1, 2)]
         for i, handle in enumerate(self.k, start=1):
             handle.on_update(lambda e, i=i, h=handle: self._edit(
                 e, f"k{i}", "params", {"plant": {f"k{i}": float(h.value)}, "controller": {f"k{i}": float(h.value)}}))
 
-    def _show_loop(self) -> None:
+    @staticmethod
+    def _number(gui: viser.GuiApi, label: str, value: float, step: float, hint: str) -> Any:
+        """A number input that takes whatever is typed (the twin checks it) and shows the
+        twin's value to :data:`PRECISION` decimals."""
+        handle = gui.add_number(label, value, step=step, hint=hint)
+        handle.precision = PRECISION
+        return handle
+
+    def _show_loop(self, gains: dict[str, Any], period: float) -> None:
+        """Beside each axis, the ideal loop's ω_n and ζ and the damping ratio of the loop
+        sampled at ``period`` [s], from the twin's ``gains``."""
         try:
-            gains = Gains([h.value for h in self.kp], [h.value for h in self.kv])
-        except GainError:
+            actual = Gains(gains["kp"], gains["kv"])
+        except (GainError, KeyError, TypeError, ValueError):
             return
+        sampled = actual.sampled_damping(period)
         for k, text in enumerate(self.loop_text):
-            text.content = (f"ω_n = {gains.natural_frequency[k]:.3g} rad/s, "
-                            f"ζ = {gains.damping_ratio[k]:.3g}")
+            held = f"ζ = {sampled[k]:.3g}" if sampled[k] > 0 else "unstable"
+            warn = " (poorly damped)" if 0 < sampled[k] < POORLY_DAMPED else ""
+            text.content = (f"ω_n = {actual.natural_frequency[k]:.3g} rad/s, ζ = {actual.damping_ratio[k]:.3g}; "
+                            f"sampled at T = {period * 1e3:g} ms: {held}{warn}")
 
     def _build_params(self, gui: viser.GuiApi) -> None:
         self.params: dict[str, dict[str, Any]] = {}
@@ -202,8 +244,8 @@ class ControlPanel:
                 self.models[side].on_update(lambda e, side=side: self._edit(
                     e, f"model.{side}", "model", {side: self.models[side].value}))
                 if side == "plant":
-                    self.payload = gui.add_number("Payload [kg]", 10.0, min=0.0, step=0.5,
-                                                  hint="a slab over the platform's footprint, plant only")
+                    self.payload = self._number(gui, "Payload [kg]", 10.0, 0.5,
+                                                "a slab over the platform's footprint, plant only")
                     self.add_payload = gui.add_button("Add payload to plant")
                     self.add_payload.on_click(self._send_payload)
                 else:
@@ -212,7 +254,8 @@ class ControlPanel:
                 with gui.add_folder("Parameters (Table 1)", expand_by_default=False):
                     defaults = RobotParams().to_dict()
                     self.params[side] = {
-                        name: gui.add_number(name, defaults[name], min=0.0, step=1e-4, hint=RobotParams.describe(name))
+                        name: self._number(gui, name, defaults[name], 1e-4, f"{RobotParams.describe(name)}, "
+                                           f"{RANGES[name][0]:g} to {RANGES[name][1]:g}")
                         for name in RobotParams.names()
                     }
                     button = gui.add_button(f"Apply to {side}")
@@ -224,42 +267,57 @@ class ControlPanel:
     def robot_id(self) -> str:
         return self.robot_ids[self.selected]
 
-    def _send(self, event: Any, verb: str, payload: dict[str, Any]) -> Future | None:
-        """Submit a command for the selected robot; a refusal is shown to the user who sent it."""
+    def _send(self, event: Any, verb: str, payload: dict[str, Any], group: str | None = None) -> Future | None:
+        """Submit a command for the selected robot. A refusal is shown to the user who sent it
+        and on the refusal line, and the controls of ``group`` go back to the twin's values."""
         client = getattr(event, "client", None)
         try:
             future = self.backend.submit(self.robot_id, verb, payload)
         except Exception as exc:  # refused before queueing (a bad payload)
-            self._notify(client, verb, str(exc))
+            self._refuse(client, verb, str(exc), group)
             return None
 
         def done(f: Future) -> None:
             try:
                 reply = f.result()
             except Exception as exc:
-                self._notify(client, verb, str(exc))
+                self._refuse(client, verb, str(exc), group)
             else:
-                if not reply.get("ok", False):
-                    self._notify(client, verb, str(reply.get("error", reply)))
+                if reply.get("ok", False):
+                    self._accepted(verb)
+                else:
+                    self._refuse(client, verb, str(reply.get("error", reply)), group)
             self._refresh_wanted = True
 
         future.add_done_callback(done)
         return future
 
-    def _notify(self, client: Any, verb: str, message: str) -> None:
-        self.last_error = message if message.startswith(f"{verb}: ") else f"{verb}: {message}"
+    def _refuse(self, client: Any, verb: str, message: str, group: str | None) -> None:
+        message = message.removeprefix(f"{verb}: ")
+        self.last_error = f"{verb}: {message}"
+        self.refusal.content = f"**{verb} refused**: {message}"
+        self.refusal.visible = True
+        self._refused_verb = verb
+        if group is not None:
+            self._refused.add(group)
+            self._edited.pop(group, None)
         if client is not None:
             client.add_notification(f"{verb} refused", message, color="red", auto_close_seconds=8.0)
 
-    def _edit(self, event: Any, key: str, verb: str, payload: dict[str, Any]) -> None:
+    def _accepted(self, verb: str) -> None:
+        """A command of ``verb`` was applied: a refusal of the same verb shown before is over."""
+        if self._refused_verb == verb:
+            self.refusal.visible = False
+            self._refused_verb = None
+
+    def _edit(self, event: Any, group: str, verb: str, payload: dict[str, Any]) -> None:
         """A control the user changed: send it and keep it from being overwritten for a moment."""
         if event.client_id is None:  # set from info, not by a user
             return
-        self._edited[key] = time.monotonic()
-        self._send(event, verb, payload)
+        self._edited[group] = time.monotonic()
+        self._send(event, verb, payload, group)
 
     def _send_gains(self, event: Any) -> None:
-        self._show_loop()
         self._edit(event, "gains", "gains", {"kp": [float(h.value) for h in self.kp],
                                              "kv": [float(h.value) for h in self.kv]})
 
@@ -270,91 +328,107 @@ class ControlPanel:
                 try:
                     payload[name] = json.loads(handle.value)
                 except json.JSONDecodeError as exc:
-                    self._notify(event.client, "trajectory", f"points: not a JSON list of [x, y, phi]: {exc}")
+                    self._refuse(event.client, "trajectory", f"points: not a JSON list of [x, y, phi]: {exc}", None)
                     return
             else:
                 payload[name] = handle.value
-        self._trajectory_seen = None
-        self._send(event, "trajectory", payload)
+        self._send(event, "trajectory", payload, "trajectory")
 
     def _send_params(self, event: Any, side: str) -> None:
         current = self.backend.info(self.robot_id).get(side, {}).get("params", {})
         changed = {name: float(h.value) for name, h in self.params[side].items()
                    if not math.isclose(float(h.value), float(current.get(name, math.nan)), rel_tol=1e-12)}
         if changed:
-            self._send(event, "params", {side: changed})
+            self._send(event, "params", {side: changed}, f"params.{side}")
 
     def _send_payload(self, event: Any) -> None:
         mass = float(self.payload.value)
         current = self.backend.info(self.robot_id).get("plant", {}).get("params")
-        if current is None or mass <= 0:
+        if current is None:
             return
-        self._send(event, "params", {"plant": {"m": current["m"] + mass, "I": current["I"] + payload_inertia(mass)}})
+        if not (math.isfinite(mass) and mass > 0):
+            self._refuse(event.client, "params", f"payload: must be a positive mass in kg, got {mass:g}", None)
+            return
+        self._send(event, "params", {"plant": {"m": current["m"] + mass, "I": current["I"] + payload_inertia(mass)}},
+                   "params.plant")
 
     def _send_match(self, event: Any) -> None:
         plant = self.backend.info(self.robot_id).get("plant", {}).get("params")
         if plant:
-            self._send(event, "params", {"controller": dict(plant)})
+            self._send(event, "params", {"controller": dict(plant)}, "params.controller")
 
     def _select(self, event: Any) -> None:
-        self.selected = self.robot_ids.index(self.robot.value)
-        self._trajectory_seen = None
-        self._seen_params = {}
-        self._edited.clear()
+        with self._lock:
+            self.selected = self.robot_ids.index(self.robot.value)
+            self._trajectory_seen = None
+            self._shown.clear()
+            self._edited.clear()
         self._refresh_wanted = True
         self.on_select(self.selected)
 
-    # -- showing the server's values -----------------------------------------------------
+    # -- showing the twin's values -------------------------------------------------------
 
     def refresh_due(self) -> bool:
         """True once after a command was answered or the robot changed."""
         wanted, self._refresh_wanted = self._refresh_wanted, False
         return wanted
 
-    def _fresh(self, key: str) -> bool:
-        return time.monotonic() - self._edited.get(key, -math.inf) > HOLD_AFTER_EDIT
+    def _fresh(self, group: str) -> bool:
+        return time.monotonic() - self._edited.get(group, -math.inf) > HOLD_AFTER_EDIT
+
+    def _put(self, group: str, name: str, handle: Any, value: Any) -> None:
+        """Show the twin's ``value`` in ``handle`` if the twin changed it since it was last shown
+        there, or the twin refused what was typed in ``group``; never while the user edits it."""
+        key = f"{group}/{name}"
+        if not self._fresh(group) or (group not in self._refused and self._shown.get(key, _NOTHING) == value):
+            return
+        handle.value = value
+        self._shown[key] = value
 
     def apply_info(self, info: dict[str, Any]) -> None:
-        """Set every control from the selected robot's ``info``."""
+        """Show the selected robot's ``info`` in the controls (see the module docstring)."""
+        with self._lock:
+            self._apply_info(info)
+
+    def _apply_info(self, info: dict[str, Any]) -> None:
         self._info = info
         verbs = info.get("verbs", ())
-        if self._fresh("rate") and "rate" in info:
-            self.rate.value = min(max(float(info["rate"]), self.rate.min), self.rate.max)
+        if "rate" in info:
+            self._put("rate", "factor", self.rate, float(info["rate"]))
         gains = info.get("gains", {})
-        if self._fresh("gains") and "kp" in gains and "kv" in gains:
-            for handles, values in ((self.kp, gains["kp"]), (self.kv, gains["kv"])):
-                for handle, value in zip(handles, values):
-                    handle.value = min(max(float(value), handle.min), handle.max)
-            self._show_loop()
+        if "kp" in gains and "kv" in gains:
+            for axis, kp, kv, kp_handle, kv_handle in zip(AXES, gains["kp"], gains["kv"], self.kp, self.kv):
+                self._put("gains", f"kp.{axis}", kp_handle, float(kp))
+                self._put("gains", f"kv.{axis}", kv_handle, float(kv))
+            self._show_loop(gains, float(info.get("period", 0.02)))
         for side in ("plant", "controller"):
             part = info.get(side, {})
             self.models[side].disabled = "model" not in verbs
-            if "model" in part and self._fresh(f"model.{side}"):
+            if "model" in part:
                 self.models[side].options = sorted({*self.models[side].options, part["model"]})
-                self.models[side].value = part["model"]
-            seen = self._seen_params.setdefault(side, {})
+                self._put(f"model.{side}", "model", self.models[side], part["model"])
             for name, value in part.get("params", {}).items():
-                # Only a value the server changed: an input being edited keeps its text until "Apply".
-                if name in self.params[side] and seen.get(name) != value:
-                    self.params[side][name].value = float(value)
-                    seen[name] = value
+                if name in self.params[side]:
+                    self._put(f"params.{side}", name, self.params[side][name], float(value))
         plant = info.get("plant", {}).get("params", {})
         for i, handle in enumerate(self.k, start=1):
-            if self._fresh(f"k{i}") and f"k{i}" in plant:
-                handle.value = min(max(float(plant[f"k{i}"]), handle.min), handle.max)
+            if f"k{i}" in plant:
+                self._put(f"k{i}", "k", handle, float(plant[f"k{i}"]))
         mode = str(info.get("mode", "ideal"))
         self.mode.disabled = "mode" not in verbs
-        if self._fresh("mode"):
-            self.mode.options = sorted({*MODES, mode})
-            self.mode.value = mode
+        self.mode.options = sorted({*MODES, mode})
+        self._put("mode", "mode", self.mode, mode)
         self.mode_text.content = self._describe_mode(info)
         traj = info.get("trajectory")
-        if isinstance(traj, dict) and traj != self._trajectory_seen and traj.get("name") in trajectories.TRAJECTORIES:
+        refused = "trajectory" in self._refused
+        if isinstance(traj, dict) and (traj != self._trajectory_seen or refused) and \
+                traj.get("name") in trajectories.TRAJECTORIES:
             self._trajectory_seen = traj
             self.trajectory.value = traj["name"]
             self._fill_trajectory_inputs(traj["name"], traj)
-            if traj.get("frame") in ("robot", "world"):
+            if traj.get("frame") in FRAMES:
                 self.frame.value = traj["frame"]
+        self._refused = {group for group in self._refused if not self._fresh(group)}
 
     @staticmethod
     def _describe_mode(info: dict[str, Any]) -> str:

@@ -1,5 +1,8 @@
 """Live plots of one robot over a sliding window: tracking errors, wheel torques, caster angles.
 
+Errors and torques are drawn in the SI scale that suits the window (m or mm or µm ..., the
+labels say which), so their ticks stay readable from metres to micrometres.
+
 :class:`PlotHistory` keeps the window (pure NumPy ring buffers, one entry per sampling
 instant); :class:`LivePlots` draws it with viser's uPlot charts.
 """
@@ -12,7 +15,29 @@ import numpy as np
 import viser
 import viser.uplot as uplot
 
-__all__ = ["LivePlots", "PlotHistory", "relative_caster_angles"]
+__all__ = ["SI_PREFIXES", "LivePlots", "PlotHistory", "relative_caster_angles", "si_scale"]
+
+SI_PREFIXES = ((1.0, ""), (1e-3, "m"), (1e-6, "µ"), (1e-9, "n"))
+"""The scales a chart's values are shown in, with their prefixes: m, mm, µm, nm (and rad, mrad ...)."""
+
+
+def si_scale(values: np.ndarray, current: float | None = None) -> tuple[float, str]:
+    """The scale and SI prefix to show ``values`` in: the largest of :data:`SI_PREFIXES` not above
+    their largest magnitude, so ticks read 1 to 999 (uPlot writes at most three decimals:
+    a sub-millimetre error in metres would read "0 / -0"). NaN ignored; all zero: no prefix.
+
+    With the ``current`` scale given, it is kept while the values stay within a factor of two
+    of its range, so labels do not flip back and forth on values near a boundary.
+    """
+    finite = np.abs(np.asarray(values, dtype=float))
+    finite = finite[np.isfinite(finite)]
+    peak = float(finite.max()) if finite.size else 0.0
+    if peak == 0.0:
+        return SI_PREFIXES[0]
+    for k, entry in enumerate(SI_PREFIXES):
+        if entry[0] == current and peak >= current / 2 and (k == 0 or peak < 2000 * current):
+            return entry
+    return next((entry for entry in SI_PREFIXES if peak >= entry[0]), SI_PREFIXES[-1])
 
 
 def relative_caster_angles(q: np.ndarray) -> np.ndarray:
@@ -91,19 +116,17 @@ class LivePlots:
         empty = np.zeros(0)
         time_axis = uplot.Axis(label="t [s]")
         x_scale = uplot.Scale(time=False, auto=True)
+        self._time_axis = time_axis
+        self._scale = {"errors": (1.0, ""), "torques": (1.0, "")}
         self.errors = gui.add_uplot(
-            (empty,) * 4,
-            (uplot.Series(label="t [s]"), _series("e_x [m]", _PALETTE[0]), _series("e_y [m]", _PALETTE[1]),
-             _series("e_phi [rad]", _PALETTE[2])),
+            (empty,) * 4, self._error_series(""),
             title="Tracking error (Eq 33)",
             scales={"x": x_scale, "y": uplot.Scale(auto=True)},
             axes=(time_axis, uplot.Axis(label="m, rad", size=60)),
             aspect=1.6,
         )
         self.torques = gui.add_uplot(
-            (empty,) * 5,
-            (uplot.Series(label="t [s]"),
-             *(_series(f"u_{w} [N m]", c) for w, c in zip(("r1", "l1", "r2", "l2"), _PALETTE))),
+            (empty,) * 5, self._torque_series(""),
             title="Wheel torques",
             scales={"x": x_scale, "y": uplot.Scale(auto=True)},
             axes=(time_axis, uplot.Axis(label="N m", size=60)),
@@ -119,6 +142,30 @@ class LivePlots:
             aspect=1.6,
         )
 
+    @staticmethod
+    def _error_series(prefix: str) -> tuple[uplot.Series, ...]:
+        return (uplot.Series(label="t [s]"), _series(f"e_x [{prefix}m]", _PALETTE[0]),
+                _series(f"e_y [{prefix}m]", _PALETTE[1]), _series(f"e_phi [{prefix}rad]", _PALETTE[2]))
+
+    @staticmethod
+    def _torque_series(prefix: str) -> tuple[uplot.Series, ...]:
+        return (uplot.Series(label="t [s]"),
+                *(_series(f"u_{w} [{prefix}N m]", c) for w, c in zip(("r1", "l1", "r2", "l2"), _PALETTE)))
+
+    def _rescale(self, name: str, values: np.ndarray) -> np.ndarray:
+        """``values`` in the chart's SI scale (:func:`si_scale`); the labels follow a new prefix."""
+        scale, prefix = si_scale(values, self._scale[name][0])
+        if prefix != self._scale[name][1]:
+            self._scale[name] = (scale, prefix)
+            chart = getattr(self, name)
+            if name == "errors":
+                chart.series = self._error_series(prefix)
+                chart.axes = (self._time_axis, uplot.Axis(label=f"{prefix}m, {prefix}rad", size=60))
+            else:
+                chart.series = self._torque_series(prefix)
+                chart.axes = (self._time_axis, uplot.Axis(label=f"{prefix}N m", size=60))
+        return values / scale
+
     def push(self, t: float, e: np.ndarray, u: np.ndarray, q: np.ndarray) -> None:
         """Add one instant of one robot (see :meth:`PlotHistory.push`)."""
         self.history.push(t, e, u, q)
@@ -128,8 +175,12 @@ class LivePlots:
         self.refresh()
 
     def refresh(self) -> None:
-        """Send the current window to the charts."""
+        """Send the current window to the charts, errors and torques each in the SI scale that
+        makes their ticks readable."""
         data = self.history.arrays()
+        errors = self._rescale("errors", data[:, 1:4])
+        torques = self._rescale("torques", data[:, 4:8])
+        data = np.concatenate([data[:, :1], errors, torques, data[:, 8:10]], axis=1)
         columns = tuple(np.ascontiguousarray(data[:, k]) for k in range(data.shape[1]))
         self.errors.data = columns[0:4]
         self.torques.data = (columns[0], *columns[4:8])

@@ -40,8 +40,6 @@ import numpy as np
 import viser
 
 from twin import assets
-
-# FIXME module import assets
 from twin.model.params import RobotParams
 
 __all__ = [
