@@ -37,7 +37,7 @@ from twin.infra import (
     query,
     tokens,
 )
-from twin.protocol import FleetState, State
+from twin.protocol import DEFAULT_FRAME, FleetState, State
 from twin.protocol.guard import Ignored, SequenceGuard
 
 __all__ = ["StateStream", "Subscription", "TwinClient", "TwinClientError"]
@@ -339,7 +339,7 @@ class TwinClient:
         payload = {k: list(v) for k, v in (("q0", q0), ("xv0", xv0)) if v is not None}
         return self.call("reset", payload)
 
-    def trajectory(self, name: str, frame: str = "robot", **params: Any) -> dict[str, Any]:
+    def trajectory(self, name: str, frame: str = DEFAULT_FRAME, **params: Any) -> dict[str, Any]:
         """Track trajectory ``name`` (see :mod:`twin.model.trajectory`) from now on, from the robot's
         pose (``frame="robot"``) or as defined in the world frame (``frame="world"``)."""
         return self.call("trajectory", {"name": name, "frame": frame, **params})
