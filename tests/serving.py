@@ -1,5 +1,5 @@
 """Helpers for tests that run a real twin server on loopback: free ports, a server with
-retries on "address in use", and waiting for conditions."""
+retries on "address in use"; :func:`tests.waiting.wait_for` is re-exported here."""
 
 from __future__ import annotations
 
@@ -8,12 +8,14 @@ import dataclasses
 import socket
 import subprocess
 import sys
-import time
 from collections.abc import Callable, Iterator
 from typing import Any
 
+from tests.waiting import wait_for
 from twin.service.config import ServerConfig
 from twin.service.server import ServerError, TwinServer
+
+__all__ = ["endpoint", "free_port", "running_server", "start_process", "wait_for"]
 
 
 def free_port() -> int:
@@ -45,19 +47,6 @@ def running_server(config: ServerConfig | None = None, attempts: int = 5, **chan
         finally:
             server.stop()
         return
-
-
-def wait_for(predicate: Callable[[], Any], timeout: float = 15.0, interval: float = 0.01,
-             what: str = "condition") -> Any:
-    """Poll ``predicate`` until it returns something truthy; AssertionError after ``timeout``."""
-    deadline = time.monotonic() + timeout
-    while True:
-        value = predicate()
-        if value:
-            return value
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out after {timeout} s waiting for {what}")
-        time.sleep(interval)
 
 
 def start_process(argv: Callable[[int], list[str]], ready: str = "listening on",

@@ -14,13 +14,13 @@ import shlex
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 import yaml
 
 from tests.serving import start_process
+from tests.waiting import wait_for
 from twin.cli import build_parser
 
 DOCKER = Path(__file__).resolve().parents[1] / "docker"
@@ -135,7 +135,7 @@ def local(argv: list[str], port: int) -> list[str]:
             for a in argv]
 
 
-@pytest.mark.timeout(60)
+@pytest.mark.timeout(120)
 def test_the_images_commands_run_directly() -> None:
     """The entry point with the image's CMD starts a twin; the image's health check, run the
     same way, says healthy (exit 0); once the twin is stopped it says unhealthy (exit 1)."""
@@ -146,13 +146,14 @@ def test_the_images_commands_run_directly() -> None:
     proc, port = start_process(lambda port: local(entry + cmd, port)[1:])
     try:
         health = [sys.executable, "-m", "twin", *local(check, port)[1:]]
-        deadline = time.monotonic() + 20
-        while True:
-            result = subprocess.run(health, capture_output=True, text=True, timeout=30)
-            if result.returncode == 0 or time.monotonic() > deadline:
-                break
-            time.sleep(0.5)
-        assert result.returncode == 0, result.stdout + result.stderr
+        tries: list[subprocess.CompletedProcess] = []
+
+        def healthy() -> subprocess.CompletedProcess | None:
+            tries.append(subprocess.run(health, capture_output=True, text=True, timeout=30))
+            return tries[-1] if tries[-1].returncode == 0 else None
+
+        result = wait_for(healthy, timeout=60, interval=0.0,  # each try is a process that takes a second
+                          what=lambda: f"a healthy check (last: {tries[-1].stdout + tries[-1].stderr!r})")
         assert result.stdout.startswith("healthy: ")
     finally:
         proc.send_signal(signal.SIGTERM)

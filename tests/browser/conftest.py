@@ -3,14 +3,14 @@ Zenoh port and its viewer on a free loopback port.
 
 Every test under tests/browser is marked ``browser`` (``pytest -m "not browser"`` skips them).
 Chromium runs headless on SwiftShader (WebGL in software, a few frames per second): tests
-wait for the scene instead of timing it. Screenshots go to ``artifacts/`` (gitignored).
+wait for the scene and for values (:func:`tests.waiting.wait_for`), never for a time, and
+every wait allows ``WAIT`` seconds. Screenshots go to ``artifacts/`` (gitignored).
 """
 
 from __future__ import annotations
 
 import os
 import socket
-import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,6 +25,11 @@ CHROMIUM_ARGS = [
     "--disable-background-networking", "--disable-component-update", "--disable-sync",
     "--enable-unsafe-swiftshader",
 ]
+WAIT = 60.0
+"""Seconds any browser wait allows: SwiftShader draws a few frames a second, fewer on a loaded
+2-core machine. A wait ends as soon as its condition holds, so this only bounds a failure."""
+FRAMES_JS = "() => new Promise((done) => requestAnimationFrame(() => requestAnimationFrame(done)))"
+"""Resolves once the page has drawn two more frames."""
 SCENE_PARTS = ("/fleet/platform", "/fleet/caster1", "/fleet/caster2", "/fleet/wheels1", "/fleet/wheels2")
 
 
@@ -52,6 +57,7 @@ def chromium(tmp_path_factory: pytest.TempPathFactory) -> Iterator[object]:
         context = p.chromium.launch_persistent_context(
             str(tmp_path_factory.mktemp("chromium-profile")), executable_path=CHROMIUM, headless=True,
             args=CHROMIUM_ARGS, viewport={"width": 1280, "height": 800})
+        context.set_default_timeout(WAIT * 1000)  # every page's locator actions and waits
         try:
             yield context
         finally:
@@ -98,12 +104,23 @@ def live_twin() -> Iterator[LiveTwin]:
         server.stop()  # type: ignore[attr-defined]
 
 
-def open_viewer(context: object, url: str, timeout: float = 45.0, size: tuple[int, int] = (960, 640),
+SOFTWARE_WEBGL_JS = """() => {
+  const canvas = document.createElement("canvas");
+  const gl = canvas.getContext("webgl2") || canvas.getContext("webgl");
+  const info = gl && gl.getExtension("WEBGL_debug_renderer_info");
+  const renderer = info ? String(gl.getParameter(info.UNMASKED_RENDERER_WEBGL)).toLowerCase() : "";
+  return ["swiftshader", "llvmpipe", "softpipe", "software"].some((name) => renderer.includes(name));
+}"""
+"""True when the page's WebGL runs in software: the test viser's client makes to show its notice."""
+
+
+def open_viewer(context: object, url: str, timeout: float = WAIT, size: tuple[int, int] = (960, 640),
                 close_notice: bool = True) -> object:
     """A new page of ``size`` pixels on the viewer, returned once the robot's parts are mounted
     in three.js. Small pages render faster on SwiftShader; screenshots ask for a bigger one.
     ``close_notice`` closes the client's software-WebGL notice (needed before clicking)."""
     page = context.new_page()  # type: ignore[attr-defined]
+    page.set_default_timeout(timeout * 1000)  # every locator action and wait of this page
     page.set_viewport_size({"width": size[0], "height": size[1]})
     page.goto(url)
     page.wait_for_function(
@@ -111,23 +128,12 @@ def open_viewer(context: object, url: str, timeout: float = 45.0, size: tuple[in
         arg=list(SCENE_PARTS), timeout=timeout * 1000,
     )
     # The client's notice about software WebGL (shown a few frames in) covers part of the
-    # panels and takes the clicks meant for them: close it.
-    if not close_notice:
+    # panels and takes the clicks meant for them: close it. The client shows it when its WebGL
+    # renderer is a software one, as SwiftShader is here: the same test says whether to wait.
+    if not close_notice or not page.evaluate(SOFTWARE_WEBGL_JS):
         return page
     notice = page.locator("#webgl-software-rendering")
-    try:
-        notice.wait_for(timeout=10000)
-    except Exception:  # no notice (hardware WebGL): nothing to close
-        return page
+    notice.wait_for(timeout=timeout * 1000)
     notice.locator(".mantine-Notification-closeButton").click()
-    notice.wait_for(state="detached", timeout=10000)
+    notice.wait_for(state="detached", timeout=timeout * 1000)
     return page
-
-
-def wait_until(predicate, timeout: float = 10.0, interval: float = 0.05, what: str = "condition") -> None:
-    """Poll ``predicate`` until it is true; fail with ``what`` after ``timeout`` seconds."""
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            pytest.fail(f"timed out after {timeout:g} s waiting for {what}")
-        time.sleep(interval)

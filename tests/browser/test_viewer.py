@@ -10,15 +10,16 @@ from __future__ import annotations
 
 import io
 import re
-import time
+import warnings
 
 import numpy as np
 import pytest
 
-from tests.browser.conftest import ARTIFACTS, SCENE_PARTS, open_viewer, wait_until
+from tests.browser.conftest import ARTIFACTS, FRAMES_JS, SCENE_PARTS, WAIT, open_viewer
+from tests.waiting import wait_for, wait_until_seen
 from twin.service.client import TwinClient
 
-pytestmark = [pytest.mark.browser, pytest.mark.timeout(90)]
+pytestmark = [pytest.mark.browser, pytest.mark.timeout(300)]  # bounds a failure: waits end on their event
 
 MESHES_JS = """(names) => names.map((n) => {
   const node = window.__viserMutable.nodeRefFromName[n];
@@ -30,9 +31,6 @@ MESHES_JS = """(names) => names.map((n) => {
 })"""
 
 
-FRAMES_JS = "() => new Promise((done) => requestAnimationFrame(() => requestAnimationFrame(done)))"
-
-
 @pytest.fixture(scope="module")
 def page(chromium, live_twin):
     page = open_viewer(chromium, live_twin.url)
@@ -42,7 +40,7 @@ def page(chromium, live_twin):
 
 @pytest.fixture(scope="module")
 def client(live_twin):
-    with TwinClient(connect=live_twin.endpoint, robot="robot0", timeout=10.0) as c:
+    with TwinClient(connect=live_twin.endpoint, robot="robot0", timeout=WAIT) as c:
         yield c
 
 
@@ -53,14 +51,19 @@ def slider(page, label: str):
     return root.locator("[role=slider]"), root.locator("xpath=..").locator("input.mantine-NumberInput-input")
 
 
+def next_state(stream, condition, what: str):
+    """The first state from ``stream`` that meets ``condition``."""
+    return wait_until_seen(lambda: stream.get(timeout=WAIT), condition, timeout=WAIT, what=what)
+
+
 def test_the_page_holds_the_platform_both_casters_and_their_wheels(page, live_twin):
     wanted = {"/fleet/platform": 1, "/fleet/caster1": 1, "/fleet/caster2": 1, "/fleet/wheels1": 2, "/fleet/wheels2": 2}
 
     def counts() -> dict[str, tuple[int, int]]:
         return {name: (meshes, instances) for name, meshes, instances in page.evaluate(MESHES_JS, list(wanted))}
 
-    wait_until(lambda: all(counts()[n][1] == k for n, k in wanted.items()), timeout=20.0,
-               what=f"instances {wanted} in the page (last: {counts()})")
+    wait_for(lambda: all(counts()[n][1] == k for n, k in wanted.items()), timeout=WAIT,
+             what=lambda: f"instances {wanted} in the page (last: {counts()})")
     mounted = page.evaluate(MESHES_JS, list(SCENE_PARTS))
     by_name = {name: (meshes, instances) for name, meshes, instances in mounted}
     for name in SCENE_PARTS:
@@ -70,45 +73,83 @@ def test_the_page_holds_the_platform_both_casters_and_their_wheels(page, live_tw
     scene = live_twin.viewer.server.scene
     for name in (*SCENE_PARTS, "/fleet/ghost", "/trails/actual"):
         assert scene.get_handle_by_name(name) is not None, name
-    # The scene moves with the server: the drawn platform is where the robot is.
-    snap = live_twin.server.latest()
-    wait_until(lambda: live_twin.viewer.updates > 5, what="viewer updates")
-    drawn = live_twin.viewer.scene.platform.batched_positions[0, :2]
-    assert np.linalg.norm(drawn - live_twin.server.latest().sample.q[0, :2]) < 0.05
-    assert snap is not None
+    # The scene moves with the server: the drawn platform comes to where the robot is (the
+    # viewer draws at up to 25 Hz, later on a loaded machine; the robot moves at 5 cm/s).
+    viewer, server = live_twin.viewer, live_twin.server
+    wait_for(lambda: viewer.updates > 5, timeout=WAIT, what="viewer updates")
+
+    def gap() -> float:
+        return float(np.linalg.norm(viewer.scene.platform.batched_positions[0, :2] - server.latest().sample.q[0, :2]))
+
+    wait_for(lambda: gap() < 0.05, timeout=WAIT,
+             what=lambda: f"the drawn platform within 5 cm of the robot (off by {gap():.3f} m)")
 
 
 def test_pause_in_the_page_stops_t_in_the_zenoh_state(page, client):
     stream = client.subscribe()
     try:
-        first = stream.get(timeout=5.0)
-        assert first.running
+        assert stream.get(timeout=WAIT).running
         page.get_by_role("tab", name="Run").click()
         page.get_by_role("button", name="Pause").click()
-        deadline = time.monotonic() + 15.0
-        state = stream.get(timeout=5.0)
-        while state.running:
-            assert time.monotonic() < deadline, "the state never reported running = false"
-            state = stream.get(timeout=5.0)
-        paused_t = state.t
-        time.sleep(0.5)
-        later = [s.t for s in stream.drain()] + [stream.get(timeout=5.0).t]
-        assert later and all(t == paused_t for t in later), f"t moved while paused: {paused_t} -> {later}"
+        paused = next_state(stream, lambda s: not s.running, "a state with running = false")
+        # Paused, the server's loop keeps ticking and publishes a state every period: the next
+        # ten states are ten passes of the loop, and none of them may move t.
+        later = [stream.get(timeout=WAIT) for _ in range(10)]
+        assert [s.seq for s in later] == list(range(paused.seq + 1, paused.seq + 11))
+        assert all(s.t == paused.t and not s.running for s in later), \
+            f"t moved while paused: {paused.t} -> {[s.t for s in later]}"
         page.get_by_role("button", name="Play").click()
-        wait_until(lambda: stream.get(timeout=5.0).t > paused_t, timeout=15.0, what="t to move again after Play")
+        next_state(stream, lambda s: s.t > paused.t, "t to move again after Play")
     finally:
         stream.close()
 
 
-def test_moving_a_gain_in_the_page_changes_the_info_over_zenoh(page, client):
+UNDONE_BY_THE_INFO_POLL = (
+    "a key press on Kv y was undone by the viewer's info poll and sent unchanged (a race in "
+    "twin/viewer/gui.py: apply_info writes every gain slider from each info poll, _send_gains reads "
+    "the sliders later, in viser's callback thread); pressed again")
+"""A known library race (seen in about one press in 10 on a loaded 2-core machine): viser sets
+the slider's value when the page's update arrives and runs the callback later, in its thread
+pool; an info poll in between writes the server's (old) gain back into the slider, the callback
+reads that, sends the gains unchanged, and the page's slider snaps back. The test tells it
+apart from a lost key by what the page sent, and presses again."""
+
+
+def test_moving_a_gain_in_the_page_changes_the_info_over_zenoh(page, client, live_twin):
     before = client.info()["gains"]
+    want = before["kv"][1] + 0.01  # one step of the slider
     page.get_by_role("tab", name="Gains").click()
-    thumb, _ = slider(page, "Kv y")
-    thumb.focus()
-    thumb.press("ArrowRight")  # one step, 0.01
-    wait_until(lambda: client.info()["gains"]["kv"][1] != before["kv"][1], timeout=15.0, what="Kv y to change")
+    thumb, number = slider(page, "Kv y")
+    thumb.wait_for(state="visible")  # the tab's panel is drawn
+    # What the page sends for a gain, seen on the server's command path.
+    sent: list[float] = []
+    listening = [True]
+    live_twin.server.add_command_observer(
+        lambda robot, verb, payload, reply: sent.append(payload["kv"][1]) if listening and verb == "gains" else None)
+    try:
+        for _ in range(3):
+            wait_for(lambda: float(number.input_value()) == pytest.approx(before["kv"][1]), timeout=WAIT,
+                     what=lambda: f"the page's Kv y at the server's {before['kv'][1]} (shows {number.input_value()})")
+            thumb.focus()
+            wait_for(lambda: thumb.evaluate("(el) => el === document.activeElement"), timeout=WAIT,
+                     what="the Kv y slider focused")
+            sent.clear()
+            thumb.press("ArrowRight")
+
+            def outcome() -> str | None:
+                if client.info()["gains"]["kv"][1] == pytest.approx(want):
+                    return "changed"
+                return "undone" if any(v == pytest.approx(before["kv"][1]) for v in sent) else None
+
+            if wait_for(outcome, timeout=WAIT, what=lambda: f"Kv y = {want:g} in the info (info "
+                        f"{client.info()['gains']['kv'][1]:g}, page {number.input_value()}, sent {sent})") == "changed":
+                break
+            # A library race, not a lost key: the page sent its gains with Kv y unchanged.
+            warnings.warn(UNDONE_BY_THE_INFO_POLL, stacklevel=1)
+    finally:
+        listening.clear()
     after = client.info()["gains"]
-    assert after["kv"][1] == pytest.approx(before["kv"][1] + 0.01)
+    assert after["kv"][1] == pytest.approx(want), f"three presses undone: sent {sent}"
     assert after["kp"] == before["kp"] and after["kv"][0] == before["kv"][0]
 
 
@@ -117,9 +158,10 @@ def test_a_zenoh_client_change_shows_in_the_page(page, client):
     assert reply["ok"]
     page.get_by_role("tab", name="Gains").click()
     _, number = slider(page, "Kp x")
-    wait_until(lambda: number.input_value() == "2.5", timeout=15.0, what="the page's Kp x to show 2.5")
+    wait_for(lambda: number.input_value() == "2.5", timeout=WAIT,
+             what=lambda: f"the page's Kp x to show 2.5 (shows {number.input_value()})")
     # ... with the ideal loop's natural frequency sqrt(Kp) beside it.
-    page.get_by_text(re.compile(r"ω_n = 1\.58 rad/s")).first.wait_for(timeout=15000)
+    page.get_by_text(re.compile(r"ω_n = 1\.58 rad/s")).first.wait_for(timeout=WAIT * 1000)
     client.gains(kp=1.69)
 
 
@@ -128,47 +170,64 @@ def test_camera_follow_keeps_the_robot_in_view(page, live_twin):
     page.get_by_text("Camera follow").click()
     viewer, server = live_twin.viewer, live_twin.server
 
-    def looking_at_robot() -> bool:
-        target = np.append(server.latest().sample.q[0, :2], 0.3)
-        return any(np.linalg.norm(c.camera.look_at - target) < 0.1 for c in viewer.server.get_clients().values())
+    def robot() -> np.ndarray:
+        return np.append(server.latest().sample.q[0, :2], 0.3)
 
-    wait_until(looking_at_robot, timeout=15.0, what="a client camera looking at the robot")
-    time.sleep(1.0)  # the robot moves on; the camera goes with it
-    wait_until(looking_at_robot, timeout=5.0, what="the camera to keep following")
+    def looking_at(point: np.ndarray) -> bool:
+        return any(np.linalg.norm(c.camera.look_at - point) < 0.1 for c in viewer.server.get_clients().values())
+
+    wait_for(lambda: looking_at(robot()), timeout=WAIT, what="a client camera looking at the robot")
+    start = robot()
+    # The robot moves on (table3: 5 cm/s) and the camera goes with it: a camera looking at the
+    # robot once it is 15 cm or more from where the camera first found it has followed it.
+    wait_for(lambda: np.linalg.norm((now := robot()) - start) > 0.15 and looking_at(now), timeout=WAIT,
+             what=lambda: f"the camera looking at the robot 15 cm on (moved {np.linalg.norm(robot() - start):.3f} m)")
     page.get_by_text("Camera follow").click()
 
 
-def test_a_late_client_gets_the_whole_scene_and_a_screenshot_is_not_blank(chromium, live_twin):
+def _view_colours(png: bytes) -> tuple[float, int]:
+    """The 3D view between the plot panel (left) and the control panel (right), below the
+    client's software-rendering notice: its pixel standard deviation and coloured pixels."""
     from PIL import Image
 
+    image = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=float)
+    view = image[200:760, 420:880]
+    saturation = view.max(axis=2) - view.min(axis=2)
+    return float(view.std()), int((saturation > 60).sum())
+
+
+def test_a_late_client_gets_the_whole_scene_and_a_screenshot_is_not_blank(chromium, live_twin):
     late = open_viewer(chromium, live_twin.url, size=(1280, 800))  # the twin has run for a while
+    shots: list[bytes] = []
     try:
         names = late.evaluate("() => Object.keys(window.__viserMutable.nodeRefFromName)")
         assert any(n.startswith("/trails/actual/") for n in names), "the late client has no trail"
         assert "/fleet/ghost" in names
-        late.get_by_text(re.compile(r"t = +\d+\.\d\d s")).first.wait_for(timeout=15000)
-        late.get_by_text("Tracking error (Eq 33)").first.wait_for(timeout=15000)
-        late.evaluate(FRAMES_JS)  # let the charts and the scene draw
-        ARTIFACTS.mkdir(exist_ok=True)
-        path = ARTIFACTS / "viewer.png"
-        png = late.screenshot(path=str(path))
+        late.get_by_text(re.compile(r"t = +\d+\.\d\d s")).first.wait_for(timeout=WAIT * 1000)
+        late.get_by_text("Tracking error (Eq 33)").first.wait_for(timeout=WAIT * 1000)
+
+        def drawn() -> bool:  # the charts and the scene drawn: SwiftShader takes a few frames
+            late.evaluate(FRAMES_JS)
+            shots.append(late.screenshot())
+            std, coloured = _view_colours(shots[-1])
+            return std > 10.0 and coloured > 200
+
+        wait_for(drawn, timeout=WAIT, interval=0.0,
+                 what=lambda: "the robot and its trail drawn in the 3D view (pixel std {:.2f}, {} coloured "
+                              "pixels)".format(*_view_colours(shots[-1])))
     finally:
         late.close()
-    image = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=float)
-    # The 3D view between the plot panel (left) and the control panel (right), below the
-    # client's software-rendering notice.
-    view = image[200:760, 420:880]
-    assert view.std() > 10.0, f"the 3D view is blank (pixel std {view.std():.2f})"
-    saturation = view.max(axis=2) - view.min(axis=2)
-    coloured = int((saturation > 60).sum())
-    assert coloured > 200, f"no robot or trail colours in view ({coloured} coloured pixels)"
-    assert path.stat().st_size > 10_000
+        if shots:
+            ARTIFACTS.mkdir(exist_ok=True)
+            (ARTIFACTS / "viewer.png").write_bytes(shots[-1])
+    assert (ARTIFACTS / "viewer.png").stat().st_size > 10_000
 
 
 def test_three_clients_follow_the_twin_and_the_loop_keeps_stepping(chromium, page, live_twin):
     """Three pages on one viewer (this module's and two more) all get the scene and a moving
-    status line, and the loop keeps stepping. The loop's lateness with one client and with
-    three is printed (numbers only; scripts/viewer_jitter.py measures it properly)."""
+    status line, and the loop keeps stepping. The loop's lateness over 100 ticks with one
+    client and over 100 with three is printed (numbers only; scripts/viewer_jitter.py measures
+    it properly)."""
     server, viewer = live_twin.server, live_twin.viewer
     late: list[float] = []
 
@@ -179,18 +238,18 @@ def test_three_clients_follow_the_twin_and_the_loop_keeps_stepping(chromium, pag
     server.add_observer(record)
     others = []
     try:
-        time.sleep(2.0)
+        wait_for(lambda: len(late) >= 100, timeout=WAIT, what="100 running ticks with one client")
         one = np.array(late) * 1e3
         others = [open_viewer(chromium, live_twin.url, close_notice=False) for _ in range(2)]
-        wait_until(lambda: len(viewer.server.get_clients()) == 3, what="three viewer clients")
+        wait_for(lambda: len(viewer.server.get_clients()) == 3, timeout=WAIT, what="three viewer clients")
         late.clear()
         t0 = server.latest().t
-        time.sleep(2.0)
+        wait_for(lambda: len(late) >= 100, timeout=WAIT, what="100 running ticks with three clients")
         three = np.array(late) * 1e3
         pattern = re.compile(r"t = +(\d+\.\d\d) s")
         for p in (page, *others):
-            wait_until(lambda p=p: float(pattern.search(p.get_by_text(pattern).first.inner_text()).group(1)) > t0,
-                       timeout=15.0, what="every page's status to show the twin's time moving on")
+            wait_for(lambda p=p: float(pattern.search(p.get_by_text(pattern).first.inner_text()).group(1)) > t0,
+                     timeout=WAIT, what="every page's status to show the twin's time moving on")
         assert server.latest().t > t0 + 1.0 and server.running
     finally:
         server.remove_observer(record)

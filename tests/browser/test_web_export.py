@@ -9,14 +9,14 @@ import shutil
 import signal
 import subprocess
 import sys
-import time
 from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from tests.browser.conftest import ARTIFACTS, SCENE_PARTS
+from tests.browser.conftest import ARTIFACTS, FRAMES_JS, SCENE_PARTS, WAIT
+from tests.waiting import wait_for
 from twin.cli import main
 
 REPO = Path(__file__).resolve().parents[2]
@@ -65,14 +65,14 @@ def _robot_pixels(png: bytes) -> tuple[int, tuple[int, int, int, int]]:
     return int(dark.sum()), (int(xs.min()), int(ys.min()), int(xs.max()), int(ys.max()))
 
 
-@pytest.mark.timeout(120)
+@pytest.mark.timeout(300)
 def test_index_lists_the_run_and_the_static_client_shows_the_robot(served: str, chromium, web_dir: Path) -> None:
     page = chromium.new_page()
     loaded: list[str] = []
     page.on("console", lambda m: loaded.append(m.text) if "File loaded" in m.text else None)
     page.goto(served)
     link = page.locator('tr[data-run="table3"] a.open')
-    link.wait_for(timeout=20_000)
+    link.wait_for(timeout=WAIT * 1000)
     assert "Section 6.2" in page.locator('tr[data-run="table3"]').inner_text()
     assert (web_dir / "client" / "index.html").exists(), "omnitwin web built the client"
 
@@ -80,25 +80,29 @@ def test_index_lists_the_run_and_the_static_client_shows_the_robot(served: str, 
     page.wait_for_url(re.compile(r"client/index\.html\?playbackPath="))
     page.wait_for_function(
         "(names) => window.__viserMutable && names.every(n => window.__viserMutable.nodeRefFromName[n])",
-        arg=list(SCENE_PARTS), timeout=60_000)
+        arg=list(SCENE_PARTS), timeout=WAIT * 1000)
     assert loaded, "the static client said it loaded the .viser file"
-    deadline = time.monotonic() + 60
-    pixels, box = 0, (0, 0, 0, 0)
-    while time.monotonic() < deadline:
-        page.wait_for_timeout(2000)
-        shot = page.screenshot()
-        pixels, box = _robot_pixels(shot)
-        if pixels > 500:
-            break
-    ARTIFACTS.mkdir(exist_ok=True)
-    (ARTIFACTS / "web_export_table3.png").write_bytes(shot)
-    assert pixels > 500, f"only {pixels} robot pixels in view (screenshot in artifacts/)"
+    shots: list[bytes] = []
+
+    def robot_in_view() -> bool:  # SwiftShader takes a few frames to draw the scene
+        page.evaluate(FRAMES_JS)
+        shots.append(page.screenshot())
+        return _robot_pixels(shots[-1])[0] > 500
+
+    try:
+        wait_for(robot_in_view, timeout=WAIT, interval=0.0,
+                 what=lambda: f"500 robot pixels in view (last {_robot_pixels(shots[-1])[0]}; see artifacts/)")
+    finally:
+        if shots:
+            ARTIFACTS.mkdir(exist_ok=True)
+            (ARTIFACTS / "web_export_table3.png").write_bytes(shots[-1])
+    box = _robot_pixels(shots[-1])[1]
     width, height = box[2] - box[0], box[3] - box[1]
     assert 0 < width < 700 and 0 < height < 500, f"the dark pixels are not one robot: box {box}"
     page.close()
 
 
-@pytest.mark.timeout(60)
+@pytest.mark.timeout(180)
 def test_index_explains_an_empty_folder(chromium, tmp_path: Path) -> None:
     root = tmp_path / "web"
     root.mkdir()

@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 
 from tests.serving import endpoint, free_port
+from tests.waiting import wait_until_seen
 from twin.service.client import TwinClient
 
 pytestmark = pytest.mark.timeout(60)
@@ -84,7 +85,7 @@ def test_serve_starts_in_under_two_seconds_answers_clients_and_stops_on_sigterm(
     try:
         ready = time.monotonic() - served.started
         with TwinClient(connect=endpoint(served.port)) as client:
-            state = client.subscribe().get(timeout=5)
+            state = client.subscribe().get(timeout=30)
             first_state = time.monotonic() - served.started
             assert state.k == 0 and not state.running
             assert client.step(10)["k"] == 10
@@ -105,10 +106,10 @@ def test_sigint_stops_a_running_fleet_cleanly():
     with TwinClient(connect=endpoint(served.port), robot="robot2") as client:
         assert client.robots() == ["robot0", "robot1", "robot2"]
         stream = client.subscribe()
-        first, later = stream.get(timeout=5), None
-        time.sleep(0.3)
-        later = stream.drain()[-1]
-        assert later.k > first.k and later.running
+        first = stream.get(timeout=30)
+        later = wait_until_seen(lambda: stream.get(timeout=30), lambda s: s.k > first.k + 10,
+                                what="ten more periods")
+        assert later.running
     t0 = time.monotonic()
     assert served.stop(signal.SIGINT) == 0
     assert time.monotonic() - t0 < 5.0

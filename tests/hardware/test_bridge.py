@@ -15,7 +15,8 @@ import jsonschema
 import numpy as np
 import pytest
 
-from tests.serving import free_port, running_server, wait_for
+from tests.serving import free_port, running_server
+from tests.waiting import wait_for
 from twin import protocol, sim
 from twin.cli import main
 from twin.hardware import board as hw
@@ -217,13 +218,13 @@ def _bridge_ready(server) -> bool:
     return server.info("robot0")["hardware"]["bridge_ready"]
 
 
-@pytest.mark.timeout(90)
+@pytest.mark.timeout(180)
 def test_table3_in_hardware_mode_tracks_the_path_deterministically():
     duration = 20.0
     runs = []
     for _ in range(2):
         with _hardware_server(duration=duration) as server, bridge_process(server.config.listen[0]) as bridge:
-            wait_for(lambda s=server: _bridge_ready(s), 20, what="the bridge")
+            wait_for(lambda s=server: _bridge_ready(s), 60, what="the bridge")
             rec = Recorder(server)
             with open_session(connect=server.config.listen[0]) as z:  # junk on the bridge's keys changes nothing
                 for raw in (b"{", b'{"schema": 1, "seq": 0, "v": [1e999, 0, 0, 0]}', b"[]"):
@@ -249,18 +250,18 @@ def test_table3_in_hardware_mode_tracks_the_path_deterministically():
     assert diff.max() > 1e-5  # and not the ideal run: the encoders' quantization is there
 
 
-@pytest.mark.timeout(60)
+@pytest.mark.timeout(150)
 def test_a_fleet_in_hardware_mode_keeps_real_time():
     """Two robots, a bridge each, the wall clock at T = 20 ms: the server's controller answers each
     robot's counts at its next tick and the bridges' torques arrive within the period."""
     config = ServerConfig(scenario="table3", mode="hardware", rate=1.0, paused=True, robots=2, spacing=2.0)
     with running_server(config) as server, bridge_process(server.config.listen[0]), \
             bridge_process(server.config.listen[0], "--robot", "robot1"):
-        wait_for(lambda: all(server.info(r)["hardware"]["bridge_ready"] for r in server.robot_ids), 20,
+        wait_for(lambda: all(server.info(r)["hardware"]["bridge_ready"] for r in server.robot_ids), 60,
                  what="both bridges")
         rec = Recorder(server)
         server.submit("robot0", "resume").result(5)
-        wait_for(lambda: rec.k() >= 150, 20, what="3 s")
+        wait_for(lambda: rec.k() >= 150, 60, what="3 s")
         server.submit("robot0", "pause").result(5)
     wall = rec.snaps[-1].wall - rec.snaps[0].wall
     assert abs(wall / ((rec.snaps[-1].k - rec.snaps[0].k) * T) - 1) < 0.05  # real time
@@ -273,25 +274,25 @@ def test_a_fleet_in_hardware_mode_keeps_real_time():
           f"{[{v: [s.bridge[i] for s in rec.snaps].count(v) for v in ('ok', 'hold', 'late')} for i in range(2)]}")
 
 
-@pytest.mark.timeout(90)
+@pytest.mark.timeout(180)
 def test_killing_the_bridge_brakes_the_robot_to_rest_and_a_new_bridge_resumes_control():
     with _hardware_server() as server:
         endpoint = server.config.listen[0]
         rec = Recorder(server)
         with bridge_process(endpoint) as bridge:
-            wait_for(lambda: _bridge_ready(server), 20, what="the bridge")
+            wait_for(lambda: _bridge_ready(server), 60, what="the bridge")
             server.submit("robot0", "resume").result(5)
-            wait_for(lambda: rec.k() >= 400, 30, what="k = 400")
+            wait_for(lambda: rec.k() >= 400, 60, what="k = 400")
             bridge.kill()
             bridge.wait(10)
         i_kill = len(rec.snaps) - 1
         k_kill = rec.snaps[i_kill].k
-        wait_for(lambda: rec.k() >= k_kill + 75, 30, what="1.5 s after the kill")
+        wait_for(lambda: rec.k() >= k_kill + 75, 60, what="1.5 s after the kill")
         i_restart = len(rec.snaps)
         with bridge_process(endpoint):
-            wait_for(lambda: rec.snaps[-1].bridge[0] == "ok", 30, what="control to resume")
+            wait_for(lambda: rec.snaps[-1].bridge[0] == "ok", 60, what="control to resume")
             k_back = rec.k()
-            wait_for(lambda: rec.k() >= k_back + 500, 30, what="10 s after the restart")
+            wait_for(lambda: rec.k() >= k_back + 500, 60, what="10 s after the restart")
             server.submit("robot0", "pause").result(5)
     k, status, xv, e, u = rec.arrays()
     speed = np.hypot(xv[:, 0], xv[:, 1])
@@ -314,7 +315,7 @@ def test_killing_the_bridge_brakes_the_robot_to_rest_and_a_new_bridge_resumes_co
     assert speed[-100:].max() > 0.03  # moving along the path again
 
 
-@pytest.mark.timeout(60)
+@pytest.mark.timeout(150)
 def test_the_watchdog_zeroes_the_voltages_when_the_controller_falls_silent():
     hardware = HardwareConfig(external_controller=True)
     with _hardware_server(hardware=hardware) as server:
@@ -322,7 +323,7 @@ def test_the_watchdog_zeroes_the_voltages_when_the_controller_falls_silent():
         rec = Recorder(server)
         with bridge_process(endpoint, "--watchdog", "5", "--lockstep-timeout", "0.05") as bridge, \
                 open_session(connect=endpoint) as z:
-            wait_for(lambda: _bridge_ready(server), 20, what="the bridge")
+            wait_for(lambda: _bridge_ready(server), 60, what="the bridge")
             reference = sim.build("table3")
             board = BoardClient(z, "robot0", source="tests")
             program = BoardController(prototype.PrototypeController(reference.controller, hw.BoardParams(), T,
@@ -342,7 +343,7 @@ def test_the_watchdog_zeroes_the_voltages_when_the_controller_falls_silent():
                 return answered
 
             first = drive(300, resume=True)
-            wait_for(lambda: rec.k() >= first[-1] + 75, 30, what="1.5 s of silence")
+            wait_for(lambda: rec.k() >= first[-1] + 75, 60, what="1.5 s of silence")
             again = drive(50)
             board.close()
             server.submit("robot0", "pause").result(5)
@@ -369,11 +370,11 @@ def test_the_watchdog_zeroes_the_voltages_when_the_controller_falls_silent():
           f"in {len(silent) * T:.1f} s")
 
 
-@pytest.mark.timeout(60)
+@pytest.mark.timeout(150)
 def test_the_external_controller_example_drives_the_twin_through_the_bridge_alone():
     with _hardware_server(hardware=HardwareConfig(external_controller=True)) as server, \
             bridge_process(server.config.listen[0]):
-        wait_for(lambda: _bridge_ready(server), 20, what="the bridge")
+        wait_for(lambda: _bridge_ready(server), 60, what="the bridge")
         run = subprocess.run([sys.executable, str(ROOT / "examples" / "external_controller.py"), "--connect",
                               server.config.listen[0], "--duration", "10", "--resume"],
                              capture_output=True, text=True, timeout=50)
@@ -393,7 +394,7 @@ def test_a_failing_bridge_stops_instead_of_holding_a_dead_token():
                 raise RuntimeError("a bug")
 
             bridge.core.on_state = broken
-            wait_for(lambda: not bridge.running, 10, what="the bridge to stop")
+            wait_for(lambda: not bridge.running, 60, what="the bridge to stop")
             assert isinstance(bridge.error, RuntimeError) and "internal error" in logs[-1]
         finally:
             bridge.stop()

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import threading
-import time
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -14,6 +13,7 @@ import pytest
 from mcap.reader import make_reader
 
 from tests.serving import endpoint, start_process
+from tests.waiting import wait_for
 from twin import sim
 from twin.cli import main
 from twin.io import recording
@@ -245,12 +245,14 @@ def test_serve_record_holds_every_tick_and_every_command(tmp_path: Path) -> None
             assert ask("omnitwin/r2/cmd/gains", b'{"kp": [-1, 2, 2], "kv": [3, 3, 3]}')["ok"] is False
             assert ask("omnitwin/r0/cmd/step", b'{"n": 40}')["ok"]
             assert ask("omnitwin/r0/cmd/resume")["ok"]
-            time.sleep(1.0)  # as fast as possible: thousands of ticks
+            wait_for(lambda: ask("omnitwin/r0/info")["k"] >= 1000, timeout=60, what="k = 1000")  # as fast as possible
             assert ask("omnitwin/r0/cmd/pause")["ok"]
             # a controller's D/A voltages on the hardware keys are recorded beside the states
             for seq in range(3):
                 z.put("omnitwin/r1/hw/dac", json.dumps({"seq": seq, "v": [0.5, -0.5, 0.25, 0.0]}))
-            time.sleep(0.5)
+            # The query follows the puts on the same link, at the same priority: once it is
+            # answered, the server has taken the three puts (and handed them to its recorder).
+            assert ask("omnitwin/r1/info")["robot"] == "r1"
     finally:
         proc.send_signal(signal.SIGTERM)
         out = proc.communicate(timeout=20)[0]

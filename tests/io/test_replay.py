@@ -14,20 +14,12 @@ from pathlib import Path
 import pytest
 
 from tests.serving import endpoint, free_port, start_process
+from tests.waiting import wait_for
 from twin.cli import main
 from twin.infra import open_session
 from twin.io.recording import open_recording
 from twin.io.replay import Player, ReplayError
 from twin.protocol import State
-
-
-def wait_for(predicate, timeout: float = 10.0, what: str = "condition"):
-    deadline = time.monotonic() + timeout
-    while not (value := predicate()):
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out after {timeout} s waiting for {what}")
-        time.sleep(0.01)
-    return value
 
 
 @pytest.fixture(scope="module")
@@ -46,27 +38,31 @@ def start_replay(path: Path, *extra: str) -> tuple[subprocess.Popen, str]:
 
 
 def query(session, key: str, payload: bytes | None = None) -> dict:
-    replies = [r.ok.payload.to_bytes() for r in session.get(key, payload=payload, timeout=5) if r.ok is not None]
+    replies = [r.ok.payload.to_bytes() for r in session.get(key, payload=payload, timeout=30) if r.ok is not None]
     assert len(replies) == 1, f"{key}: {replies}"
     return json.loads(replies[0])
 
 
-@pytest.mark.timeout(60)
+@pytest.mark.timeout(120)
 def test_replay_publishes_the_recorded_states_on_their_keys(recorded: Path) -> None:
     proc, where = start_replay(recorded, "--paused", "--speed", "0")
     got: list[tuple[str, dict]] = []
     try:
         with open_session(connect=where, mode="client") as z:
+            (replay_zid,) = z.info.peers_zid()  # a client opens once it is linked to the replay
             sub = z.declare_subscriber("omnitwin/*/state",
                                        lambda s: got.append((str(s.key_expr), json.loads(s.payload.to_bytes()))))
+            # The query follows the subscriber's declaration on the same link (declarations go
+            # at Zenoh's control priority, ahead of queries): its reply says the replay has the
+            # subscription, so no state it publishes from now on passes it by.
             info = query(z, "omnitwin/robot0/info")
             assert info["clock"] == "paused" and info["replay"]["file"] == str(recorded)
             assert info["scenario"] == "table2"
-            time.sleep(0.3)  # let the subscription reach the publisher
             assert query(z, "omnitwin/robot0/cmd/resume")["ok"]
-            assert proc.wait(20) == 0
-            wait_for(lambda: len(got) >= 101, 5, "101 states")
-            time.sleep(0.2)
+            assert proc.wait(60) == 0
+            # The link's close is read after every byte the replay sent on it: once this session
+            # has seen the link go, every state the replay published has arrived, or never will.
+            wait_for(lambda: replay_zid not in list(z.info.peers_zid()), what="the link to the replay to close")
             sub.undeclare()
     finally:
         if proc.poll() is None:
@@ -106,8 +102,11 @@ def test_player_pause_step_reset_and_refusals(recorded: Path) -> None:
     player = Player(rec, speed=0, paused=True)
     player.add_observer(snapshots.append)
     with player:
-        time.sleep(0.2)
-        assert player.played == 0, "paused at the first tick"
+        # The player's thread clears its wake event only in its paused wait (at speed 0 it has
+        # no other wait): once it has cleared one set here, it has held the first tick back.
+        player._wake.set()
+        wait_for(lambda: not player._wake.is_set(), what="the player's thread holding the first tick")
+        assert player.played == 0 and not snapshots, "paused at the first tick"
         reply = player.submit("robot0", "step", {"n": 5}).result(5)
         assert reply["ok"] and reply["completed"]
         assert player.played == 5 and [s.seq for s in snapshots] == [0, 1, 2, 3, 4]
@@ -144,7 +143,7 @@ def test_replay_into_the_viewer(recorded: Path) -> None:
     try:
         player.start()
         assert player.wait(20)
-        wait_for(lambda: viewer.updates > 0, 10, "a viewer update")
+        wait_for(lambda: viewer.updates > 0, what="a viewer update")
         assert viewer.scene is not None and viewer.scene.poses is not None
         assert viewer.scene.poses.platform_pos.shape == (1, 3)
     finally:
@@ -167,52 +166,79 @@ def test_cli_replay_errors_are_clear(tmp_path: Path, recorded: Path, capsys: pyt
 
 @pytest.mark.timeout(60)
 def test_replay_stops_cleanly_on_sigterm(recorded: Path) -> None:
-    proc, _ = start_replay(recorded, "--loop")
-    time.sleep(1.0)
-    proc.send_signal(signal.SIGTERM)
-    assert proc.wait(10) == 0
-    assert proc.stdout is not None and "played" in proc.stdout.read()
+    proc, where = start_replay(recorded, "--loop")
+    try:
+        with open_session(connect=where, mode="client") as z:  # playing, not only started
+            wait_for(lambda: query(z, "omnitwin/robot0/info")["replay"]["played"] > 10, what="ten ticks played")
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(30) == 0
+        assert proc.stdout is not None and "played" in proc.stdout.read()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
 
 
 def test_step_from_another_thread_waits_for_its_ticks(recorded: Path) -> None:
     player = Player(open_recording(recorded), speed=0, paused=True)
     with player:
         results = []
-        thread = threading.Thread(target=lambda: results.append(player.submit("robot0", "step", {"n": 50}).result(5)))
+        thread = threading.Thread(target=lambda: results.append(player.submit("robot0", "step", {"n": 50}).result(30)))
         thread.start()
-        thread.join(10)
+        thread.join(60)
         assert results and results[0]["ok"] and player.played == 50
 
 
-@pytest.mark.timeout(60)
-def test_keys_in_a_terminal_pause_resume_and_quit(recorded: Path) -> None:
+def start_in_a_terminal(recorded: Path, attempts: int = 5) -> tuple[subprocess.Popen, int, str]:
+    """``omnitwin replay --paused --loop`` with a pseudo-terminal for its stdin and output, on
+    a free loopback port (retried if it is taken); returned once it reads keys: the process,
+    the pty's master side and the endpoint."""
     import os
     import pty
+    import select
 
-    master, slave = pty.openpty()
-    where = f"tcp/127.0.0.1:{free_port()}"
-    proc = subprocess.Popen([sys.executable, "-m", "twin", "replay", str(recorded), "--paused", "--loop",
-                             "--no-viewer", "--listen", where], stdin=slave, stdout=slave, stderr=slave)
-    os.close(slave)
-    try:
-        import select
-
+    for _ in range(attempts):
+        master, slave = pty.openpty()
+        where = endpoint(free_port())
+        proc = subprocess.Popen([sys.executable, "-m", "twin", "replay", str(recorded), "--paused", "--loop",
+                                 "--no-viewer", "--listen", where], stdin=slave, stdout=slave, stderr=slave)
+        os.close(slave)
         out = b""
-        deadline = time.monotonic() + 20
+        deadline = time.monotonic() + 60
         while b"space: pause" not in out and time.monotonic() < deadline:  # it is up and reading keys
             if select.select([master], [], [], 0.5)[0]:
-                out += os.read(master, 1024)
-        assert b"space: pause" in out, out
+                try:
+                    out += os.read(master, 1024)
+                except OSError:  # the process exited and closed the terminal
+                    break
+            elif proc.poll() is not None:
+                break
+        if b"space: pause" in out:
+            return proc, master, where
+        if proc.poll() is None:
+            proc.kill()
+        proc.wait(10)
+        os.close(master)
+        if b"already in use" not in out:
+            raise AssertionError(f"omnitwin replay did not start: {out!r}")
+    raise AssertionError("no free port for omnitwin replay")
+
+
+@pytest.mark.timeout(120)
+def test_keys_in_a_terminal_pause_resume_and_quit(recorded: Path) -> None:
+    import os
+
+    proc, master, where = start_in_a_terminal(recorded)
+    try:
         with open_session(connect=where, mode="client") as z:
             assert query(z, "omnitwin/robot0/info")["clock"] == "paused"
             os.write(master, b" ")
-            wait_for(lambda: query(z, "omnitwin/robot0/info")["clock"] == "running", 5, "space resumes")
+            wait_for(lambda: query(z, "omnitwin/robot0/info")["clock"] == "running", what="space resumes")
             os.write(master, b"+")
-            wait_for(lambda: query(z, "omnitwin/robot0/info")["rate"] == 2.0, 5, "+ doubles the speed")
+            wait_for(lambda: query(z, "omnitwin/robot0/info")["rate"] == 2.0, what="+ doubles the speed")
             os.write(master, b" ")
-            wait_for(lambda: query(z, "omnitwin/robot0/info")["clock"] == "paused", 5, "space pauses")
+            wait_for(lambda: query(z, "omnitwin/robot0/info")["clock"] == "paused", what="space pauses")
             os.write(master, b"q")
-            assert proc.wait(10) == 0
+            assert proc.wait(30) == 0
     finally:
         if proc.poll() is None:
             proc.kill()

@@ -7,7 +7,8 @@ import time
 
 import pytest
 
-from tests.serving import endpoint, free_port, running_server, wait_for
+from tests.serving import endpoint, free_port, running_server
+from tests.waiting import wait_for
 from twin.service.client import StateStream, TwinClient, TwinClientError
 
 pytestmark = pytest.mark.timeout(60)
@@ -68,7 +69,7 @@ def test_subscriptions_by_callback_and_by_stream(server):
         client.subscribe(on_state, robot="*")
         stream = client.subscribe(robot="robot1")
         assert isinstance(stream, StateStream)
-        assert stream.get(timeout=5).robot == "robot1"
+        assert stream.get(timeout=30).robot == "robot1"
         wait_for(lambda: {"robot0", "robot1"} <= set(got), what="both robots")
         stream.close()
         with pytest.raises(TwinClientError, match="closed"):

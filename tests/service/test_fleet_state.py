@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import json
-import time
 
 import jsonschema
 import numpy as np
 import pytest
 
-from tests.serving import running_server, wait_for
+from tests.serving import running_server
+from tests.waiting import wait_for
 from twin import protocol
 from twin.infra import open_session
 from twin.protocol import FleetState, ProtocolError, State
@@ -119,8 +119,10 @@ def test_fleet_only_publishes_no_robot_topics():
             z.declare_subscriber("omnitwin/**", lambda s: received.append(str(s.key_expr)))
             fleet_keys: list[str] = []
             z.declare_subscriber(protocol.FLEET_STATE_ALL, lambda s: fleet_keys.append(str(s.key_expr)))
+            # A robot state of a tick would go out before the next tick's fleet state, on the same
+            # link, to the "**" subscriber declared first: twenty fleet states in, any robot state
+            # of the ticks before them would be in too.
             wait_for(lambda: len(fleet_keys) >= 20, what="fleet states")
-            time.sleep(0.2)
             with TwinClient(connect=server.config.listen[0]) as client:
                 info = client.info()
                 assert client.pause()["ok"]  # commands stay per robot

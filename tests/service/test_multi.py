@@ -21,24 +21,14 @@ import pytest
 import zenoh
 
 from tests.serving import endpoint, free_port, start_process
+from tests.waiting import wait_for
 from twin.infra import open_session
 from twin.service.client import TwinClient
 
-pytestmark = pytest.mark.timeout(120)
+pytestmark = pytest.mark.timeout(240)
 
 FLEET_A = ["a0", "a1"]
 FLEET_B = ["b0", "b1", "b2"]
-
-
-
-
-def wait_for(predicate, timeout: float, what: str):
-    deadline = time.monotonic() + timeout
-    while not (value := predicate()):
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out after {timeout} s waiting for {what}")
-        time.sleep(0.05)
-    return value
 
 
 def router_config(endpoint: str) -> zenoh.Config:
@@ -84,13 +74,13 @@ def ls(*connect: str) -> dict:
     return json.loads(out.stdout)
 
 
-def ls_until(condition, *connect: str, timeout: float = 15.0, what: str = "a listing") -> dict:
+def ls_until(condition, *connect: str, timeout: float = 60.0, what: str = "a listing") -> dict:
     """Run ``omnitwin ls`` until its listing meets ``condition``; that listing."""
     def attempt():
         listing = ls(*connect)
         return listing if condition(listing) else None
 
-    return wait_for(attempt, timeout, what)
+    return wait_for(attempt, timeout, interval=0.0, what=what)  # each attempt takes seconds
 
 
 def stop(proc: subprocess.Popen) -> None:
@@ -115,19 +105,19 @@ def test_two_servers_one_client_and_ls(router: str) -> None:
             sub = client.declare_subscriber(
                 "omnitwin/*/state", lambda s: seen.__setitem__(str(s.key_expr).split("/")[1], seen.get(
                     str(s.key_expr).split("/")[1], 0) + 1))
-            wait_for(lambda: set(seen) == {*FLEET_A, *FLEET_B}, 15, "states of both fleets")
+            wait_for(lambda: set(seen) == {*FLEET_A, *FLEET_B}, 60, what="states of both fleets")
             # commands reach either server through the router
             for rid in ("a1", "b2"):
-                replies = [json.loads(r.ok.payload.to_bytes()) for r in client.get(f"omnitwin/{rid}/info", timeout=5)
+                replies = [json.loads(r.ok.payload.to_bytes()) for r in client.get(f"omnitwin/{rid}/info", timeout=30)
                            if r.ok is not None]
                 assert [r["robot"] for r in replies] == [rid]
             fleets = {tuple(json.loads(r.ok.payload.to_bytes())["fleet"])
-                      for r in client.get("omnitwin/*/info", timeout=5) if r.ok is not None}
+                      for r in client.get("omnitwin/*/info", timeout=30) if r.ok is not None}
             assert fleets == {tuple(FLEET_A), tuple(FLEET_B)}
             sub.undeclare()
         # the client library reaches a robot of either server through the router alone
         for rid in ("a1", "b2"):
-            with TwinClient(connect=router, robot=rid, timeout=10) as twin:
+            with TwinClient(connect=router, robot=rid, timeout=30) as twin:
                 assert twin.info()["robot"] == rid
         # the bridge's liveliness token is listed beside its robot, and its health check passes
         listing = ls_until(lambda v: len(v["robots"]) == 5 and v["bridges"], router,
@@ -145,7 +135,7 @@ def test_two_servers_one_client_and_ls(router: str) -> None:
         b.send_signal(signal.SIGKILL)
         b.wait(10)
         killed = time.monotonic()
-        after = ls_until(lambda v: [r["robot"] for r in v["robots"]] == FLEET_A, router, timeout=10,
+        after = ls_until(lambda v: [r["robot"] for r in v["robots"]] == FLEET_A, router,
                          what="ls without the killed server's robots")
         gone_after = time.monotonic() - killed
         print(f"robots of the killed server gone from omnitwin ls after {gone_after:.2f} s")

@@ -1,7 +1,7 @@
 """The twin server in-process, over real Zenoh sessions on loopback, and without Zenoh.
 
 Most tests run the clock as fast as possible (rate 0) or paused; the one that checks the
-period counts messages for 2.5 s at rate 1.
+period times 125 messages at rate 1.
 """
 
 from __future__ import annotations
@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 import zenoh
 
-from tests.serving import running_server, wait_for
+from tests.serving import running_server
+from tests.waiting import wait_for, wait_until_seen
 from twin import protocol, sim
 from twin.cli import main as cli_main
 from twin.infra import open_session
@@ -26,12 +27,13 @@ from twin.service.config import ServerConfig
 from twin.service.server import TwinServer
 from twin.service.snapshot import Snapshot
 
-pytestmark = pytest.mark.timeout(60)
+pytestmark = pytest.mark.timeout(120)
 
 T = 0.02
 
 
 def _client(server: TwinServer, robot: str = "robot0", **kw) -> TwinClient:
+    kw.setdefault("timeout", 30.0)  # a bound on a reply that does not come; a reply that does ends the wait
     return TwinClient(connect=server.config.listen[0], robot=robot, **kw)
 
 
@@ -50,10 +52,12 @@ def test_state_arrives_at_the_period_on_a_plain_zenoh_subscriber():
             z.declare_subscriber("omnitwin/**/state", lambda s: received.append(
                 (str(s.key_expr), str(s.encoding), s.payload.to_bytes(), time.monotonic())))
             wait_for(lambda: received, what="a first state")
-            t0 = time.monotonic()
-            time.sleep(2.5)
-            arrived = sum(1 for r in received if t0 < r[3] <= t0 + 2.5)
-    assert abs(arrived - 2.5 / T) <= 0.1 * 2.5 / T  # 125 messages in 2.5 s, give or take the network's bunching
+            # Timing measured: the wall time the subscriber takes to receive 125 messages (past
+            # the first few, which may come bunched as the link starts).
+            n, skip = round(2.5 / T), 5
+            wait_for(lambda: len(received) > skip + n, timeout=60, what=f"{skip + n + 1} states")
+    elapsed = received[skip + n][3] - received[skip][3]
+    assert abs(elapsed - 2.5) <= 0.1 * 2.5  # 125 messages in 2.5 s, give or take the network's bunching
     assert all(r[0] == "omnitwin/robot0/state" and r[1] == "application/json" for r in received)
     states = [protocol.State.from_json(r[2]) for r in received]
     ks = [s.k for s in states]
@@ -107,13 +111,13 @@ def test_table2_served_over_zenoh_gives_the_errors_of_omnitwin_simulate(tmp_path
     states: dict[int, protocol.State] = {}
     with running_server(scenario="table2", paused=True, rate=0.0) as server, _client(server) as client:
         stream = client.subscribe()
-        first = stream.get(timeout=5)
+        first = stream.get(timeout=30)
         assert first.k == 0 and not first.running
         states[0] = first
         reply = client.step(steps)
         assert reply["k"] == steps and reply["completed"]
         while len(states) < steps + 1:
-            s = stream.get(timeout=5)
+            s = stream.get(timeout=30)
             states[s.k] = s
         assert stream.dropped == 0
     assert sorted(states) == list(range(steps + 1))
@@ -132,20 +136,22 @@ def test_table2_served_over_zenoh_gives_the_errors_of_omnitwin_simulate(tmp_path
 def test_pause_stops_t_and_step_advances_it_by_exactly_n_periods():
     with running_server(scenario="table3", rate=0.0) as server, _client(server) as client:
         stream = client.subscribe()
-        stream.get(timeout=5)
+        stream.get(timeout=30)
         paused = client.pause()
         assert paused["clock"] == "paused" and paused["robots"] == ["robot0"]
         t0, k0 = paused["t"], paused["k"]
         wait_for(lambda: [s for s in stream.drain() if s.clock == "paused"], what="a paused state")
-        held = [stream.get(timeout=2) for _ in range(5)]  # paused ticks keep publishing
+        held = [stream.get(timeout=30) for _ in range(5)]  # paused ticks keep publishing
         assert all(s.t == t0 and s.k == k0 and not s.running and s.clock == "paused" for s in held)
         stepped = client.step(7)
         assert stepped["k"] == k0 + 7 and stepped["t"] == pytest.approx(t0 + 7 * T, abs=1e-12)
         assert stepped["clock"] == "paused" and stepped["completed"]
-        wait_for(lambda: any(s.k == k0 + 7 for s in stream.drain()), what="the state after the step")
-        time.sleep(0.1)
-        after = stream.drain()
-        assert after and all(s.k == k0 + 7 and not s.running for s in after)
+        done = wait_until_seen(lambda: stream.get(timeout=30), lambda s: s.k == k0 + 7, what="the state after the step")
+        # Paused, the loop keeps ticking and publishing (one tick per period): five more ticks
+        # are five passes of the loop that must not have stepped.
+        after = [stream.get(timeout=30) for _ in range(5)]
+        assert [s.seq for s in after] == list(range(done.seq + 1, done.seq + 6))
+        assert all(s.k == k0 + 7 and not s.running for s in after), [s.k for s in after]
         assert client.resume()["clock"] == "running"
         wait_for(lambda: any(s.k > k0 + 20 for s in stream.drain()), what="the clock running again")
 
@@ -243,10 +249,11 @@ def test_rate_changes_the_pace_of_the_shared_clock():
     with running_server(scenario="table3", rate=1.0) as server, _client(server) as client:
         reply = client.rate(5.0)
         assert reply["rate"] == 5.0 and reply["robots"] == ["robot0"]
-        stream = client.subscribe()
-        first = stream.get(timeout=2)
-        time.sleep(0.6)
-        last = stream.drain()[-1]
+        stream = client.subscribe()  # after the rate's reply: every state is at rate 5
+        first = stream.get(timeout=30)
+        # Timing measured: simulated time over the server's wall time across 0.6 s of ticks.
+        last = wait_until_seen(lambda: stream.get(timeout=30), lambda s: s.wall - first.wall >= 0.6,
+                               what="a state 0.6 s of wall time after the first")
         pace = (last.t - first.t) / (last.wall - first.wall)
         assert 4.0 < pace < 5.5 and last.rate == 5.0
 
@@ -359,9 +366,9 @@ def test_bad_input_over_zenoh_is_refused_and_changes_nothing(live, verb, raw, me
 def test_a_wildcard_query_reaches_every_robot_and_is_answered(live):
     server, _ = live
     with open_session(connect=server.config.listen) as z:
-        replies = [json.loads(r.ok.payload.to_bytes()) for r in z.get("omnitwin/*/info", timeout=3) if r.ok]
+        replies = [json.loads(r.ok.payload.to_bytes()) for r in z.get("omnitwin/*/info", timeout=30) if r.ok]
         assert [r["robot"] for r in replies] == ["robot0"]
-        replies = [r for r in z.get("omnitwin/robot0/cmd/*", timeout=3)]
+        replies = [r for r in z.get("omnitwin/robot0/cmd/*", timeout=30)]
         assert len(replies) == 1
         reply = json.loads(replies[0].ok.payload.to_bytes())
         assert reply["ok"] is False and "unknown verb '*'" in reply["error"]
@@ -380,10 +387,14 @@ def test_liveliness_tokens_mark_every_served_robot():
     with running_server(robots=3, rate=0.0, paused=True) as server, _client(server) as client:
         assert client.robots() == ["robot0", "robot1", "robot2"]
         with open_session(connect=server.config.listen) as z:
+            seen: list[str] = []
             gone: list[str] = []
-            z.liveliness().declare_subscriber(protocol.ALIVE_ALL, lambda s: gone.append(str(s.key_expr))
-                                              if s.kind == zenoh.SampleKind.DELETE else None)
-            time.sleep(0.3)
+            z.liveliness().declare_subscriber(
+                protocol.ALIVE_ALL, lambda s: (gone if s.kind == zenoh.SampleKind.DELETE else seen).append(
+                    str(s.key_expr)), history=True)
+            # The tokens already there, reported to the new subscriber: it is in place.
+            wait_for(lambda: len(seen) == 3, what="the three tokens seen by the subscriber")
+            assert sorted(seen) == [protocol.alive_key(f"robot{i}") for i in range(3)]
             server.stop()
             wait_for(lambda: len(gone) == 3, what="the tokens to go")
         assert sorted(gone) == [protocol.alive_key(f"robot{i}") for i in range(3)]
@@ -403,11 +414,11 @@ def test_submit_is_the_one_command_path_and_info_reports_the_configuration():
         assert info["scenario"] == "table2" and info["period"] == T and info["clock"] == "paused"
         assert info["plant"]["params"]["k1"] == 1.0 and info["gains"] == {"kp": [1.0] * 3, "kv": [2.0] * 3}
         assert info["trajectory"]["name"] == "table2" and info["trajectory"]["frame"] == "world"
-        assert server.submit("robot0", "gains", {"kp": [2, 2, 2]}).result(2)["ok"]
+        assert server.submit("robot0", "gains", {"kp": [2, 2, 2]}).result(30)["ok"]
         assert server.info("robot0")["gains"]["kp"] == [2.0] * 3
-        bad = server.submit("robot9", "pause", {}).result(1)
+        bad = server.submit("robot9", "pause", {}).result(30)
         assert not bad["ok"] and "unknown robot 'robot9'" in bad["error"]
-        bad = server.submit("robot0", "gains", {"kp": float("nan")}).result(1)
+        bad = server.submit("robot0", "gains", {"kp": float("nan")}).result(30)
         assert not bad["ok"] and "finite" in bad["error"]
         with pytest.raises(KeyError, match="robot9"):
             server.info("robot9")
@@ -424,7 +435,7 @@ def test_observers_see_every_tick_and_a_raising_one_is_removed():
     with _local(scenario="table3", rate=0.0, paused=True) as server:
         server.add_observer(bad)
         server.add_observer(seen.append)
-        server.submit("robot0", "step", {"n": 30}).result(5)
+        server.submit("robot0", "step", {"n": 30}).result(30)
         wait_for(lambda: any(s.k == 30 for s in seen), what="k = 30")
         assert server.running and calls["bad"] == 1
     snap = next(s for s in seen if s.k == 30)
@@ -439,11 +450,11 @@ def test_observers_see_every_tick_and_a_raising_one_is_removed():
 def test_step_in_progress_refuses_another_and_pause_interrupts_it():
     with _local(scenario="table3", rate=1.0, paused=True) as server:
         long = server.submit("robot0", "step", {"n": 1000})
-        time.sleep(0.1)
-        again = server.submit("robot0", "step", {"n": 1}).result(2)
+        wait_for(lambda: server.info("robot0")["clock"] == "stepping", what="the long step under way")
+        again = server.submit("robot0", "step", {"n": 1}).result(30)
         assert not again["ok"] and "in progress" in again["error"]
-        assert server.submit("robot0", "pause").result(2)["ok"]
-        reply = long.result(2)
+        assert server.submit("robot0", "pause").result(30)["ok"]
+        reply = long.result(30)
         assert reply["ok"] and reply["completed"] is False and reply["k"] < 1000
 
 
@@ -452,12 +463,12 @@ def test_stop_answers_pending_commands_and_duration_ends_the_loop():
     server.start()
     assert server.wait(10)
     assert server.latest().k == 25 and server.latest().t == pytest.approx(0.5)
-    late = server.submit("robot0", "pause").result(1)
+    late = server.submit("robot0", "pause").result(30)
     assert not late["ok"] and "stopped" in late["error"]
     server.stop()
     with _local(rate=1.0, paused=True) as server:
         pending = server.submit("robot0", "step", {"n": 10_000})
-    reply = pending.result(1)
+    reply = pending.result(30)
     assert reply["ok"] is False and "stopped" in reply["error"]
 
 
@@ -473,5 +484,5 @@ def test_bad_configurations_are_refused_before_anything_starts():
 def test_robot_ids_can_be_chosen():
     with _local(robot_ids=["alpha", "beta"], rate=0.0, paused=True) as server:
         assert server.robot_ids == ["alpha", "beta"]
-        assert server.submit("beta", "gains", {"kv": 3}).result(2)["gains"]["kv"] == [3.0] * 3
+        assert server.submit("beta", "gains", {"kv": 3}).result(30)["gains"]["kv"] == [3.0] * 3
         assert server.info("alpha")["gains"]["kv"] == [2.6] * 3

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import queue
 import socket
 import threading
 import time
@@ -12,6 +13,8 @@ import pytest
 import viser
 import viser.transforms as vtf
 
+from tests.serving import running_server
+from tests.waiting import wait_for
 from twin import sim
 from twin.model import trajectory
 from twin.model.params import RobotParams
@@ -191,29 +194,37 @@ def test_payload_inertia_of_a_slab_over_the_footprint():
     assert payload_inertia(12.0) == pytest.approx(12.0 * (1.1**2 + 0.6**2) / 12)
 
 
-@pytest.mark.timeout(30)
 def test_scene_and_plots_follow_a_simulation_stepping_in_a_thread(viser_server):
     """The layout without the server: a Simulation steps in its own thread and the viewer's
-    parts are fed the same Sample, throttled like the viewer does."""
+    parts are fed the same Sample, in batches like the viewer's throttled updates. The
+    stepping thread hands its samples over a bounded queue, so it waits for the viewer side
+    (at most ``BATCH`` samples ahead) instead of either side sleeping: every run has at
+    least 400 / BATCH batches, on an idle machine or a loaded one."""
     simulation = sim.build("figure8")
     scene = FleetScene(viser_server, [RobotParams()], ["robot0"])
     plots = LivePlots(viser_server.gui, window=2.0, period=simulation.period)
-    latest: list = []
-    done = threading.Event()
+    BATCH = 20
+    samples: queue.Queue = queue.Queue(maxsize=BATCH)
 
     def loop() -> None:
-        while not done.is_set() and simulation.k < 400:
-            s = simulation.observe()
-            latest.append(s)
+        while simulation.k < 400:
+            samples.put(simulation.observe(), timeout=30)
             simulation.step()
-            time.sleep(0.002)
-        done.set()
+        samples.put(None, timeout=30)  # the end
 
-    thread = threading.Thread(target=loop)
+    thread = threading.Thread(target=loop, daemon=True)
     thread.start()
-    pushed = 0
-    while not done.is_set() or latest:
-        batch, latest[:] = list(latest), []
+    pushed, finished = 0, False
+    while not finished:
+        batch = [samples.get(timeout=30)]
+        while len(batch) < BATCH and batch[-1] is not None:
+            try:
+                batch.append(samples.get_nowait())
+            except queue.Empty:
+                break
+        if batch[-1] is None:
+            finished = True
+            batch.pop()
         for s in batch:
             plots.push(s.t, s.e, s.u, s.q)
         if batch:
@@ -222,12 +233,12 @@ def test_scene_and_plots_follow_a_simulation_stepping_in_a_thread(viser_server):
                 scene.update(s.t, s.q[None], s.theta[None], s.xd[None])
                 plots.refresh()
             pushed += 1
-        time.sleep(0.04)
-    thread.join()
+    thread.join(30)
+    assert not thread.is_alive()
     s = simulation.observe()
     scene.update(s.t, s.q[None], s.theta[None], s.xd[None])
     plots.refresh()
-    assert pushed >= 3
+    assert pushed >= 400 // BATCH
     np.testing.assert_allclose(scene.platform.batched_positions[0, :2], s.q[:2], atol=1e-6)
     t, e_x = plots.errors.data[0], plots.errors.data[1]
     assert len(t) == plots.history.capacity and t[-1] == pytest.approx(s.t - simulation.period)
@@ -257,15 +268,6 @@ def served():
         server.stop()
 
 
-def wait_for(predicate, timeout: float = 5.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.02)
-    return predicate()
-
-
 def test_viewer_config_is_checked():
     from twin.viewer import ViewerConfig
 
@@ -274,94 +276,95 @@ def test_viewer_config_is_checked():
             ViewerConfig(**bad)
 
 
-@pytest.mark.timeout(30)
+@pytest.mark.timeout(90)
 def test_viewer_draws_the_fleet_where_the_server_has_it(served):
     server, viewer = served
     assert viewer.url.startswith("http://127.0.0.1:")
-    assert wait_for(lambda: viewer.updates > 3)
+    wait_for(lambda: viewer.updates > 3, what="viewer updates")
     assert viewer.scene.platform.batched_positions.shape == (3, 3)
 
     def close() -> bool:
         drawn = viewer.scene.platform.batched_positions[:, :2]
         return bool(np.abs(drawn - server.latest().sample.q[:, :2]).max() < 0.02)
 
-    assert wait_for(close), "the drawn platforms lag the server by more than 2 cm"
+    wait_for(close, what="the drawn platforms within 2 cm of the server's")
     # The robots sit on a 2 m grid: robot2 starts at (0, 2).
     assert viewer.scene.platform.batched_positions[2, 1] == pytest.approx(2.0, abs=0.1)
-    assert wait_for(lambda: len(viewer.plots.history) > 10)
+    wait_for(lambda: len(viewer.plots.history) > 10, what="11 instants in the plots")
     viewer.stop()
     assert viewer.observe not in server._observers
 
 
-@pytest.mark.timeout(30)
+@pytest.mark.timeout(120)
 def test_panel_shows_changes_made_through_the_command_path(served):
     """What a Zenoh client changes (same submit path) shows in the panel within an info poll."""
     server, viewer = served
     panel = viewer.panel
-    assert server.submit("robot0", "gains", {"kp": [4.0, 1.69, 1.69], "kv": [4.0, 2.6, 2.6]}).result(5)["ok"]
+    assert server.submit("robot0", "gains", {"kp": [4.0, 1.69, 1.69], "kv": [4.0, 2.6, 2.6]}).result(30)["ok"]
     # The panel's fields are updated one by one from an info poll: wait for each one seen.
-    assert wait_for(lambda: panel.kp[0].value == 4.0 and panel.kv[0].value == 4.0
-                    and panel.loop_text[0].content == "ω_n = 2 rad/s, ζ = 1")
-    assert server.submit("robot0", "params", {"plant": {"m": 30.0, "k1": 3.0}}).result(5)["ok"]
-    assert wait_for(lambda: panel.params["plant"]["m"].value == 30.0 and panel.k[0].value == 3.0
-                    and panel.params["controller"]["m"].value == 22.0)
-    assert server.submit("robot0", "model", {"plant": "exact"}).result(5)["ok"]
-    assert wait_for(lambda: panel.models["plant"].value == "exact" and panel.models["controller"].value == "paper"
-                    and not panel.models["plant"].disabled)
-    reply = server.submit("robot0", "trajectory", {"name": "circle", "radius": 0.3}).result(5)
+    wait_for(lambda: panel.kp[0].value == 4.0 and panel.kv[0].value == 4.0
+             and panel.loop_text[0].content == "ω_n = 2 rad/s, ζ = 1", what="the new gains in the panel")
+    assert server.submit("robot0", "params", {"plant": {"m": 30.0, "k1": 3.0}}).result(30)["ok"]
+    wait_for(lambda: panel.params["plant"]["m"].value == 30.0 and panel.k[0].value == 3.0
+             and panel.params["controller"]["m"].value == 22.0, what="the new plant parameters in the panel")
+    assert server.submit("robot0", "model", {"plant": "exact"}).result(30)["ok"]
+    wait_for(lambda: panel.models["plant"].value == "exact" and panel.models["controller"].value == "paper"
+             and not panel.models["plant"].disabled, what="the exact plant model in the panel")
+    reply = server.submit("robot0", "trajectory", {"name": "circle", "radius": 0.3}).result(30)
     assert reply["ok"]
-    assert wait_for(lambda: panel.trajectory.value == "circle" and "radius" in panel.trajectory_inputs
-                    and panel.trajectory_inputs["radius"].value == 0.3)
+    wait_for(lambda: panel.trajectory.value == "circle" and "radius" in panel.trajectory_inputs
+             and panel.trajectory_inputs["radius"].value == 0.3, what="the circle of radius 0.3 in the panel")
     assert set(panel.trajectory_inputs) == set(trajectory.parameters("circle"))
-    assert server.submit("robot0", "rate", {"factor": 2.0}).result(5)["ok"]
-    assert wait_for(lambda: panel.rate.value == 2.0 and "ideal" in panel.mode_text.content)
+    assert server.submit("robot0", "rate", {"factor": 2.0}).result(30)["ok"]
+    wait_for(lambda: panel.rate.value == 2.0 and "ideal" in panel.mode_text.content, what="rate 2 in the panel")
     assert panel.mode.disabled
 
 
-@pytest.mark.timeout(30)
+@pytest.mark.timeout(120)
 def test_panel_buttons_send_commands_for_the_selected_robot(served):
     server, viewer = served
     panel = viewer.panel
     panel.robot.value = "robot2"  # as if picked in the GUI
     assert panel.robot_id == "robot2"
-    assert wait_for(lambda: viewer.scene.label.text == "robot2" and viewer.scene.selected == 2)
-    assert wait_for(lambda: panel._info.get("robot") == "robot2")
+    wait_for(lambda: viewer.scene.label.text == "robot2" and viewer.scene.selected == 2, what="robot2 selected")
+    wait_for(lambda: panel._info.get("robot") == "robot2", what="robot2's info in the panel")
     before = server.info("robot2")["plant"]["params"]
     panel.payload.value = 10.0
     panel.add_payload.value = True  # a click
-    assert wait_for(lambda: server.info("robot2")["plant"]["params"]["m"] == before["m"] + 10.0)
+    wait_for(lambda: server.info("robot2")["plant"]["params"]["m"] == before["m"] + 10.0, what="the payload added")
     after = server.info("robot2")
     assert after["plant"]["params"]["I"] == pytest.approx(before["I"] + payload_inertia(10.0))
     assert after["controller"]["params"]["m"] == before["m"]  # a mismatched controller
     assert server.info("robot0")["plant"]["params"]["m"] == before["m"]  # the others are untouched
     panel.copy_plant.value = True
-    assert wait_for(lambda: server.info("robot2")["controller"]["params"] == server.info("robot2")["plant"]["params"])
+    wait_for(lambda: server.info("robot2")["controller"]["params"] == server.info("robot2")["plant"]["params"],
+             what="the controller's parameters copied from the plant")
     # Trajectory: pick it, set a parameter, track it.
     panel.trajectory.value = "spin"
     panel._fill_trajectory_inputs("spin", None)
     panel.trajectory_inputs["rate"].value = -0.2
     panel.apply_trajectory.value = True
-    assert wait_for(lambda: server.info("robot2")["trajectory"]["name"] == "spin")
+    wait_for(lambda: server.info("robot2")["trajectory"]["name"] == "spin", what="the spin trajectory")
     assert server.info("robot2")["trajectory"]["rate"] == -0.2
     # Clock buttons act on the shared clock.
     panel.pause.value = True
-    assert wait_for(lambda: not server.latest().running)
+    wait_for(lambda: not server.latest().running, what="the clock paused")
     t = server.latest().t
     panel.step_n.value = 5
     panel.step.value = True
-    assert wait_for(lambda: server.latest().t == pytest.approx(t + 5 * server.period))
+    wait_for(lambda: server.latest().t == pytest.approx(t + 5 * server.period), what="five periods stepped")
     panel.play.value = True
-    assert wait_for(lambda: server.latest().running)
+    wait_for(lambda: server.latest().running, what="the clock running again")
 
 
-@pytest.mark.timeout(30)
+@pytest.mark.timeout(60)
 def test_a_refused_command_is_reported_and_changes_nothing(served):
     server, viewer = served
     panel = viewer.panel
     before = server.info("robot0")["gains"]
     future = panel._send(None, "gains", {"kp": [-1.0, 1.0, 1.0]})
-    assert future is not None and not future.result(5)["ok"]
-    assert wait_for(lambda: panel.last_error is not None)
+    assert future is not None and not future.result(30)["ok"]
+    wait_for(lambda: panel.last_error is not None, what="the refusal in the panel")
     assert "must be positive" in panel.last_error
     assert server.info("robot0")["gains"] == before
     panel.trajectory.value = "waypoints"
@@ -418,29 +421,25 @@ def test_omnitwin_serve_starts_the_viewer_and_prints_its_url():
         assert proc.wait(timeout=15) == 0
 
 
-@pytest.mark.timeout(60)
+@pytest.mark.timeout(150)
 def test_the_panel_shows_hardware_mode_and_the_bridge():
     """A server in hardware mode with a real bridge (twin.bridge on loopback Zenoh): the panel
     says so, and the status line carries the bridge's state."""
     from twin.hardware.bridge import Bridge, BridgeConfig
-    from twin.service.config import ServerConfig
-    from twin.service.server import TwinServer
     from twin.viewer import Viewer, ViewerConfig
 
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    server = TwinServer(ServerConfig(scenario="table3", mode="hardware", listen=[endpoint])).start()
-    try:
-        bridge = Bridge(BridgeConfig(connect=(endpoint,)), log=lambda text: None).start()
+    with running_server(scenario="table3", mode="hardware") as server:
+        bridge = Bridge(BridgeConfig(connect=tuple(server.config.listen)), log=lambda text: None).start()
         try:
             viewer = Viewer(server, ViewerConfig(port=free_port(), info_interval=0.2)).start()
             try:
                 panel = viewer.panel
-                assert wait_for(lambda: "bridge ready" in panel.mode_text.content, timeout=20)
+                wait_for(lambda: "bridge ready" in panel.mode_text.content, timeout=60,
+                         what="bridge ready in the panel")
                 assert "mode **hardware**" in panel.mode_text.content and panel.mode.value == "hardware"
-                assert wait_for(lambda: "bridge ok" in panel.status.content, timeout=20), panel.status.content
+                wait_for(lambda: "bridge ok" in panel.status.content, timeout=60,
+                         what=lambda: f"bridge ok in the status line (last: {panel.status.content!r})")
             finally:
                 viewer.stop()
         finally:
             bridge.stop()
-    finally:
-        server.stop()
