@@ -101,7 +101,7 @@ def test_frame_robot_brings_the_robot_back_into_view(page, paused_twin):
     viewer = paused_twin[1]
     wait_for(lambda: framed(where_drawn(page)), timeout=WAIT, what="the robot framed at first")
     for client in viewer.server.get_clients().values():  # move far away, as a user might have
-        client.camera.position = np.asarray(client.camera.position) + (30.0, 30.0, 10.0)
+        client.camera.position = np.asarray(client.camera.position) + np.array([30.0, 30.0, 10.0])
     wait_for(lambda: not framed(where_drawn(page)), timeout=WAIT, what="the robot out of the frame")
     page.get_by_role("tab", name="Run").click()
     page.get_by_role("button", name="Frame robot").click()
