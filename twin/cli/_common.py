@@ -24,6 +24,7 @@ from twin.model.params import RobotParams
 __all__ = [
     "add_gain_options",
     "add_model_options",
+    "check_viewer_address",
     "count",
     "gains",
     "load_params",
@@ -130,3 +131,17 @@ def write_output(path: Path | None, what: str, writer: Callable[..., object], *a
     except OSError as exc:
         raise CommandError(f"cannot write {what} {path}: {exc}") from None
     print(f"wrote {path}")
+
+
+def check_viewer_address(args: argparse.Namespace) -> None:
+    """Before anything starts: the viewer's address must be one this machine can listen on."""
+    if args.no_viewer:
+        return
+    try:
+        from twin.viewer import ViewerError, check_address
+    except ImportError:
+        return
+    try:
+        check_address(args.viewer_host, args.viewer_port)
+    except ViewerError as exc:
+        raise CommandError(str(exc)) from None

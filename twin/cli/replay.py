@@ -14,8 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from twin.cli import CommandError, freeze_heap
-from twin.cli._common import non_negative, port
-from twin.cli.serve import check_viewer_address
+from twin.cli._common import check_viewer_address, non_negative, port
 from twin.infra import DEFAULT_ENDPOINT
 
 KEYS = "space: pause/resume, + / -: speed x2 / /2, s: step, r: restart, q: quit"

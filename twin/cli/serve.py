@@ -15,6 +15,7 @@ from twin.cli import CommandError, freeze_heap
 from twin.cli._common import (
     add_gain_options,
     add_model_options,
+    check_viewer_address,
     count,
     gains,
     load_params,
@@ -130,20 +131,6 @@ def _start_viewer(server: Any, args: argparse.Namespace) -> Any:
         raise CommandError(str(exc)) from None
     print(f"omnitwin serve: viewer on {viewer.url}", flush=True)
     return viewer
-
-
-def check_viewer_address(args: argparse.Namespace) -> None:
-    """Before anything starts: the viewer's address must be one this machine can listen on."""
-    if args.no_viewer:
-        return
-    try:
-        from twin.viewer import ViewerError, check_address
-    except ImportError:
-        return
-    try:
-        check_address(args.viewer_host, args.viewer_port)
-    except ViewerError as exc:
-        raise CommandError(str(exc)) from None
 
 
 def hints(server: Any, args: argparse.Namespace) -> None:
