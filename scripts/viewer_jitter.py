@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 from _browser import CHROMIUM_ARGS, free_port
 
-from twin.cli import freeze_heap
+from twin.cli import tune_for_real_time
 from twin.service import ServerConfig, TwinServer
 from twin.viewer import Viewer, ViewerConfig
 
@@ -133,7 +133,7 @@ def main(seconds: float, scene_rate: float) -> None:
         time.sleep(1.0)
         report("no viewer", recorder.take(seconds), server.period)
         viewer = Viewer(server, ViewerConfig(port=free_port(), scene_rate=scene_rate)).start()
-        freeze_heap()  # as omnitwin serve does once everything is set up
+        tune_for_real_time()  # as omnitwin serve does once everything is set up
         try:
             time.sleep(1.0)
             report("viewer, no client", recorder.take(seconds), server.period)

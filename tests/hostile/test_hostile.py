@@ -261,15 +261,32 @@ def test_oversized_payloads_are_refused_before_they_cost_memory():
 
 
 def test_a_flood_of_commands_keeps_the_loop_on_its_period():
-    with running_server(scenario="table3", rate=1.0, command_queue=32) as server, _client(server) as client:
-        k0 = client.info()["k"]
-        key = protocol.cmd_key("robot0", "gains")
-        handlers = [client.session.get(key, payload=b'{"kp": 2}', timeout=10) for _ in range(2000)]
-        replies = [protocol.decode_reply(r.ok.payload.to_bytes()) for h in handlers for r in h if r.ok is not None]
+    """5000 gains queries sent without waiting, to ``omnitwin serve`` in a process of its own (as
+    a hostile peer would): each one answered is applied or busy, and meanwhile the loop keeps
+    stepping on its period: no tick lost from the state stream, none started more than five
+    periods late (each state says how late its tick started, measured by the server)."""
+    proc, port = start_process(lambda p: ["serve", "--no-viewer", "--listen", f"tcp/127.0.0.1:{p}"])
+    try:
+        with TwinClient(connect=f"tcp/127.0.0.1:{port}", timeout=10) as client:
+            start = client.info()["k"]  # past its start-up (the first ticks compile and warm caches)
+            wait_for(lambda: client.info()["k"] > start + 50, what="50 ticks served")
+            states = client.subscribe()
+            first = states.get(timeout=10)
+            key = protocol.cmd_key("robot0", "gains")
+            handlers = [client.session.get(key, payload=b'{"kp": 2}', timeout=20) for _ in range(5000)]
+            replies = [protocol.decode_reply(r.ok.payload.to_bytes()) for h in handlers for r in h if r.ok is not None]
+            last = client.info()["k"]
+            seen = [first]
+            while seen[-1].k < last:
+                seen.append(states.get(timeout=10))
         assert replies and all(r["ok"] or r.get("busy") for r in replies)
-        wait_for(lambda: client.info()["k"] > k0 + 25, what="the loop to keep ticking")
-        stats = server.stats()
-        assert server.running and stats["overruns"] <= max(5, 0.1 * stats["ticks"])
+        assert len(seen) > 25, "the loop stopped ticking"
+        assert [s.seq for s in seen] == list(range(first.seq, first.seq + len(seen))), "states lost"
+        late = max(s.late for s in seen)
+        assert late < 5 * first.period, f"a tick started {late * 1e3:.0f} ms late under the flood"
+    finally:
+        proc.terminate()
+        proc.wait(15)
 
 
 def test_past_a_full_queue_a_command_is_refused_at_once_as_busy():

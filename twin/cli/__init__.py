@@ -17,23 +17,35 @@ from typing import NoReturn
 
 from twin import __version__
 
-__all__ = ["CommandError", "build_parser", "freeze_heap", "main"]
+__all__ = ["SWITCH_INTERVAL", "CommandError", "build_parser", "main", "tune_for_real_time"]
 
 
 class CommandError(Exception):
     """A user-facing error: printed as one line, exit code 2."""
 
 
-def freeze_heap() -> None:
-    """Exempt what is alive now from the garbage collector, for a long-running command.
+SWITCH_INTERVAL = 0.001
+"""Seconds a thread holding the interpreter runs before another may take it, in a real-time
+command (Python's default is 5 ms)."""
 
-    A full collection walks every tracked object (with Numba and viser loaded some 140 000,
-    about 40 ms here), and a large fleet's allocations trigger one about once a second: a late
-    tick each. A command that has set everything up calls this once; the library never does,
-    so a server embedded in a notebook leaves the user's heap alone.
+
+def tune_for_real_time() -> None:
+    """Settle a long-running real-time command's process, once everything is set up.
+
+    - The heap: what is alive now is exempted from the garbage collector. A full collection
+      walks every tracked object (with Numba and viser loaded some 140 000, about 40 ms here),
+      and a large fleet's allocations trigger one about once a second: a late tick each.
+    - The interpreter's switch interval: :data:`SWITCH_INTERVAL`. The loop shares the
+      interpreter with the threads that take queries and send replies; under a flood of
+      queries they always want it, and each time the loop wakes it waits for one interval
+      before it runs: 5 ms at Python's default, a quarter of a 20 ms period.
+
+    The library never does either, so a server embedded in a notebook leaves the user's
+    process alone.
     """
     gc.collect()
     gc.freeze()
+    sys.setswitchinterval(SWITCH_INTERVAL)
 
 
 class _UsageError(Exception):

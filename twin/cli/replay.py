@@ -13,7 +13,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from twin.cli import CommandError, freeze_heap
+from twin.cli import CommandError, tune_for_real_time
 from twin.cli._common import check_viewer_address, non_negative, port
 from twin.infra import DEFAULT_ENDPOINT
 
@@ -132,7 +132,7 @@ def replay(args: argparse.Namespace) -> int:
             if sys.stdin.isatty():
                 print(f"omnitwin replay: {KEYS}", flush=True)
             player.start()
-            freeze_heap()
+            tune_for_real_time()
             while not stop.is_set() and not player.wait(0.1):
                 pass
         if player.error is not None:

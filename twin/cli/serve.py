@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from twin import protocol
-from twin.cli import CommandError, freeze_heap
+from twin.cli import CommandError, tune_for_real_time
 from twin.cli._common import (
     add_gain_options,
     add_model_options,
@@ -191,7 +191,7 @@ def serve(args: argparse.Namespace) -> int:
               "info on omnitwin/<id>/info", flush=True)
         hints(server, args)
         viewer = _start_viewer(server, args)
-        freeze_heap()
+        tune_for_real_time()
         while not stop.is_set() and not server.wait(0.1):
             pass
         if server.error is not None:

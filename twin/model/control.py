@@ -54,11 +54,12 @@ def _gain_vector(name: str, value: Any) -> np.ndarray:
         arr = np.full(3, float(arr))
     if arr.shape[-1:] != (3,):
         raise GainError(f"{name}: must have 3 entries (x, y, phi) per robot, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise GainError(f"{name}: must be finite, got {arr.tolist()}")
-    if np.any(arr <= 0):
-        raise GainError(f"{name}: must be positive, got {arr.tolist()}")
-    if np.any(arr > GAIN_LIMITS[name]):
+    low, high = (arr.min(), arr.max()) if arr.size else (1.0, 1.0)
+    if not (low > 0 and high <= GAIN_LIMITS[name]):  # NaN fails both: one pass in the usual case
+        if not np.all(np.isfinite(arr)):
+            raise GainError(f"{name}: must be finite, got {arr.tolist()}")
+        if low <= 0:
+            raise GainError(f"{name}: must be positive, got {arr.tolist()}")
         raise GainError(f"{name}: must be at most {GAIN_LIMITS[name]:g}, got {arr.tolist()}")
     arr.setflags(write=False)
     return arr

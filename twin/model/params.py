@@ -112,8 +112,8 @@ class ParameterSet:
         return type(self).from_dict(changes, base=self)
 
     def to_dict(self) -> dict[str, Any]:
-        """Every field by name."""
-        return dataclasses.asdict(self)  # type: ignore[call-overload]
+        """Every field by name (floats: no deep copy needed)."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}  # type: ignore[arg-type]
 
     @classmethod
     def from_toml(cls, path: str | Path) -> Any:

@@ -67,9 +67,11 @@ __all__ = ["ServerError", "TwinServer"]
 log = logging.getLogger(__name__)
 
 RUNNING, PAUSED, STEPPING = "running", "paused", "stepping"
-APPLY_PER_PERIOD = 64
-"""Most commands the loop applies between two ticks; the rest wait in the queue (which,
-full, refuses at once as busy), so that a flood never costs the loop its period."""
+APPLY_BUDGET = 0.2
+"""The share of a period the loop spends applying commands between two ticks, at most (wall
+time, the robot info they change included); the rest wait in the queue (which, full, refuses
+at once as busy), so that a flood never costs the loop its period. At least one command is
+applied each period, whatever it costs."""
 
 
 class ServerError(RuntimeError):
@@ -146,6 +148,7 @@ class TwinServer:
         self._latest: Snapshot | None = None
         self._last_publish = -math.inf  # monotonic time of the last snapshot handed out
         self._applied_since_tick = 0  # commands applied since the last tick
+        self._applying_since_tick = 0.0  # wall seconds spent applying them
         self._extra_due: float | None = None  # when a snapshot of commands' effects is to be handed out
         self._lateness = _Ring(100_000)
         self._work = _Ring(100_000)
@@ -435,7 +438,7 @@ class TwinServer:
 
     def _tick(self, late: float) -> None:
         """One tick: drain commands -> controller + plant step -> snapshot -> observers."""
-        self._applied_since_tick = 0
+        self._applied_since_tick, self._applying_since_tick = 0, 0.0
         self._drain_commands()
         if self._clock != PAUSED and self._seq > 0:
             self._step()
@@ -491,12 +494,14 @@ class TwinServer:
     # -- commands, applied by the loop at a step boundary -----------------------------------
 
     def _drain_commands(self) -> bool:
-        """Apply the queued commands, up to :data:`APPLY_PER_PERIOD` since the last tick (the
-        rest wait for the next); True if any was applied."""
+        """Apply the queued commands, for up to :data:`APPLY_BUDGET` of a period since the last
+        tick (the rest wait for the next); True if any was applied."""
         changed: set[int] = set()
         every = False
         applied = 0
-        while self._applied_since_tick < APPLY_PER_PERIOD:
+        budget = APPLY_BUDGET * (self._wall_period() or self.period)
+        start = time.monotonic()
+        while self._applied_since_tick == 0 or self._applying_since_tick + (time.monotonic() - start) < budget:
             try:
                 index, cmd, fut = self._commands.get_nowait()
             except queue.Empty:
@@ -520,7 +525,8 @@ class TwinServer:
                 changed.add(index)
         for i in range(len(self.robot_ids)) if every else changed:
             self._info[i] = self._fleet.robot_info(i)
-        if not self._commands.empty() and self._applied_since_tick < APPLY_PER_PERIOD:
+        self._applying_since_tick += time.monotonic() - start
+        if not self._commands.empty() and self._applying_since_tick < budget:
             self._wake.set()  # more to do at the next wake-up
         return applied > 0
 
