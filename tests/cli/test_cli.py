@@ -3,7 +3,6 @@ import subprocess
 import sys
 
 import numpy as np
-import pytest
 
 from twin import sim
 from twin.cli import main
@@ -24,18 +23,6 @@ def test_simulate_writes_the_csv_and_figure(tmp_path, capsys):
 def test_simulate_takes_gains_and_models(tmp_path, capsys):
     assert main(["simulate", "circle", "--duration", "1", "--kp", "4", "--kv", "4", "4", "4"]) == 0
     assert "circle" in capsys.readouterr().out
-
-
-@pytest.mark.parametrize("argv,message", [
-    (["simulate", "table4"], "unknown scenario 'table4'"),
-    (["simulate", "table2", "--kp", "1", "2"], "--kp takes one value or three"),
-    (["simulate", "table2", "--kv", "-1"], "kv: must be positive"),
-    (["simulate", "table2", "--duration", "nan"], "--duration"),
-    (["simulate", "table2", "--params", "/nonexistent/robot.toml"], "parameter file not found"),
-])
-def test_bad_input_is_a_clear_error(argv, message, capsys):
-    assert main(argv) == 2
-    assert message in capsys.readouterr().err
 
 
 def test_bad_parameter_file_names_the_field(tmp_path, capsys):

@@ -155,8 +155,8 @@ def test_a_zenoh_config_file_sets_the_endpoints(tmp_path: Path):
         (["--robots", "0"], "--robots: must be at least 1"),
         (["--scenario", "loop"], "unknown scenario 'loop'"),
         (["--rate", "-2"], "--rate: must be at least 0"),
-        (["--kp", "1", "-1", "1"], "must be positive"),
-        (["--zenoh-config", "/nonexistent/zenoh.json5"], "Zenoh config file not found"),
+        (["--kp", "1", "-1", "1"], "--kp: must be more than 0, got -1"),
+        (["--zenoh-config", "/nonexistent/zenoh.json5"], "--zenoh-config: no such file"),
         (["--listen", "tcp/127.0.0.1:notaport"], "invalid Zenoh endpoint"),
     ],
 )

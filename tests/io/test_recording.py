@@ -122,7 +122,7 @@ def test_cli_record_to_unwritable_place_is_a_clean_error(tmp_path: Path, capsys:
     blocker = tmp_path / "file"
     blocker.write_text("")
     assert main(["simulate", "line", "--duration", "0.1", "--record", str(blocker / "run.mcap")]) == 2
-    assert "cannot write recording" in capsys.readouterr().err
+    assert f"--record: cannot write {blocker / 'run.mcap'}: not a folder: {blocker}" in capsys.readouterr().err
 
 
 def test_writer_keeps_published_bytes_and_refuses_nan(tmp_path: Path) -> None:

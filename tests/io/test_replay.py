@@ -115,7 +115,8 @@ def test_player_pause_step_reset_and_refusals(recorded: Path) -> None:
         refused = player.submit("robot0", "gains", {"kp": [1, 1, 1], "kv": [2, 2, 2]}).result(5)
         assert refused["ok"] is False and "replay" in refused["error"]
         assert player.submit("nobody", "pause").result(5)["ok"] is False
-        assert player.submit("robot0", "reset").result(5)["ok"]
+        reset = player.submit("robot0", "reset").result(5)
+        assert reset["ok"] and (reset["k"], reset["t"]) == (0, 0.0), f"the reply says where it went back to: {reset}"
         assert player.submit("robot0", "step", {"n": 2}).result(5)["ok"]
         assert [s.seq for s in snapshots][-2:] == [0, 1], "reset went back to the first tick"
         assert player.submit("robot0", "resume").result(5)["ok"]

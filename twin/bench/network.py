@@ -160,7 +160,7 @@ def _latency_and_jitter(report: Report, seconds: float) -> None:
     report("zenoh: step jitter p99, 1 robot", _pct(late, 99) * 1e3, "ms")
 
 
-def _fleet_trial(n: int, seconds: float, state: str = "robot") -> dict[str, float]:
+def _fleet_trial(n: int, seconds: float, state: str = "robot") -> dict[str, Any]:
     """Serve n robots at rate 1 for ``seconds``, publishing ``state`` topics; what happened."""
     edges = ("robot0", f"robot{n - 1}")
     with _Served(["--rate", "1", "--scenario", "table3", "--robots", str(n), "--state", state]) as served:
@@ -174,7 +174,7 @@ def _fleet_trial(n: int, seconds: float, state: str = "robot") -> dict[str, floa
             watcher.window(seconds)
     states = [s for received, s in watcher.states["robot0"] if s.wall >= t0]
     if len(states) < 2:
-        return {"ok": 0.0, "ticks": float(len(states))}
+        return {"ok": 0.0, "why": f"{len(states)} states of robot0 received", "ticks": float(len(states))}
     first, last = states[0], states[-1]
     ticks = last.seq - first.seq + 1
     pace = (last.t - first.t) / (last.wall - first.wall)
@@ -182,19 +182,25 @@ def _fleet_trial(n: int, seconds: float, state: str = "robot") -> dict[str, floa
     arrived = min(len({s.seq for _, s in watcher.states[r] if first.seq <= s.seq <= last.seq}) for r in set(edges))
     received = arrived / ticks
     expected = (last.wall - first.wall) / 0.02 + 1
-    ok = (abs(pace - 1.0) <= 0.01 and ticks >= 0.99 * expected and overruns <= 0.01 * ticks and last.dropped == 0
-          and received >= 0.99)
-    return {"ok": float(ok), "ticks": float(ticks), "pace": pace, "overruns": float(overruns),
-            "dropped": float(last.dropped), "received": received, "late_p99": _pct([s.late for s in states], 99)}
+    failed = [why for bad, why in (
+        (abs(pace - 1.0) > 0.01, f"pace {pace:.4f} (needs 1 +- 0.01)"),
+        (ticks < 0.99 * expected, f"{ticks} ticks of {expected:.0f} due"),
+        (overruns > 0.01 * ticks, f"{overruns} overruns (at most 1 % of ticks)"),
+        (last.dropped != 0, f"{last.dropped} ticks dropped by the publisher"),
+        (received < 0.99, f"{100 * received:.1f} % of the states received (needs 99 %)"),
+    ) if bad]
+    return {"ok": float(not failed), "why": "; ".join(failed), "ticks": float(ticks), "pace": pace,
+            "overruns": float(overruns), "dropped": float(last.dropped), "received": received,
+            "late_p99": _pct([s.late for s in states], 99)}
 
 
 def _largest_fleet(report: Report, seconds: float, fleets: Sequence[int], state: str = "robot") -> None:
-    best: tuple[int, dict[str, float]] | None = None
+    best: tuple[int, dict[str, Any]] | None = None
     topics = "robot topics" if state == "robot" else "--state fleet"
     for n in fleets:
         for attempt in (1, 2):  # a failure is tried once more: other processes share the cores
             trial = _fleet_trial(n, seconds, state)
-            verdict = "in real time" if trial["ok"] else "NOT in real time"
+            verdict = "in real time" if trial["ok"] else f"NOT in real time ({trial['why']})"
             report(f"zenoh: fleet of {n} at T = 20 ms, {topics}, {verdict} (try {attempt}): overruns "
                    f"{trial.get('overruns', math.nan):g} of {trial['ticks']:g} ticks, pace "
                    f"{trial.get('pace', math.nan):.4f}, received {100 * trial.get('received', math.nan):.1f} %, "

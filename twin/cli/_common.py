@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import logging
 import math
+import os
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -18,22 +20,44 @@ from typing import Any
 from tqdm import tqdm
 
 from twin.cli import CommandError
+from twin.infra import SessionError, check_endpoint
+from twin.model import trajectory
+from twin.model.control import KP_MAX, KV_MAX
 from twin.model.models import MODELS
 from twin.model.params import RobotParams
+from twin.protocol import ProtocolError, check_robot_id
+from twin.sim.scenarios import SCENARIOS
 
 __all__ = [
+    "LOG_LEVELS",
+    "SCENARIO_HELP",
+    "SCENARIO_NAMES",
     "add_gain_options",
+    "add_log_level",
     "add_model_options",
     "check_viewer_address",
+    "configure_logging",
     "count",
+    "endpoint",
+    "existing_folder",
+    "figure_file",
+    "folder",
+    "gain",
     "gains",
+    "input_file",
     "load_params",
     "non_negative",
     "number",
+    "output_file",
     "port",
     "positive",
     "progress",
+    "robot_id",
+    "robot_ids",
     "run_with_progress",
+    "scenario_name",
+    "scenario_or_recording",
+    "staged_progress",
     "write_output",
 ]
 
@@ -68,22 +92,148 @@ count = number(1, integer=True)
 port = number(0, 65535, integer=True)
 """A converter to a TCP port, 0 (pick a free one) to 65535."""
 
+SCENARIO_NAMES = (*SCENARIOS, *(name for name in trajectory.TRAJECTORIES if name not in SCENARIOS))
+SCENARIO_HELP = ("table2 or table3 (the paper's Section 6 runs), or a trajectory from rest: "
+                 + ", ".join(name for name in trajectory.TRAJECTORIES if name not in SCENARIOS))
+
+
+def scenario_name(text: str) -> str:
+    """A converter to a scenario's name (:data:`SCENARIO_NAMES`)."""
+    if text not in SCENARIO_NAMES:
+        raise argparse.ArgumentTypeError(f"unknown scenario {text!r}; known: {', '.join(SCENARIO_NAMES)}")
+    return text
+
+
+def scenario_or_recording(text: str) -> str | Path:
+    """A converter to a scenario's name, or to an MCAP recording (a ``.mcap`` file that exists)."""
+    if text.lower().endswith(".mcap"):
+        return input_file(text)
+    try:
+        return scenario_name(text)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(f"neither a scenario ({', '.join(SCENARIO_NAMES)}) nor a recording "
+                                         f"(RUN.mcap): {text!r}") from None
+
+
+def endpoint(text: str) -> str:
+    """A converter to a Zenoh endpoint (``tcp/127.0.0.1:7447``)."""
+    try:
+        return check_endpoint(text)
+    except SessionError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def robot_id(text: str) -> str:
+    """A converter to a robot id (or a server name: the same rules)."""
+    try:
+        return check_robot_id(text)
+    except ProtocolError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def robot_ids(text: str) -> list[str]:
+    """A converter of ``A,B,...`` to distinct robot ids."""
+    ids = [robot_id(part.strip()) for part in text.split(",")]
+    if len(set(ids)) != len(ids):
+        raise argparse.ArgumentTypeError(f"robot ids repeat: {text!r}")
+    return ids
+
+
+def input_file(text: str) -> Path:
+    """A converter to the path of a file that exists."""
+    path = Path(text)
+    if not path.is_file():
+        raise argparse.ArgumentTypeError(f"no such file: {text}" if not path.exists() else f"not a file: {text}")
+    return path
+
+
+def folder(text: str) -> Path:
+    """A converter to a folder that exists or can be made (its nearest existing parent is a
+    folder this process may write into)."""
+    path = Path(text)
+    if path.exists() and not path.is_dir():
+        raise argparse.ArgumentTypeError(f"not a folder: {text}")
+    parent = next(p for p in (path, *path.parents) if p.exists() or p == Path(p.anchor or "."))
+    if not (parent.is_dir() and os.access(parent, os.W_OK)):
+        raise argparse.ArgumentTypeError(f"cannot write into {parent} (for {text})")
+    return path
+
+
+def existing_folder(text: str) -> Path:
+    """A converter to a folder that exists."""
+    path = Path(text)
+    if not path.is_dir():
+        raise argparse.ArgumentTypeError(f"no such folder: {text}")
+    return path
+
+
+def output_file(*suffixes: str) -> Callable[[str], Path]:
+    """A converter to a file to write, whose name ends with one of ``suffixes`` (any, if none
+    is given) in a folder that exists or can be made."""
+    def convert(text: str) -> Path:
+        path = Path(text)
+        if suffixes and path.suffix.lower() not in suffixes:
+            wanted = suffixes[0] if len(suffixes) == 1 else "one of " + ", ".join(suffixes)
+            raise argparse.ArgumentTypeError(f"{text}: the file name must end with {wanted}")
+        if path.is_dir():
+            raise argparse.ArgumentTypeError(f"{text} is a folder, not a file")
+        try:
+            folder(str(path.parent))
+        except argparse.ArgumentTypeError as exc:
+            raise argparse.ArgumentTypeError(f"cannot write {text}: {exc}") from None
+        return path
+
+    convert.__name__ = "file name"
+    return convert
+
+
+def figure_file(text: str) -> Path:
+    """A converter to a figure's file name, in a format matplotlib writes (.png, .pdf, .svg ...)."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    common = (".png", ".pdf", ".svg")
+    formats = (*common, *(f".{e}" for e in sorted(FigureCanvasBase.get_supported_filetypes()) if f".{e}" not in common))
+    return output_file(*formats)(text)
+
+
+def gain(limit: float, name: str) -> Callable[[str], float]:
+    """A converter to a gain: positive, at most ``limit``."""
+    convert = number(0.0, limit, above=True)
+    convert.__name__ = name
+    return convert
+
+
+LOG_LEVELS = ("debug", "info", "warning", "error")
+
+
+def add_log_level(parser: argparse.ArgumentParser) -> None:
+    """--log-level, for a long-running command (see :func:`configure_logging`)."""
+    parser.add_argument("--log-level", default="info", choices=LOG_LEVELS,
+                        help="the least severe log messages shown (default: info)")
+
+
+def configure_logging(args: argparse.Namespace) -> None:
+    """Log to stderr from ``args.log_level`` on: time, logger and level on every line."""
+    logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(name)s %(levelname)s: %(message)s")
+
 
 def add_model_options(parser: argparse.ArgumentParser) -> None:
     """--plant, --controller, --params, --controller-params, --substeps."""
     models = sorted(MODELS)
     parser.add_argument("--plant", default="paper", choices=models, help="model that moves (default: paper)")
     parser.add_argument("--controller", default="paper", choices=models, help="controller's model (default: paper)")
-    parser.add_argument("--params", type=Path, metavar="TOML", help="plant parameters (default: the scenario's)")
-    parser.add_argument("--controller-params", type=Path, metavar="TOML",
+    parser.add_argument("--params", type=input_file, metavar="TOML", help="plant parameters (default: the scenario's)")
+    parser.add_argument("--controller-params", type=input_file, metavar="TOML",
                         help="controller parameters (default: the scenario's)")
     parser.add_argument("--substeps", type=count, default=1, help="RK4 steps per sampling period (default: 1)")
 
 
 def add_gain_options(parser: argparse.ArgumentParser) -> None:
     """--kp and --kv: one value for every axis or three (x, y, phi)."""
-    parser.add_argument("--kp", type=float, nargs="+", metavar="K", help="Kp [1/s^2]: one value or three (x y phi)")
-    parser.add_argument("--kv", type=float, nargs="+", metavar="K", help="Kv [1/s]: one value or three (x y phi)")
+    parser.add_argument("--kp", type=gain(KP_MAX, "Kp"), nargs="+", metavar="K",
+                        help=f"Kp [1/s^2]: one value or three (x y phi), above 0, at most {KP_MAX:g}")
+    parser.add_argument("--kv", type=gain(KV_MAX, "Kv"), nargs="+", metavar="K",
+                        help=f"Kv [1/s]: one value or three (x y phi), above 0, at most {KV_MAX:g}")
 
 
 def gains(values: list[float] | None, name: str) -> tuple[float, float, float] | None:
@@ -106,10 +256,29 @@ def load_params(path: Path | None) -> RobotParams | None:
 
 
 @contextlib.contextmanager
-def progress(total: int, desc: str) -> Iterator[tqdm]:
+def progress(total: int, desc: str, unit: str = "step") -> Iterator[tqdm]:
     """A progress bar that shows itself only if the work takes more than a second."""
-    with tqdm(total=total, desc=desc, unit="step", delay=1.0, leave=False, dynamic_ncols=True) as bar:
+    with tqdm(total=total, desc=desc, unit=unit, delay=1.0, leave=False, dynamic_ncols=True) as bar:
         yield bar
+
+
+@contextlib.contextmanager
+def staged_progress(desc: str) -> Iterator[Callable[[str, int, int], None]]:
+    """A callback ``(stage, done, total)`` that shows one progress bar per stage."""
+    bars: dict[str, tqdm] = {}
+
+    def update(stage: str, done: int, total: int) -> None:
+        if stage not in bars:
+            for bar in bars.values():
+                bar.close()
+            bars[stage] = tqdm(total=total, desc=f"{desc}: {stage}", delay=1.0, leave=False, dynamic_ncols=True)
+        bars[stage].update(done - bars[stage].n)
+
+    try:
+        yield update
+    finally:
+        for bar in bars.values():
+            bar.close()
 
 
 def run_with_progress(sim, duration: float, desc: str):
@@ -144,4 +313,4 @@ def check_viewer_address(args: argparse.Namespace) -> None:
     try:
         check_address(args.viewer_host, args.viewer_port)
     except ViewerError as exc:
-        raise CommandError(str(exc)) from None
+        raise CommandError(f"--viewer-host {args.viewer_host} --viewer-port {args.viewer_port}: {exc}") from None

@@ -5,9 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from twin import assets
 from twin.cli import CommandError
-from twin.cli._common import load_params
+from twin.cli._common import folder, input_file, load_params
 from twin.model.params import RobotParams
 
 
@@ -15,12 +14,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("assets", help="write the platform and caster meshes as GLB files",
                        description="Build the platform, caster and wheel meshes from the robot's parameters "
                                    "(Table 1 unless --params) and write one GLB file per part.")
-    p.add_argument("--out", type=Path, default=Path("assets"), help="output folder (default: assets)")
-    p.add_argument("--params", type=Path, metavar="TOML", help="robot parameters (default: Table 1)")
+    p.add_argument("--out", type=folder, default=Path("assets"), help="output folder (default: assets)")
+    p.add_argument("--params", type=input_file, metavar="TOML", help="robot parameters (default: Table 1)")
     p.set_defaults(func=write_assets)
 
 
 def write_assets(args: argparse.Namespace) -> int:
+    from twin import assets  # trimesh and scipy: a second to import, for this command only
+
     params = load_params(args.params) or RobotParams()
     try:
         paths = assets.write(args.out, params)

@@ -5,10 +5,18 @@ from __future__ import annotations
 import argparse
 import signal
 import threading
-from pathlib import Path
 
 from twin.cli import CommandError
-from twin.cli._common import count, load_params, positive
+from twin.cli._common import (
+    add_log_level,
+    configure_logging,
+    count,
+    endpoint,
+    input_file,
+    load_params,
+    positive,
+    robot_id,
+)
 from twin.model.params import ParameterError
 
 
@@ -19,12 +27,14 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "encoder counts on omnitwin/<id>/hw/counts, takes D/A voltages on omnitwin/<id>/hw/dac and "
                     "sends the drives' torques to the server on omnitwin/<id>/plant/torque.",
     )
-    p.add_argument("--robot", default="robot0", help="robot id (default: robot0)")
-    p.add_argument("--connect", action="append", metavar="ENDPOINT",
+    p.add_argument("--robot", default="robot0", type=robot_id, help="robot id (default: robot0)")
+    p.add_argument("--connect", action="append", type=endpoint, metavar="ENDPOINT",
                    help="Zenoh endpoint to connect to, repeatable (default: tcp/127.0.0.1:7447)")
-    p.add_argument("--listen", action="append", metavar="ENDPOINT", help="Zenoh endpoint to listen on, repeatable")
-    p.add_argument("--zenoh-config", type=Path, metavar="JSON5", help="a Zenoh config file (endpoints above override)")
-    p.add_argument("--board", type=Path, metavar="TOML", help="board parameters (default: the prototype's)")
+    p.add_argument("--listen", action="append", type=endpoint, metavar="ENDPOINT",
+                   help="Zenoh endpoint to listen on, repeatable")
+    p.add_argument("--zenoh-config", type=input_file, metavar="JSON5",
+                   help="a Zenoh config file (endpoints above override)")
+    p.add_argument("--board", type=input_file, metavar="TOML", help="board parameters (default: the prototype's)")
     p.add_argument("--watchdog", type=count, default=5, metavar="N",
                    help="periods without voltages before the D/A goes to 0 V and the drives brake (default: 5)")
     p.add_argument("--dac-timeout", type=positive, metavar="S",
@@ -32,9 +42,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--lockstep-timeout", type=positive, default=1.0, metavar="S",
                    help="the same when the server runs in lockstep (default: 1)")
     p.add_argument("--period", type=positive, metavar="S", help="sampling period (default: the server's)")
-    p.add_argument("--params", type=Path, metavar="TOML", help="plant parameters (default: the server's)")
+    p.add_argument("--params", type=input_file, metavar="TOML", help="plant parameters (default: the server's)")
     p.add_argument("--info-timeout", type=positive, default=10.0, metavar="S",
                    help="how long to wait for the server at start (default: 10)")
+    add_log_level(p)
     p.set_defaults(func=bridge)
 
 
@@ -44,6 +55,7 @@ def bridge(args: argparse.Namespace) -> int:
     from twin.infra import SessionError
     from twin.protocol import ProtocolError
 
+    configure_logging(args)
     try:
         board = BoardParams() if args.board is None else BoardParams.from_toml(args.board)
     except (OSError, ValueError) as exc:

@@ -4,18 +4,17 @@ from __future__ import annotations
 
 import argparse
 import json
-from pathlib import Path
 
 from twin.cli import CommandError
-from twin.cli._common import positive
+from twin.cli._common import endpoint, input_file, positive, robot_id
 from twin.infra import DEFAULT_ENDPOINT
 
 
 def _network_options(p: argparse.ArgumentParser, timeout: float) -> None:
-    p.add_argument("--connect", action="append", metavar="ENDPOINT",
+    p.add_argument("--connect", action="append", type=endpoint, metavar="ENDPOINT",
                    help=f"Zenoh endpoint to connect to (default: {DEFAULT_ENDPOINT}): a router or one server; "
                         "repeat it to link to several servers directly")
-    p.add_argument("--zenoh-config", type=Path, metavar="JSON5", help="a Zenoh config file (its mode is kept)")
+    p.add_argument("--zenoh-config", type=input_file, metavar="JSON5", help="a Zenoh config file (its mode is kept)")
     p.add_argument("--timeout", type=positive, default=timeout,
                    help=f"seconds to wait for answers (default: {timeout:g})")
 
@@ -32,8 +31,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description="Exit 0 if a twin's info queryable answers (any robot, or --robot ID; or the bridge "
                                    "of --bridge ID holds its liveliness token), 1 if not.")
     _network_options(h, 3.0)
-    h.add_argument("--robot", metavar="ID", help="this robot must answer (default: any)")
-    h.add_argument("--bridge", metavar="ID", help="check the bridge of robot ID instead")
+    h.add_argument("--robot", type=robot_id, metavar="ID", help="this robot must answer (default: any)")
+    h.add_argument("--bridge", type=robot_id, metavar="ID", help="check the bridge of robot ID instead")
     h.set_defaults(func=health)
 
 

@@ -10,11 +10,19 @@ import signal
 import sys
 import threading
 from collections.abc import Iterator
-from pathlib import Path
 from typing import Any
 
 from twin.cli import CommandError, tune_for_real_time
-from twin.cli._common import check_viewer_address, non_negative, port
+from twin.cli._common import (
+    add_log_level,
+    check_viewer_address,
+    configure_logging,
+    endpoint,
+    input_file,
+    non_negative,
+    port,
+    robot_ids,
+)
 from twin.infra import DEFAULT_ENDPOINT
 
 KEYS = "space: pause/resume, + / -: speed x2 / /2, s: step, r: restart, q: quit"
@@ -26,24 +34,25 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="Publish a recording's states on their keys (omnitwin/<id>/state, with \"replay\": true) at the "
                     "recorded pace times --speed; omnitwin/<id>/cmd/pause, resume, step, rate and reset control it, "
                     f"and so do keys in a terminal ({KEYS}).")
-    p.add_argument("recording", type=Path, help="the MCAP file (omnitwin serve --record or simulate --record)")
+    p.add_argument("recording", type=input_file, help="the MCAP file (omnitwin serve --record or simulate --record)")
     p.add_argument("--speed", type=non_negative, default=1.0,
                    help="playback factor; 0 = as fast as possible (default: 1)")
     p.add_argument("--loop", action="store_true", help="start over at the end")
     p.add_argument("--paused", action="store_true", help="start paused at the first tick")
-    p.add_argument("--robots", metavar="A,B", help="replay only these recorded robots")
+    p.add_argument("--robots", type=robot_ids, metavar="A,B", help="replay only these recorded robots")
     p.add_argument("--recover", action="store_true", help="play the complete part of a truncated recording")
     z = p.add_argument_group("Zenoh")
-    z.add_argument("--listen", action="append", metavar="ENDPOINT",
+    z.add_argument("--listen", action="append", type=endpoint, metavar="ENDPOINT",
                    help=f"endpoint to listen on, repeatable (default: {DEFAULT_ENDPOINT})")
-    z.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
+    z.add_argument("--connect", action="append", default=[], type=endpoint, metavar="ENDPOINT",
                    help="endpoint of a peer or router to connect to, repeatable")
-    z.add_argument("--zenoh-config", type=Path, metavar="FILE", help="a Zenoh JSON5 config file")
+    z.add_argument("--zenoh-config", type=input_file, metavar="FILE", help="a Zenoh JSON5 config file")
     z.add_argument("--no-zenoh", action="store_true", help="do not publish on Zenoh (viewer only)")
     v = p.add_argument_group("viewer")
     v.add_argument("--no-viewer", action="store_true", help="no browser viewer")
     v.add_argument("--viewer-host", default="127.0.0.1", help="viewer address (default: 127.0.0.1)")
     v.add_argument("--viewer-port", type=port, default=8080, help="viewer port (default: 8080)")
+    add_log_level(p)
     p.set_defaults(func=replay)
 
 
@@ -94,13 +103,13 @@ def replay(args: argparse.Namespace) -> int:
     from twin.io.recording import RecordingError, open_recording
     from twin.io.replay import Player, ReplayError
 
+    configure_logging(args)
+    check_viewer_address(args)
     try:
         rec = open_recording(args.recording, recover=args.recover)
-        robots = None if args.robots is None else [r.strip() for r in args.robots.split(",")]
-        player = Player(rec, robots=robots, speed=args.speed, loop=args.loop, paused=args.paused)
+        player = Player(rec, robots=args.robots, speed=args.speed, loop=args.loop, paused=args.paused)
     except (RecordingError, ReplayError, ValueError) as exc:
         raise CommandError(str(exc)) from None
-    check_viewer_address(args)
 
     session = None
     if not args.no_zenoh:

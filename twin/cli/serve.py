@@ -7,21 +7,29 @@ import logging
 import signal
 import threading
 import time
-from pathlib import Path
 from typing import Any
 
 from twin import protocol
 from twin.cli import CommandError, tune_for_real_time
 from twin.cli._common import (
+    SCENARIO_HELP,
     add_gain_options,
+    add_log_level,
     add_model_options,
     check_viewer_address,
+    configure_logging,
     count,
+    endpoint,
     gains,
+    input_file,
     load_params,
     non_negative,
+    output_file,
     port,
     positive,
+    robot_id,
+    robot_ids,
+    scenario_name,
 )
 from twin.hardware.board import BoardParams
 from twin.infra import DEFAULT_ENDPOINT
@@ -37,24 +45,25 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "and answer commands on omnitwin/<id>/cmd/<verb> (see docs/protocol.md). Stop with Ctrl-C.",
     )
     z = p.add_argument_group("Zenoh")
-    z.add_argument("--listen", action="append", metavar="ENDPOINT",
+    z.add_argument("--listen", action="append", type=endpoint, metavar="ENDPOINT",
                    help=f"endpoint to listen on, repeatable (default: {DEFAULT_ENDPOINT})")
-    z.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
+    z.add_argument("--connect", action="append", default=[], type=endpoint, metavar="ENDPOINT",
                    help="endpoint of a peer or router to connect to, repeatable")
-    z.add_argument("--zenoh-config", type=Path, metavar="FILE",
+    z.add_argument("--zenoh-config", type=input_file, metavar="FILE",
                    help="a Zenoh JSON5 config file (its endpoints apply unless --listen/--connect are given)")
     z.add_argument("--state", default="robot", choices=protocol.STATE_TOPICS,
                    help="state out: robot (omnitwin/<id>/state, one message per robot per period; the default), "
                         "fleet (omnitwin/@fleet/<name>/state, every robot in one message: for large fleets) or both")
-    z.add_argument("--name", default="twin", help="this server's name in omnitwin/@fleet/<name>/state (default: twin)")
+    z.add_argument("--name", default="twin", type=robot_id,
+                   help="this server's name in omnitwin/@fleet/<name>/state (default: twin)")
     t = p.add_argument_group("twin")
     t.add_argument("--robots", type=count, default=1, metavar="N", help="robots served, ids robot0... (default: 1)")
-    t.add_argument("--robot-ids", metavar="A,B,...",
+    t.add_argument("--robot-ids", type=robot_ids, metavar="A,B,...",
                    help="serve these robot ids instead (comma-separated; disjoint ids shard a fleet over servers)")
     t.add_argument("--spacing", type=non_negative, default=0.0, metavar="M",
                    help="place the fleet on a square grid this many metres apart (default: 0, all at one pose)")
-    t.add_argument("--scenario", default="table3",
-                   help="table2, table3 or a trajectory name (default: table3)")
+    t.add_argument("--scenario", default="table3", type=scenario_name,
+                   help=SCENARIO_HELP + " (default: table3)")
     add_model_options(t)
     add_gain_options(t)
     c = p.add_argument_group("clock")
@@ -73,7 +82,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "possible")
     h.add_argument("--external-controller", action="store_true",
                    help="run no controller in the server: an external one writes omnitwin/<id>/hw/dac")
-    h.add_argument("--board", type=Path, metavar="TOML",
+    h.add_argument("--board", type=input_file, metavar="TOML",
                    help="board parameters the server's controller assumes (default: the prototype's)")
     h.add_argument("--bridge-lost-after", type=count, default=5, metavar="N",
                    help="missed periods in a row before a bridge counts as lost and the wheels are braked "
@@ -84,9 +93,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     v.add_argument("--no-viewer", action="store_true", help="run headless, without the browser viewer")
     v.add_argument("--viewer-host", default="127.0.0.1", help="viewer address (default: 127.0.0.1)")
     v.add_argument("--viewer-port", type=port, default=8080, help="viewer port (default: 8080)")
-    p.add_argument("--record", type=Path, metavar="MCAP",
+    p.add_argument("--record", type=output_file(".mcap"), metavar="MCAP",
                    help="record every tick's states and every command with its reply to this MCAP file")
-    p.add_argument("--log-level", default="info", choices=("debug", "info", "warning", "error"))
+    add_log_level(p)
     p.set_defaults(func=serve)
 
 
@@ -94,15 +103,14 @@ def _config(args: argparse.Namespace) -> ServerConfig:
     """The server's config from the options; its own checks say what is wrong (a CommandError)."""
     rate = (0.0 if args.lockstep else 1.0) if args.rate is None else args.rate
     listen = args.listen or ([] if args.zenoh_config else [DEFAULT_ENDPOINT])
-    robot_ids = None if args.robot_ids is None else [r.strip() for r in args.robot_ids.split(",")]
     try:
         hardware = None
         if args.mode == "hardware" or args.external_controller or args.board is not None:
             board = BoardParams() if args.board is None else BoardParams.from_toml(args.board)
             hardware = HardwareConfig(board, args.external_controller, args.bridge_lost_after, args.bridge_timeout)
         return ServerConfig(
-            scenario=args.scenario, robots=args.robots, robot_ids=robot_ids, spacing=args.spacing, plant=args.plant,
-            controller=args.controller, plant_params=load_params(args.params),
+            scenario=args.scenario, robots=args.robots, robot_ids=args.robot_ids, spacing=args.spacing,
+            plant=args.plant, controller=args.controller, plant_params=load_params(args.params),
             controller_params=load_params(args.controller_params), kp=gains(args.kp, "kp"), kv=gains(args.kv, "kv"),
             period=args.period, substeps=args.substeps, rate=rate, paused=args.paused, duration=args.duration,
             listen=listen, connect=args.connect, zenoh_config=args.zenoh_config, state_topics=args.state,
@@ -150,7 +158,7 @@ def hints(server: Any, args: argparse.Namespace) -> None:
 
 
 def serve(args: argparse.Namespace) -> int:
-    logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(name)s %(levelname)s: %(message)s")
+    configure_logging(args)
     from twin.service import ServerError, TwinServer
 
     config = _config(args)

@@ -12,34 +12,43 @@ import numpy as np
 from twin import sim
 from twin.cli import CommandError
 from twin.cli._common import (
+    SCENARIO_HELP,
     add_gain_options,
     add_model_options,
+    figure_file,
+    folder,
     gains,
     load_params,
     non_negative,
+    output_file,
     run_with_progress,
+    scenario_name,
     write_output,
 )
-from twin.model import trajectory
 from twin.model.control import GainError
 from twin.model.params import ParameterError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("simulate", help="run a scenario headless and summarise it",
-                       description="Run a scenario (table2, table3, or a trajectory name) and print its errors.")
-    p.add_argument("scenario", help="table2, table3, or a trajectory: " + ", ".join(trajectory.TRAJECTORIES))
+                       description="Run a scenario headless (the paper's table2 or table3, or a trajectory from "
+                                   "rest) and print its largest and final tracking errors and torques.")
+    p.add_argument("scenario", type=scenario_name, help=SCENARIO_HELP)
     p.add_argument("--duration", type=non_negative, help="seconds to simulate (default: the scenario's)")
     add_gain_options(p)
     add_model_options(p)
-    p.add_argument("--out", type=Path, metavar="CSV", help="write every sampling instant to this CSV")
-    p.add_argument("--plot", type=Path, metavar="PNG", help="write a figure of the run")
-    p.add_argument("--record", type=Path, metavar="MCAP", help="write every sampling instant as an MCAP recording")
+    p.add_argument("--out", type=output_file(".csv"), metavar="CSV", help="write every sampling instant to this CSV")
+    p.add_argument("--plot", type=figure_file, metavar="PNG", help="write a figure of the run")
+    p.add_argument("--record", type=output_file(".mcap"), metavar="MCAP",
+                   help="write every sampling instant as an MCAP recording")
     p.set_defaults(func=simulate)
 
-    r = sub.add_parser("reproduce", help="reproduce the paper's Section 6 runs as CSVs and figures")
-    r.add_argument("--out", type=Path, default=Path("out/reproduce"), help="output folder (default: out/reproduce)")
-    r.add_argument("--web-runs", type=Path, default=Path("web/runs"), metavar="DIR",
+    r = sub.add_parser("reproduce", help="reproduce the paper's Section 6 runs as CSVs and figures",
+                       description="Run the paper's Section 6 scenarios (table2: the simulation of 6.1, table3: the "
+                                   "experiment of 6.2) and write each as a CSV, its motion and error figures "
+                                   "(Figs 10-13) and a viser recording for `omnitwin web`.")
+    r.add_argument("--out", type=folder, default=Path("out/reproduce"), help="output folder (default: out/reproduce)")
+    r.add_argument("--web-runs", type=folder, default=Path("web/runs"), metavar="DIR",
                    help="where the runs are exported as viser recordings for `omnitwin web` (default: web/runs)")
     r.add_argument("--no-web", action="store_true", help="skip the viser recordings")
     add_model_options(r)

@@ -6,12 +6,13 @@ import argparse
 import functools
 import http.server
 import signal
+import socket
 import threading
 from pathlib import Path
 from typing import ClassVar
 
 from twin.cli import CommandError
-from twin.cli._common import port
+from twin.cli._common import existing_folder, port
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -19,7 +20,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "web", help="serve web/ locally: the exported runs in viser's static client",
         description="Serve the static web viewer: web/index.html lists the runs exported into web/runs/ and opens "
                     "each in viser's static client (web/client/, built on first use with viser-build-client).")
-    p.add_argument("--dir", type=Path, default=Path("web"), help="the folder to serve (default: web)")
+    p.add_argument("--dir", type=existing_folder, default=Path("web"), help="the folder to serve (default: web)")
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default: 127.0.0.1, this machine only)")
     p.add_argument("--port", type=port, default=8090, help="port (default: 8090; 0 picks a free one)")
     p.set_defaults(func=web)
@@ -48,9 +49,12 @@ def web(args: argparse.Namespace) -> int:
         raise CommandError(str(exc)) from None
     handler = functools.partial(_Handler, directory=str(root))
     try:
-        server = http.server.ThreadingHTTPServer((args.host, args.port), handler)
+        family = socket.getaddrinfo(args.host, args.port, type=socket.SOCK_STREAM)[0][0]
+        server_class = type("_Server", (http.server.ThreadingHTTPServer,), {"address_family": family})
+        server = server_class((args.host, args.port), handler)
     except OSError as exc:
-        raise CommandError(f"cannot listen on {args.host}:{args.port}: {exc}") from None
+        raise CommandError(f"--host {args.host} --port {args.port}: cannot listen there: "
+                           f"{getattr(exc, 'strerror', None) or exc}") from None
     host, port = server.server_address[:2]
     runs = len(list((root / "runs").glob("*.viser")))
     print(f"serving {root} at http://{host}:{port}/ ({runs} runs); Ctrl-C to stop", flush=True)

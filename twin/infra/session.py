@@ -24,6 +24,7 @@ __all__ = [
     "EPHEMERAL_ENDPOINT",
     "SessionError",
     "UnreachableError",
+    "check_endpoint",
     "make_config",
     "open_session",
     "zenoh_error_text",
@@ -49,17 +50,22 @@ _ENDPOINT = re.compile(r"(?P<proto>[a-z][a-z0-9-]*)/(?P<address>[^#?]+)(?P<rest>
 _HOST_PORT_PROTOCOLS = ("tcp", "udp", "tls", "quic", "ws")
 
 
+def check_endpoint(endpoint: str) -> str:
+    """``endpoint`` if it has the form of a Zenoh endpoint (``PROTOCOL/ADDRESS``, a port of
+    0-65535 for tcp, udp, tls, quic and ws); else :class:`SessionError`. Zenoh ignores a
+    malformed connect endpoint silently."""
+    m = _ENDPOINT.fullmatch(endpoint) if isinstance(endpoint, str) else None
+    port = m["address"].rpartition(":")[2] if m else ""
+    if m is None or (m["proto"] in _HOST_PORT_PROTOCOLS and not (port.isdigit() and int(port) <= 65535)):
+        raise SessionError(f"invalid Zenoh endpoint {endpoint!r}: expected PROTOCOL/HOST:PORT, e.g. {DEFAULT_ENDPOINT}")
+    return endpoint
+
+
 def _endpoints(value: str | Sequence[str] | None) -> list[str]:
-    """A list of endpoints, each checked (Zenoh ignores a malformed connect endpoint silently)."""
+    """A list of endpoints, each checked."""
     if value is None:
         return []
-    endpoints = [value] if isinstance(value, str) else list(value)
-    for ep in endpoints:
-        m = _ENDPOINT.fullmatch(ep) if isinstance(ep, str) else None
-        port = m["address"].rpartition(":")[2] if m else ""
-        if m is None or (m["proto"] in _HOST_PORT_PROTOCOLS and not (port.isdigit() and int(port) <= 65535)):
-            raise SessionError(f"invalid Zenoh endpoint {ep!r}: expected PROTOCOL/HOST:PORT, e.g. {DEFAULT_ENDPOINT}")
-    return endpoints
+    return [check_endpoint(ep) for ep in ([value] if isinstance(value, str) else list(value))]
 
 
 _RUST_SOURCE = re.compile(r"\s+at \S+\.rs:\d+\.?")

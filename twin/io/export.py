@@ -22,7 +22,7 @@ import os
 import shutil
 import subprocess
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -32,7 +32,7 @@ from twin.model.params import RobotParams
 from twin.sim import Run
 from twin.viewer.scene import FleetScene
 
-__all__ = ["ensure_client", "export_run", "export_scenario", "update_index"]
+__all__ = ["Progress", "ensure_client", "export_run", "export_scenario", "update_index"]
 
 
 def _free_port() -> int:
@@ -50,8 +50,13 @@ def _quiet() -> Iterator[None]:
         yield
 
 
+Progress = Callable[[str, int, int], None]
+"""Told ``(stage, done, total)`` as an export goes: stage ``"simulating"`` (periods) then
+``"drawing"`` (frames)."""
+
+
 def export_run(run: Run, params: RobotParams, out: str | Path, *, fps: float = 25.0,
-               title: str = "", index: bool = True) -> Path:
+               title: str = "", index: bool = True, progress: Progress | None = None) -> Path:
     """Write ``run`` as a viser scene recording at ``out`` (``.viser``), animated at ``fps``
     frames per simulated second (played back in real time by the static client). A fleet
     (q of shape (K, N, 5)) shows every robot. With ``index``, the folder's ``index.json``
@@ -87,11 +92,13 @@ def export_run(run: Run, params: RobotParams, out: str | Path, *, fps: float = 2
         server.initial_camera.look_at = (float(centre[0]), float(centre[1]), 0.2)
         server.initial_camera.position = (float(centre[0]) - 0.8 * span, float(centre[1]) - 1.1 * span, 0.9 * span)
         previous = frames[0]
-        for k in frames[1:]:
+        for done, k in enumerate(frames[1:], start=2):
             serializer.insert_sleep(float(run.t[k] - run.t[previous]))
             with server.atomic():
                 scene.update(float(run.t[k]), q[k], theta[k], xd[k])
             previous = k
+            if progress is not None:
+                progress("drawing", done, len(frames))
         data = serializer.serialize()
     finally:
         with _quiet():
@@ -112,16 +119,19 @@ def export_run(run: Run, params: RobotParams, out: str | Path, *, fps: float = 2
 
 
 def export_scenario(name: str, out: str | Path, *, duration: float | None = None, fps: float = 25.0,
-                    **build: Any) -> Path:
+                    progress: Progress | None = None, **build: Any) -> Path:
     """Run the scenario ``name`` headless (:func:`twin.sim.build` keyword arguments in
     ``build``: plant, controller, kp, kv...) and export it with :func:`export_run`."""
     from twin import sim
 
     sc = sim.scenario(name)
     simulation = sim.build(sc, **build)
-    run = sim.run(simulation, sc.duration if duration is None else duration)
+    seconds = sc.duration if duration is None else duration
+    steps = round(seconds / simulation.period)
+    simulated = None if progress is None else lambda k: progress("simulating", k, steps)
+    run = sim.run(simulation, seconds, progress=simulated)
     run.scenario = name
-    return export_run(run, simulation.plant.params, out, fps=fps, title=sc.description or name)
+    return export_run(run, simulation.plant.params, out, fps=fps, title=sc.description or name, progress=progress)
 
 
 def update_index(folder: str | Path, entries: dict[str, dict[str, Any]] | None = None) -> Path:

@@ -91,6 +91,7 @@ class Player:
         self._steps = 0  # ticks still to play while paused (a step command)
         self._step_future: concurrent.futures.Future | None = None
         self._rewind = False
+        self._start_at: dict[str, Any] | None = None  # k and t of the first state (see _start)
         self._stopping = False
         self._done = threading.Event()
         self._thread: threading.Thread | None = None
@@ -189,6 +190,9 @@ class Player:
                     fut.set_result(protocol.error_reply("reset: a replay goes back to its start; it takes no q0/xv0"))
                     return fut
                 self._rewind = True
+                self._wake.set()
+                fut.set_result(protocol.ok_reply(**{**self._clock_reply(), **self._start()}))  # where it goes back to
+                return fut
             elif isinstance(cmd, protocol.Step):
                 if self._step_future is not None:
                     fut.set_result(protocol.error_reply("step: a step is in progress"))
@@ -206,6 +210,14 @@ class Player:
             if fut is not self._step_future:
                 fut.set_result(protocol.ok_reply(**self._clock_reply()))
         return fut
+
+    def _start(self) -> dict[str, Any]:
+        """``k`` and ``t`` of the recording's first state: where a reset goes back to."""
+        if self._start_at is None:
+            first = next((r.data for r in self.rec.records(kinds=["state"])
+                          if r.key in self._keys and isinstance(r.data, dict)), {})
+            self._start_at = {"k": first.get("k", 0), "t": first.get("t", 0.0)}
+        return self._start_at
 
     def _clock_reply(self) -> dict[str, Any]:
         tick = self.current

@@ -17,7 +17,7 @@
 from __future__ import annotations
 
 import re
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 from twin.protocol.wire import ProtocolError
 
@@ -43,6 +43,7 @@ __all__ = [
     "info_key",
     "parse_key",
     "robot_key",
+    "robot_order",
     "state_key",
     "torque_key",
     "verb_of",
@@ -76,6 +77,11 @@ def check_robot_id(robot_id: str) -> str:
             f"invalid robot id {robot_id!r}: use 1-64 letters, digits, '_', '.' or '-', starting with a letter or digit"
         )
     return robot_id
+
+
+def robot_order(robot_id: str) -> tuple[Any, ...]:
+    """A sort key that puts robot ids in natural order: robot2 before robot10."""
+    return tuple(int(part) if part.isdigit() else part for part in re.split(r"(\d+)", robot_id))
 
 
 KINDS = ("state", "cmd", "info", "alive", "hw/dac", "hw/counts", "plant/torque", "bridge/alive")

@@ -27,7 +27,8 @@ BRIDGE_ALIVE_ALL = f"{protocol.PREFIX}/*/bridge/alive"
 
 @dataclass
 class Listing:
-    """Robot ids served and robot ids with a bridge, sorted; ``other`` any other token."""
+    """Robot ids served and robot ids with a bridge, in natural order (robot2 before robot10);
+    ``other`` any other token, sorted."""
 
     robots: list[str] = field(default_factory=list)
     bridges: list[str] = field(default_factory=list)
@@ -48,7 +49,7 @@ def live(session: zenoh.Session, timeout: float = 2.0) -> Listing:
             bridges.add(parsed.robot)
         else:
             other.add(key)
-    return Listing(sorted(robots), sorted(bridges), sorted(other))
+    return Listing(sorted(robots, key=protocol.robot_order), sorted(bridges, key=protocol.robot_order), sorted(other))
 
 
 def infos(session: zenoh.Session, robots: list[str] | None = None, timeout: float = 2.0) -> dict[str, dict[str, Any]]:
