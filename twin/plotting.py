@@ -2,6 +2,7 @@
 
 The analogues of the paper's Figs 10-14: the motion (path with the robot drawn at several
 instants, pose against time, caster postures), the tracking errors, and close-up top views.
+Each function saves its figure and returns it (a :class:`matplotlib.figure.Figure`).
 """
 
 from __future__ import annotations
@@ -56,28 +57,38 @@ def draw_robot(ax: Any, params: RobotParams, q: Sequence[float], color: str = "C
         ax.plot(*axis, "o", color=color, alpha=alpha, ms=3)
 
 
-def _finish(fig: Any, path: str | Path, title: str) -> None:
-    """Title, lay out and save a figure (a :class:`matplotlib.figure.Figure`: no pyplot, no global backend)."""
+def _finish(fig: Figure, path: str | Path, title: str) -> Figure:
+    """Title, lay out and save a figure (a :class:`matplotlib.figure.Figure`: no pyplot, no
+    global backend); return it."""
     if title:
         fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
+    return fig
 
 
 def _instants(run: Run, count: int) -> np.ndarray:
     return np.linspace(0, len(run.t) - 1, count).round().astype(int)
 
 
-def plot_motion(run: Run, params: RobotParams, path: str | Path, title: str = "", snapshots: int = 6) -> None:
+def plot_motion(run: Run, params: RobotParams, path: str | Path, title: str = "", snapshots: int = 6) -> Figure:
     """Path and robot at several instants; x, y, phi against time; caster postures (Figs 10, 12)."""
     fig = Figure(figsize=(16, 5))
     axes = fig.subplots(1, 3, gridspec_kw={"width_ratios": [1.3, 1, 1]})
     top, pose, casters = axes
     top.plot(run.xd[:, 0], run.xd[:, 1], "k--", lw=1, label="desired")
     top.plot(run.q[:, 0], run.q[:, 1], "C1", lw=1.5, label="robot")
+    labels: list[tuple[np.ndarray, list[str]]] = []  # one label per place: "0 s, 60 s" where a path closes
     for k in _instants(run, snapshots):
         draw_robot(top, params, run.q[k], alpha=0.6)
-        top.annotate(f"{run.t[k]:.0f} s", run.q[k, :2], fontsize=8, xytext=(4, 4), textcoords="offset points")
+        here = run.q[k, :2]
+        near = next((names for where, names in labels if np.linalg.norm(where - here) < 0.05), None)
+        if near is None:
+            labels.append((here, [f"{run.t[k]:.0f} s"]))
+        else:
+            near.append(f"{run.t[k]:.0f} s")
+    for where, names in labels:
+        top.annotate(", ".join(names), where, fontsize=8, xytext=(4, 4), textcoords="offset points")
     top.set(xlabel="x [m]", ylabel="y [m]", title="path and postures", aspect="equal")
     top.legend(loc="best", fontsize=8)
     for i, (label, unit) in enumerate((("x", "m"), ("y", "m"), ("phi", "rad"))):
@@ -92,10 +103,10 @@ def plot_motion(run: Run, params: RobotParams, path: str | Path, title: str = ""
     casters.legend(fontsize=8)
     for ax in axes:
         ax.grid(alpha=0.3)
-    _finish(fig, path, title)
+    return _finish(fig, path, title)
 
 
-def plot_errors(run: Run, path: str | Path, title: str = "", reference: dict[str, np.ndarray] | None = None) -> None:
+def plot_errors(run: Run, path: str | Path, title: str = "", reference: dict[str, np.ndarray] | None = None) -> Figure:
     """Errors e_x, e_y [m] and e_phi [rad] against time (Figs 11, 13); ``reference`` curves dashed."""
     fig = Figure(figsize=(8, 7))
     axes = fig.subplots(3, 1, sharex=True)
@@ -107,11 +118,11 @@ def plot_errors(run: Run, path: str | Path, title: str = "", reference: dict[str
         axes[2].plot(run.t, curve, "k--", lw=0.8, label=name)
         axes[2].legend(fontsize=8)
     axes[-1].set_xlabel("t [s]")
-    _finish(fig, path, title)
+    return _finish(fig, path, title)
 
 
 def plot_topviews(run: Run, params: RobotParams, path: str | Path, times: Sequence[float], window: float = 2.0,
-                  title: str = "") -> None:
+                  title: str = "") -> Figure:
     """Close-ups of the robot around given times, drawn every 0.5 s over +-1 s (Fig 14)."""
     fig = Figure(figsize=(3.2 * len(times), 3.6))
     axes = fig.subplots(1, len(times))
@@ -125,10 +136,10 @@ def plot_topviews(run: Run, params: RobotParams, path: str | Path, times: Sequen
         ax.set(xlim=(centre[0] - half, centre[0] + half), ylim=(centre[1] - half, centre[1] + half),
                aspect="equal", title=f"around {t:.0f} s")
         ax.tick_params(labelsize=7)
-    _finish(fig, path, title)
+    return _finish(fig, path, title)
 
 
-def plot_comparison(comparison: Comparison, path: str | Path, title: str = "") -> None:
+def plot_comparison(comparison: Comparison, path: str | Path, title: str = "") -> Figure:
     """One scenario on the paper's plant and on the exact plant, same controller.
 
     Paths; tracking errors of both runs; the exact-plant run minus the paper-plant run (pose,
@@ -145,10 +156,10 @@ def plot_comparison(comparison: Comparison, path: str | Path, title: str = "") -
     top.set(xlabel="x [m]", ylabel="y [m]", title="paths", aspect="equal")
     top.legend(fontsize=8)
     for i, label in enumerate(("e_x [m]", "e_y [m]", "e_phi [rad]")):
-        errors.plot(paper.t, paper.e[:, i], f"C{i}", lw=1.0, label=f"{label} paper plant")
-        errors.plot(exact.t, exact.e[:, i], f"C{i}", ls="--", lw=1.0, label=f"{label} exact plant")
+        errors.plot(paper.t, paper.e[:, i], f"C{i}", lw=1.0, label=label)  # the colour says the axis
+        errors.plot(exact.t, exact.e[:, i], f"C{i}", ls="--", lw=1.0)  # the style the plant (in the title)
     errors.set(xlabel="t [s]", title="tracking errors (solid: paper plant, dashed: exact)")
-    errors.legend(fontsize=7, ncol=2)
+    errors.legend(fontsize=8, loc="best")
     diff = comparison.pose_difference
     for i, label in enumerate(("x [m]", "y [m]", "phi [rad]")):
         pose.plot(exact.t, diff[:, i], f"C{i}", label=label)
@@ -169,4 +180,4 @@ def plot_comparison(comparison: Comparison, path: str | Path, title: str = "") -
     model.legend(fontsize=8)
     for ax in axes.flat:
         ax.grid(alpha=0.3)
-    _finish(fig, path, title)
+    return _finish(fig, path, title)
