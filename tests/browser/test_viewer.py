@@ -1,7 +1,7 @@
 """The browser twin in a real headless Chromium, against a real twin server on Zenoh.
 
 The page loads the scene (platform, both casters, their wheels), the GUI's buttons and
-sliders go through the server's command path (seen by a Zenoh client), a change made over
+inputs go through the server's command path (seen by a Zenoh client), a change made over
 Zenoh shows in the page, a late client gets the whole scene, and a screenshot of the running
 twin is saved to artifacts/ and is not blank.
 """
@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import io
 import re
-import warnings
 
 import numpy as np
 import pytest
@@ -44,11 +43,10 @@ def client(live_twin):
         yield c
 
 
-def slider(page, label: str):
-    """The thumb of the GUI slider labelled ``label`` and its number input."""
+def number_input(page, label: str):
+    """The GUI number input labelled ``label``."""
     uuid = page.locator("label", has_text=re.compile(f"^{re.escape(label)}$")).first.get_attribute("for")
-    root = page.locator(f"[id='{uuid}']")
-    return root.locator("[role=slider]"), root.locator("xpath=..").locator("input.mantine-NumberInput-input")
+    return page.locator(f"input[id='{uuid}']")
 
 
 def next_state(stream, condition, what: str):
@@ -104,52 +102,33 @@ def test_pause_in_the_page_stops_t_in_the_zenoh_state(page, client):
         stream.close()
 
 
-UNDONE_BY_THE_INFO_POLL = (
-    "a key press on Kv y was undone by the viewer's info poll and sent unchanged (a race in "
-    "twin/viewer/gui.py: apply_info writes every gain slider from each info poll, _send_gains reads "
-    "the sliders later, in viser's callback thread); pressed again")
-"""A known library race (seen in about one press in 10 on a loaded 2-core machine): viser sets
-the slider's value when the page's update arrives and runs the callback later, in its thread
-pool; an info poll in between writes the server's (old) gain back into the slider, the callback
-reads that, sends the gains unchanged, and the page's slider snaps back. The test tells it
-apart from a lost key by what the page sent, and presses again."""
-
-
-def test_moving_a_gain_in_the_page_changes_the_info_over_zenoh(page, client, live_twin):
+def test_pressing_a_gain_up_in_the_page_changes_the_info_over_zenoh(page, client, live_twin):
+    """Three presses of the arrow key on Kv y, each one step (0.01) up: each is seen in the
+    info over Zenoh, and what the page sent is what was pressed (the panel never writes an
+    unchanged gain back into the input while its command is on the way)."""
     before = client.info()["gains"]
-    want = before["kv"][1] + 0.01  # one step of the slider
     page.get_by_role("tab", name="Gains").click()
-    thumb, number = slider(page, "Kv y")
-    thumb.wait_for(state="visible")  # the tab's panel is drawn
-    # What the page sends for a gain, seen on the server's command path.
-    sent: list[float] = []
+    kv_y = number_input(page, "Kv y")
+    kv_y.wait_for(state="visible")  # the tab's panel is drawn
+    wait_for(lambda: float(kv_y.input_value()) == pytest.approx(before["kv"][1]), timeout=WAIT,
+             what=lambda: f"the page's Kv y at the server's {before['kv'][1]} (shows {kv_y.input_value()})")
+    sent: list[float] = []  # what the page sends for Kv y, seen on the server's command path
     listening = [True]
     live_twin.server.add_command_observer(
         lambda robot, verb, payload, reply: sent.append(payload["kv"][1]) if listening and verb == "gains" else None)
     try:
-        for _ in range(3):
-            wait_for(lambda: float(number.input_value()) == pytest.approx(before["kv"][1]), timeout=WAIT,
-                     what=lambda: f"the page's Kv y at the server's {before['kv'][1]} (shows {number.input_value()})")
-            thumb.focus()
-            wait_for(lambda: thumb.evaluate("(el) => el === document.activeElement"), timeout=WAIT,
-                     what="the Kv y slider focused")
-            sent.clear()
-            thumb.press("ArrowRight")
-
-            def outcome() -> str | None:
-                if client.info()["gains"]["kv"][1] == pytest.approx(want):
-                    return "changed"
-                return "undone" if any(v == pytest.approx(before["kv"][1]) for v in sent) else None
-
-            if wait_for(outcome, timeout=WAIT, what=lambda: f"Kv y = {want:g} in the info (info "
-                        f"{client.info()['gains']['kv'][1]:g}, page {number.input_value()}, sent {sent})") == "changed":
-                break
-            # A library race, not a lost key: the page sent its gains with Kv y unchanged.
-            warnings.warn(UNDONE_BY_THE_INFO_POLL, stacklevel=1)
+        kv_y.focus()
+        for press in (1, 2, 3):
+            want = before["kv"][1] + 0.01 * press
+            kv_y.press("ArrowUp")
+            wait_for(lambda want=want: client.info()["gains"]["kv"][1] == pytest.approx(want), timeout=WAIT,
+                     what=lambda want=want: f"Kv y = {want:g} in the info (info {client.info()['gains']['kv'][1]:g}, "
+                                            f"page {kv_y.input_value()}, sent {sent})")
     finally:
         listening.clear()
+        client.gains(kv=before["kv"])
+    assert sent == pytest.approx([before["kv"][1] + 0.01 * k for k in (1, 2, 3)])
     after = client.info()["gains"]
-    assert after["kv"][1] == pytest.approx(want), f"three presses undone: sent {sent}"
     assert after["kp"] == before["kp"] and after["kv"][0] == before["kv"][0]
 
 
@@ -157,7 +136,7 @@ def test_a_zenoh_client_change_shows_in_the_page(page, client):
     reply = client.gains(kp=[2.5, 1.69, 1.69])
     assert reply["ok"]
     page.get_by_role("tab", name="Gains").click()
-    _, number = slider(page, "Kp x")
+    number = number_input(page, "Kp x")
     wait_for(lambda: number.input_value() == "2.5", timeout=WAIT,
              what=lambda: f"the page's Kp x to show 2.5 (shows {number.input_value()})")
     # ... with the ideal loop's natural frequency sqrt(Kp) beside it.
