@@ -117,7 +117,7 @@ def test_compose_services_and_their_commands() -> None:
     assert (DOCKER / ".." / twin["build"]["dockerfile"]).resolve() == (DOCKER / "Dockerfile").resolve()
     entry = exec_form(instruction("ENTRYPOINT")[-1])
     serve = parses(entry + twin["command"])
-    assert "tcp/router:7447" in serve.connect and serve.robot_ids == "robot0"
+    assert "tcp/router:7447" in serve.connect and serve.robot_ids == ["robot0"]
     bridge = services["bridge"]
     assert bridge["image"] == twin["image"]
     args = parses(bridge["entrypoint"] + bridge["command"])

@@ -408,10 +408,10 @@ def test_a_failing_bridge_stops_instead_of_holding_a_dead_token():
 @pytest.mark.parametrize(("args", "message"), [
     (("bridge", "--watchdog", "0"), "--watchdog: must be at least 1"),
     (("bridge", "--dac-timeout", "-1"), "--dac-timeout: must be more than 0"),
-    (("bridge", "--board", "/nonexistent/board.toml"), "not found"),
+    (("bridge", "--board", "/nonexistent/board.toml"), "--board: no such file"),
     (("bridge", "--robot", "a/b", "--info-timeout", "0.2"), "invalid robot id"),
     (("serve", "--lockstep", "--no-viewer"), "need mode 'hardware'"),
-    (("serve", "--mode", "hardware", "--board", "/nonexistent/board.toml", "--no-viewer"), "not found"),
+    (("serve", "--mode", "hardware", "--board", "/nonexistent/board.toml", "--no-viewer"), "--board: no such file"),
 ])
 def test_bad_command_lines_fail_clearly(args, message, capsys):
     assert main(list(args)) == 2

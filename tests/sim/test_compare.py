@@ -126,8 +126,8 @@ def test_compare_command_on_a_trajectory_with_the_exact_controller(capsys):
     (["--speed", "nan"], "--speed: must be finite"),
     (["--duration", "-1"], "--duration: must be at least 0"),
     (["--kp", "1", "2"], "--kp takes one value or three"),
-    (["--kv", "-1"], "kv: must be positive"),
-    (["--params", "/nonexistent/robot.toml"], "parameter file not found"),
+    (["--kv", "-1"], "--kv: must be more than 0, got -1"),
+    (["--params", "/nonexistent/robot.toml"], "--params: no such file"),
     (["--substeps", "0"], "--substeps: must be at least 1"),
 ])
 def test_compare_command_rejects_bad_input_and_writes_nothing(tmp_path, capsys, argv, message):
