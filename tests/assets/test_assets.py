@@ -121,5 +121,5 @@ def test_cli_writes_every_part_from_a_parameter_file(tmp_path, capsys):
 
 def test_cli_missing_parameter_file_is_a_clear_error(tmp_path, capsys):
     assert main(["assets", "--out", str(tmp_path / "x"), "--params", str(tmp_path / "nope.toml")]) == 2
-    assert "not found" in capsys.readouterr().err
+    assert "--params: no such file" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
