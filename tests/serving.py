@@ -25,16 +25,17 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def endpoint(port: int) -> str:
-    return f"tcp/127.0.0.1:{port}"
+def endpoint(port: int, protocol: str = "tcp") -> str:
+    return f"{protocol}/127.0.0.1:{port}"
 
 
 @contextlib.contextmanager
 def running_server(config: ServerConfig | None = None, attempts: int = 5, **changes: Any) -> Iterator[TwinServer]:
-    """A started :class:`TwinServer` listening on a free loopback port (retried if taken)."""
+    """A started :class:`TwinServer` listening on a free loopback port (retried if taken): TLS
+    for a server of the secure profile, TCP otherwise."""
     base = dataclasses.replace(config or ServerConfig(), **changes)
     for attempt in range(attempts):
-        cfg = dataclasses.replace(base, listen=[endpoint(free_port())])
+        cfg = dataclasses.replace(base, listen=[endpoint(free_port(), "tls" if base.secure is not None else "tcp")])
         server = TwinServer(cfg)
         try:
             server.start()

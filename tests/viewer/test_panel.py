@@ -17,7 +17,9 @@ from tests.waiting import wait_for
 from twin.protocol.commands import DEFAULT_FRAME
 
 USER = SimpleNamespace(client_id=7, client=None)
-"""A GUI event from a browser (viser gives its client; None here: no notification to show)."""
+"""A GUI event from a browser (viser gives its client; None here: no notification to show).
+The panel under test lets every browser drive (``may_drive``): which may is the gatekeeper's
+business, tested in tests/viewer/test_access.py."""
 
 
 def free_port() -> int:
@@ -37,6 +39,7 @@ def twin():
     try:
         viewer = Viewer(server, ViewerConfig(port=free_port(), info_interval=0.2)).start()
         try:
+            viewer.panel.may_drive = lambda client_id: True
             yield server, viewer.panel
         finally:
             viewer.stop()

@@ -437,8 +437,8 @@ def test_the_panel_shows_hardware_mode_and_the_bridge():
                 wait_for(lambda: "bridge ready" in panel.mode_text.content, timeout=60,
                          what="bridge ready in the panel")
                 assert "mode **hardware**" in panel.mode_text.content and panel.mode.value == "hardware"
-                wait_for(lambda: "bridge ok" in panel.status.content, timeout=60,
-                         what=lambda: f"bridge ok in the status line (last: {panel.status.content!r})")
+                wait_for(lambda: "bridge ok" in viewer.status.text.content, timeout=60,
+                         what=lambda: f"bridge ok in the status line (last: {viewer.status.text.content!r})")
             finally:
                 viewer.stop()
         finally:

@@ -13,6 +13,7 @@ import contextlib
 import logging
 import math
 import os
+import re
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -32,32 +33,40 @@ __all__ = [
     "LOG_LEVELS",
     "SCENARIO_HELP",
     "SCENARIO_NAMES",
+    "absolute_path",
     "add_gain_options",
     "add_log_level",
     "add_model_options",
+    "add_secure_options",
     "check_viewer_address",
     "configure_logging",
     "count",
+    "default_connect",
     "endpoint",
     "existing_folder",
     "figure_file",
     "folder",
     "gain",
     "gains",
+    "hosts",
     "input_file",
     "load_params",
+    "load_secure",
     "non_negative",
     "number",
+    "origin",
     "output_file",
     "port",
     "positive",
     "progress",
     "robot_id",
     "robot_ids",
+    "role",
     "run_with_progress",
     "scenario_name",
     "scenario_or_recording",
     "staged_progress",
+    "viewer_token",
     "write_output",
 ]
 
@@ -129,6 +138,79 @@ def robot_id(text: str) -> str:
         return check_robot_id(text)
     except ProtocolError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def role(text: str) -> str:
+    """A converter to a role of the secure profile (:mod:`twin.infra.security`)."""
+    from twin.infra import SecurityError
+    from twin.infra.security import check_role
+
+    try:
+        return check_role(text)
+    except SecurityError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def hosts(text: str) -> list[str]:
+    """A converter of ``A,B,...`` to host names or IP addresses (a certificate's names)."""
+    names = [part.strip() for part in text.split(",")]
+    for name in names:
+        if not re.fullmatch(r"[A-Za-z0-9]([A-Za-z0-9.-]{0,251}[A-Za-z0-9])?|[0-9A-Fa-f:.]+", name):
+            raise argparse.ArgumentTypeError(f"not a host name or IP address: {name!r}")
+    return names
+
+
+def absolute_path(text: str) -> str:
+    """A converter to an absolute path, as another machine or a container sees it (not checked here)."""
+    if not text.startswith("/"):
+        raise argparse.ArgumentTypeError(f"must be an absolute path, got {text!r}")
+    return text
+
+
+def viewer_token(text: str) -> str:
+    """A converter to a viewer token: 8 to 256 printable characters, no spaces."""
+    if not (8 <= len(text) <= 256 and text.isprintable() and " " not in text):
+        raise argparse.ArgumentTypeError("must be 8 to 256 printable characters without spaces")
+    return text
+
+
+def origin(text: str) -> str:
+    """A converter to a web origin: ``http(s)://host[:port]``, no path."""
+    if not re.fullmatch(r"https?://[A-Za-z0-9.\-\[\]:]+", text):
+        raise argparse.ArgumentTypeError(f"not an origin (scheme://host[:port]): {text!r}")
+    return text.rstrip("/").lower()
+
+
+def add_secure_options(parser: argparse.ArgumentParser, default_role: str | None) -> None:
+    """--secure DIR, and --role ROLE unless the command's role is fixed (``default_role`` None)."""
+    parser.add_argument("--secure", type=existing_folder, metavar="DIR",
+                        help="join the secure profile with the certificates in DIR (omnitwin secure init): TLS with "
+                             "mutual authentication, endpoints tls/... (default tls/127.0.0.1:7447)")
+    if default_role is not None:
+        parser.add_argument("--role", type=role, default=None,
+                            help=f"the role to join as with --secure (default: {default_role})")
+
+
+def load_secure(args: argparse.Namespace, default_role: str) -> Any:
+    """The :class:`twin.infra.Identity` of ``--secure``/``--role`` (None without ``--secure``),
+    its files checked now: a CommandError naming the file that cannot be used."""
+    if getattr(args, "secure", None) is None:
+        return None
+    from twin.infra import SecurityError, load_identity
+
+    try:
+        return load_identity(args.secure, getattr(args, "role", None) or default_role)
+    except SecurityError as exc:
+        raise CommandError(str(exc)) from None
+
+
+def default_connect(args: argparse.Namespace) -> list[str]:
+    """``--connect`` as given, or the server's default endpoint (TLS with ``--secure``)."""
+    from twin.infra import DEFAULT_ENDPOINT, SECURE_ENDPOINT
+
+    if args.connect:
+        return list(args.connect)
+    return [SECURE_ENDPOINT if getattr(args, "secure", None) is not None else DEFAULT_ENDPOINT]
 
 
 def robot_ids(text: str) -> list[str]:

@@ -9,11 +9,14 @@ import threading
 from twin.cli import CommandError
 from twin.cli._common import (
     add_log_level,
+    add_secure_options,
     configure_logging,
     count,
+    default_connect,
     endpoint,
     input_file,
     load_params,
+    load_secure,
     positive,
     robot_id,
 )
@@ -45,6 +48,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--params", type=input_file, metavar="TOML", help="plant parameters (default: the server's)")
     p.add_argument("--info-timeout", type=positive, default=10.0, metavar="S",
                    help="how long to wait for the server at start (default: 10)")
+    add_secure_options(p, "bridge-ROBOT")
     add_log_level(p)
     p.set_defaults(func=bridge)
 
@@ -62,10 +66,11 @@ def bridge(args: argparse.Namespace) -> int:
         raise CommandError(str(exc)) from None
     try:
         config = BridgeConfig(
-            robot=args.robot, connect=tuple(args.connect or (() if args.listen else ("tcp/127.0.0.1:7447",))),
+            robot=args.robot, connect=tuple(args.connect or (() if args.listen else default_connect(args))),
             listen=tuple(args.listen or ()), config_file=args.zenoh_config, board=board, watchdog=args.watchdog,
             dac_timeout=args.dac_timeout, lockstep_timeout=args.lockstep_timeout, period=args.period,
             params=load_params(args.params), info_timeout=args.info_timeout,
+            secure=load_secure(args, f"bridge-{args.robot}"),
         )
         bridge_ = Bridge(config)
     except (ProtocolError, ParameterError) as exc:

@@ -6,7 +6,7 @@ import argparse
 import json
 
 from twin.cli import CommandError
-from twin.cli._common import endpoint, input_file, positive, robot_id
+from twin.cli._common import add_secure_options, default_connect, endpoint, input_file, load_secure, positive, robot_id
 from twin.infra import DEFAULT_ENDPOINT
 
 
@@ -17,6 +17,7 @@ def _network_options(p: argparse.ArgumentParser, timeout: float) -> None:
     p.add_argument("--zenoh-config", type=input_file, metavar="JSON5", help="a Zenoh config file (its mode is kept)")
     p.add_argument("--timeout", type=positive, default=timeout,
                    help=f"seconds to wait for answers (default: {timeout:g})")
+    add_secure_options(p, "observer")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -39,14 +40,16 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _open(args: argparse.Namespace):
     from twin.infra import SessionError, open_session
 
+    identity = load_secure(args, "observer")
     try:
         if args.zenoh_config is not None:
-            return open_session(connect=args.connect, config_file=args.zenoh_config, open_timeout=args.timeout)
-        connect = args.connect or [DEFAULT_ENDPOINT]
+            return open_session(connect=args.connect, config_file=args.zenoh_config, open_timeout=args.timeout,
+                                identity=identity)
+        connect = default_connect(args)
         # one endpoint (a router, or one server): a client sees all that node routes; several
         # (servers with no router between them): a peer linked to each sees them all
         return open_session(connect=connect, mode="client" if len(connect) == 1 else "peer",
-                            open_timeout=args.timeout)
+                            open_timeout=args.timeout, identity=identity)
     except SessionError as exc:
         return exc
 

@@ -15,15 +15,17 @@ from typing import Any
 from twin.cli import CommandError, tune_for_real_time
 from twin.cli._common import (
     add_log_level,
+    add_secure_options,
     check_viewer_address,
     configure_logging,
     endpoint,
     input_file,
+    load_secure,
     non_negative,
     port,
     robot_ids,
 )
-from twin.infra import DEFAULT_ENDPOINT
+from twin.infra import DEFAULT_ENDPOINT, SECURE_ENDPOINT
 
 KEYS = "space: pause/resume, + / -: speed x2 / /2, s: step, r: restart, q: quit"
 
@@ -52,6 +54,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     v.add_argument("--no-viewer", action="store_true", help="no browser viewer")
     v.add_argument("--viewer-host", default="127.0.0.1", help="viewer address (default: 127.0.0.1)")
     v.add_argument("--viewer-port", type=port, default=8080, help="viewer port (default: 8080)")
+    add_secure_options(p, "server")
     add_log_level(p)
     p.set_defaults(func=replay)
 
@@ -105,6 +108,7 @@ def replay(args: argparse.Namespace) -> int:
 
     configure_logging(args)
     check_viewer_address(args)
+    identity = load_secure(args, "server")
     try:
         rec = open_recording(args.recording, recover=args.recover)
         player = Player(rec, robots=args.robots, speed=args.speed, loop=args.loop, paused=args.paused)
@@ -113,9 +117,10 @@ def replay(args: argparse.Namespace) -> int:
 
     session = None
     if not args.no_zenoh:
-        listen = args.listen or ([] if args.zenoh_config else [DEFAULT_ENDPOINT])
+        listen = args.listen or ([] if args.zenoh_config else [SECURE_ENDPOINT if identity else DEFAULT_ENDPOINT])
         try:
-            session = open_session(listen, args.connect, args.zenoh_config)
+            session = open_session(listen, args.connect, args.zenoh_config, identity=identity,
+                                   served=player.robot_ids)
         except SessionError as exc:
             raise CommandError(str(exc)) from None
     stop = threading.Event()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import ipaddress
 import logging
 import signal
 import threading
@@ -16,6 +17,7 @@ from twin.cli._common import (
     add_gain_options,
     add_log_level,
     add_model_options,
+    add_secure_options,
     check_viewer_address,
     configure_logging,
     count,
@@ -24,15 +26,17 @@ from twin.cli._common import (
     input_file,
     load_params,
     non_negative,
+    origin,
     output_file,
     port,
     positive,
     robot_id,
     robot_ids,
     scenario_name,
+    viewer_token,
 )
 from twin.hardware.board import BoardParams
-from twin.infra import DEFAULT_ENDPOINT
+from twin.infra import DEFAULT_ENDPOINT, SECURE_ENDPOINT, SecurityError
 from twin.service import HardwareConfig, ServerConfig
 
 log = logging.getLogger(__name__)
@@ -46,7 +50,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     z = p.add_argument_group("Zenoh")
     z.add_argument("--listen", action="append", type=endpoint, metavar="ENDPOINT",
-                   help=f"endpoint to listen on, repeatable (default: {DEFAULT_ENDPOINT})")
+                   help=f"endpoint to listen on, repeatable (default: {DEFAULT_ENDPOINT}, {SECURE_ENDPOINT} with "
+                        "--secure)")
     z.add_argument("--connect", action="append", default=[], type=endpoint, metavar="ENDPOINT",
                    help="endpoint of a peer or router to connect to, repeatable")
     z.add_argument("--zenoh-config", type=input_file, metavar="FILE",
@@ -56,6 +61,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "fleet (omnitwin/@fleet/<name>/state, every robot in one message: for large fleets) or both")
     z.add_argument("--name", default="twin", type=robot_id,
                    help="this server's name in omnitwin/@fleet/<name>/state (default: twin)")
+    add_secure_options(z, None)
     t = p.add_argument_group("twin")
     t.add_argument("--robots", type=count, default=1, metavar="N", help="robots served, ids robot0... (default: 1)")
     t.add_argument("--robot-ids", type=robot_ids, metavar="A,B,...",
@@ -93,6 +99,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     v.add_argument("--no-viewer", action="store_true", help="run headless, without the browser viewer")
     v.add_argument("--viewer-host", default="127.0.0.1", help="viewer address (default: 127.0.0.1)")
     v.add_argument("--viewer-port", type=port, default=8080, help="viewer port (default: 8080)")
+    v.add_argument("--viewer-read-only", action="store_true",
+                   help="show the scene and plots with no controls (the default with --secure and no token)")
+    v.add_argument("--viewer-token", type=viewer_token, metavar="TOKEN",
+                   help="a browser unlocks the controls for its own session by entering TOKEN in the panel")
+    v.add_argument("--viewer-token-file", type=input_file, metavar="FILE",
+                   help="the same, the token read from the first line of FILE (kept out of the process list)")
+    v.add_argument("--viewer-origin", action="append", default=[], type=origin, metavar="ORIGIN",
+                   help="also accept browsers from this page origin (scheme://host:port), repeatable; by default "
+                        "only the viewer's own")
     p.add_argument("--record", type=output_file(".mcap"), metavar="MCAP",
                    help="record every tick's states and every command with its reply to this MCAP file")
     add_log_level(p)
@@ -102,7 +117,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _config(args: argparse.Namespace) -> ServerConfig:
     """The server's config from the options; its own checks say what is wrong (a CommandError)."""
     rate = (0.0 if args.lockstep else 1.0) if args.rate is None else args.rate
-    listen = args.listen or ([] if args.zenoh_config else [DEFAULT_ENDPOINT])
+    listen = args.listen or ([] if args.zenoh_config else None)  # None: the config's default (TLS if secure)
     try:
         hardware = None
         if args.mode == "hardware" or args.external_controller or args.board is not None:
@@ -114,9 +129,9 @@ def _config(args: argparse.Namespace) -> ServerConfig:
             controller_params=load_params(args.controller_params), kp=gains(args.kp, "kp"), kv=gains(args.kv, "kv"),
             period=args.period, substeps=args.substeps, rate=rate, paused=args.paused, duration=args.duration,
             listen=listen, connect=args.connect, zenoh_config=args.zenoh_config, state_topics=args.state,
-            name=args.name, mode=args.mode, lockstep=args.lockstep, hardware=hardware,
+            name=args.name, mode=args.mode, lockstep=args.lockstep, hardware=hardware, secure=args.secure,
         )
-    except (OSError, ValueError) as exc:
+    except (OSError, ValueError, SecurityError) as exc:
         raise CommandError(str(exc)) from None
 
 
@@ -134,11 +149,48 @@ def _start_viewer(server: Any, args: argparse.Namespace) -> Any:
         log.warning("the viewer is not available (%s); running headless", exc)
         return None
     try:
-        viewer = Viewer(server, ViewerConfig(host=args.viewer_host, port=args.viewer_port)).start()
+        viewer = Viewer(server, _viewer_config(args, ViewerConfig)).start()
     except ViewerError as exc:
         raise CommandError(str(exc)) from None
     print(f"omnitwin serve: viewer on {viewer.url}", flush=True)
     return viewer
+
+
+def _viewer_token(args: argparse.Namespace) -> str | None:
+    if args.viewer_token_file is None:
+        return args.viewer_token
+    try:
+        lines = args.viewer_token_file.read_text().splitlines()
+        return viewer_token(lines[0].strip() if lines else "")
+    except (OSError, argparse.ArgumentTypeError) as exc:
+        raise CommandError(f"--viewer-token-file {args.viewer_token_file}: {exc}") from None
+
+
+def _viewer_config(args: argparse.Namespace, config: Any) -> Any:
+    """The viewer's config: with ``--secure`` the viewer is read-only unless a token unlocks it."""
+    token = _viewer_token(args)
+    return config(host=args.viewer_host, port=args.viewer_port, token=token, origins=tuple(args.viewer_origin),
+                  read_only=args.viewer_read_only or (args.secure is not None and token is None))
+
+
+def _warn_if_open(server: Any) -> None:
+    """Once at start: a server reachable from other machines without the secure profile."""
+    if server.config.secure is not None:
+        return
+    exposed = [ep for ep in server.config.listen if not _loopback(ep)]
+    if exposed:
+        log.warning("listening on %s without --secure: anyone who can reach it may drive the robot "
+                    "(docs/security.md)", ", ".join(exposed))
+
+
+def _loopback(endpoint: str) -> bool:
+    host = endpoint.partition("/")[2].rpartition(":")[0].strip("[]")
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False  # a name: it may resolve anywhere
 
 
 def hints(server: Any, args: argparse.Namespace) -> None:
@@ -147,9 +199,10 @@ def hints(server: Any, args: argparse.Namespace) -> None:
         ids = server.robot_ids
         robots = ids[0] if len(ids) == 1 else "ID (one per robot: " + ", ".join(ids[:3]) + (", ..." if len(ids) > 3
                                                                                           else "") + ")"
+        listen = server.config.listen[0] if server.config.listen else None
         print(f"omnitwin serve: hardware mode: waiting for the board; start `omnitwin bridge --robot {robots}`"
-              + (f" --connect {server.config.listen[0]}" if server.config.listen and server.config.listen[0] !=
-                 DEFAULT_ENDPOINT else ""), flush=True)
+              + (f" --connect {listen}" if listen not in (None, DEFAULT_ENDPOINT, SECURE_ENDPOINT) else "")
+              + (f" --secure {args.secure}" if args.secure is not None else ""), flush=True)
     if args.connect and server.session is not None:
         info = server.session.info
         if not list(info.peers_zid()) and not list(info.routers_zid()):
@@ -198,6 +251,7 @@ def serve(args: argparse.Namespace) -> int:
         print(f"omnitwin serve: state on {state}, commands on omnitwin/<id>/cmd/<verb>, "
               "info on omnitwin/<id>/info", flush=True)
         hints(server, args)
+        _warn_if_open(server)
         viewer = _start_viewer(server, args)
         tune_for_real_time()
         while not stop.is_set() and not server.wait(0.1):

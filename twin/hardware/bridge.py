@@ -40,7 +40,7 @@ import numpy as np
 import zenoh
 
 from twin.hardware.board import Board, BoardParams
-from twin.infra import DEFAULT_ENDPOINT, Declarations, QueryError, UnreachableError, open_session, query
+from twin.infra import DEFAULT_ENDPOINT, Declarations, Identity, QueryError, UnreachableError, open_session, query
 from twin.model.params import RobotParams
 from twin.protocol import (
     CountsMessage,
@@ -173,7 +173,9 @@ class BridgeConfig:
     controller's voltages after publishing counts [wall s] (default 1.2 wall periods), and
     ``lockstep_timeout`` the same when the server runs in lockstep. The bridge's session is a
     Zenoh client of the server it connects to (so controllers connected to the same server
-    reach it through the server); with ``listen`` endpoints it is a peer instead.
+    reach it through the server); with ``listen`` endpoints it is a peer instead. ``secure``:
+    the identity it joins the secure profile with (role ``bridge-<robot>``, see
+    :mod:`twin.infra.security`).
     """
 
     robot: str = "robot0"
@@ -187,6 +189,8 @@ class BridgeConfig:
     period: float | None = None
     params: RobotParams | None = None
     info_timeout: float = 10.0
+    secure: Identity | None = None
+
 
 def _query_info(session: zenoh.Session, robot: str, timeout: float) -> dict[str, Any]:
     """The server's ``omnitwin/<id>/info``, asked again until ``timeout`` [s]."""
@@ -262,8 +266,10 @@ class Bridge:
         """The bridge's session, tried again until the server's endpoint answers (for ``info_timeout`` s)."""
         try:
             return open_session(cfg.listen or None, cfg.connect or None, cfg.config_file,
-                                mode="peer" if cfg.listen else "client", wait=cfg.info_timeout)
-        except UnreachableError:
+                                mode="peer" if cfg.listen else "client", wait=cfg.info_timeout, identity=cfg.secure)
+        except UnreachableError as exc:
+            if cfg.secure is not None:
+                raise BridgeError(f"no server answers within {cfg.info_timeout:g} s: {exc}") from None
             raise BridgeError(f"no server answers on {', '.join(cfg.connect)} within {cfg.info_timeout:g} s; "
                               "start `omnitwin serve --mode hardware` first, or pass --connect") from None
 

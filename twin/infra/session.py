@@ -19,11 +19,13 @@ from pathlib import Path
 
 import zenoh
 
+from twin.infra import security
+from twin.infra.errors import SessionError, UnreachableError
+from twin.infra.security import Identity
+
 __all__ = [
     "DEFAULT_ENDPOINT",
     "EPHEMERAL_ENDPOINT",
-    "SessionError",
-    "UnreachableError",
     "check_endpoint",
     "make_config",
     "open_session",
@@ -34,16 +36,9 @@ DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 """Where ``omnitwin serve`` listens, and where clients connect, unless told otherwise."""
 
 EPHEMERAL_ENDPOINT = "tcp/127.0.0.1:0"
+SECURE_EPHEMERAL_ENDPOINT = "tls/127.0.0.1:0"
 """What a session listens on when told nothing: a free loopback port (Zenoh's own default for
 a peer, ``tcp/[::]:0``, would listen on every interface)."""
-
-
-class SessionError(RuntimeError):
-    """A Zenoh session could not be opened (bad config file, endpoint in use or malformed)."""
-
-
-class UnreachableError(SessionError):
-    """A Zenoh client found nothing answering at the endpoints it connects to."""
 
 
 _ENDPOINT = re.compile(r"(?P<proto>[a-z][a-z0-9-]*)/(?P<address>[^#?]+)(?P<rest>[#?].*)?")
@@ -83,8 +78,15 @@ def make_config(
     mode: str = "peer",
     max_message_size: int | None = None,
     open_timeout: float | None = None,
+    *,
+    identity: Identity | None = None,
+    served: Sequence[str] | None = None,
 ) -> zenoh.Config:
     """A ``mode`` (peer or client) config listening on ``listen`` and connecting to ``connect``.
+
+    With ``identity`` (the secure profile, :mod:`twin.infra.security`), every endpoint must be
+    TLS, links use the role's certificate with mutual authentication, and a server's (or a
+    router's) session applies the access rules for the robots it ``served``.
 
     ``max_message_size`` [bytes] caps what the session takes in: Zenoh drops a larger message
     while reassembling it, before it costs more memory than that. ``open_timeout`` [s] bounds
@@ -114,7 +116,15 @@ def make_config(
         conf.insert_json5("scouting/multicast/enabled", "false")
         conf.insert_json5("scouting/gossip/enabled", "false")
         if mode == "peer" and not _endpoints(listen):
-            listen = [EPHEMERAL_ENDPOINT]
+            listen = [SECURE_EPHEMERAL_ENDPOINT if identity is not None else EPHEMERAL_ENDPOINT]
+    if identity is not None:
+        for ep in (*_endpoints(listen), *_endpoints(connect)):
+            if not ep.startswith("tls/"):
+                raise SessionError(f"{ep}: the secure profile links over TLS only (tls/HOST:PORT)")
+        conf.insert_json5("transport/link/tls", json.dumps(security.tls_settings(identity)))
+        if identity.role in ("server", "router"):
+            rules = security.access_control(security.served_roles(identity.directory, served))
+            conf.insert_json5("access_control", json.dumps(rules))
     if max_message_size is not None:
         conf.insert_json5("transport/link/rx/max_message_size", json.dumps(int(max_message_size)))
     if open_timeout is not None:
@@ -138,13 +148,17 @@ def open_session(
     wait: float = 0.0,
     max_message_size: int | None = None,
     open_timeout: float | None = None,
+    *,
+    identity: Identity | None = None,
+    served: Sequence[str] | None = None,
 ) -> zenoh.Session:
     """Open a session (see :func:`make_config`); a clear :class:`SessionError` if it cannot.
 
     A Zenoh client cannot open until the node it connects to answers; with ``wait`` > 0 it
     tries again until ``wait`` seconds have passed (a peer opens at once and links later).
     """
-    conf = make_config(listen, connect, config_file, mode, max_message_size, open_timeout)
+    conf = make_config(listen, connect, config_file, mode, max_message_size, open_timeout, identity=identity,
+                       served=served)
     deadline = time.monotonic() + wait
     while True:
         try:
@@ -162,5 +176,8 @@ def open_session(
                     time.sleep(0.1)
                     continue
                 where = ", ".join(_endpoints(connect)) or "the configured endpoints"
+                if identity is not None:
+                    raise UnreachableError(f"nothing answers at {where} that takes {identity.certificate} (a TLS "
+                                           f"server with a certificate signed by {identity.ca})") from None
                 raise UnreachableError(f"nothing answers at {where}") from None
             raise SessionError(f"cannot open a Zenoh session: {text}") from None

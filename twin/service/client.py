@@ -29,10 +29,12 @@ import zenoh
 from twin import protocol
 from twin.infra import (
     DEFAULT_ENDPOINT,
+    SECURE_ENDPOINT,
     Declarations,
     QueryError,
     SessionError,
     UnreachableError,
+    load_identity,
     open_session,
     query,
     tokens,
@@ -127,6 +129,12 @@ class TwinClient:
     timeout : seconds a command waits for its reply, and :meth:`wait_for_robot` for the server.
     wait : wait at construction until the robot's liveliness token is seen (so the first
         command finds its queryable); :class:`TwinClientError` if it is not within ``timeout``.
+    secure : a certificate folder of the secure profile (:mod:`twin.infra.security`): the
+        client links over TLS with ``role``'s certificate (``connect`` then defaults to
+        :data:`twin.infra.SECURE_ENDPOINT`); a missing, expired or foreign certificate is a
+        :class:`TwinClientError` naming the file.
+    role : the role to join as with ``secure``: ``operator`` (commands) by default, or
+        ``observer`` (states and info only), or any role of the folder.
     """
 
     def __init__(
@@ -139,14 +147,19 @@ class TwinClient:
         mode: str | None = None,
         timeout: float = 5.0,
         wait: bool = True,
+        secure: str | Path | None = None,
+        role: str = "operator",
     ) -> None:
         self.robot = protocol.check_robot_id(robot)
+        if secure is not None and connect == DEFAULT_ENDPOINT:
+            connect = SECURE_ENDPOINT
         self.connect = [connect] if isinstance(connect, str) else list(connect)
         self.timeout = float(timeout)
         self._subscriptions: list[Subscription] = []
         try:
+            self.identity = None if secure is None else load_identity(secure, role)
             self.session = self._open(listen, config_file, mode or ("peer" if listen else "client"), wait)
-        except SessionError as exc:
+        except SessionError as exc:  # SecurityError among them: a certificate that cannot be used
             raise TwinClientError(str(exc)) from None
         try:
             if wait:
@@ -195,8 +208,10 @@ class TwinClient:
         """Open the session; a Zenoh client, which needs its peer up, tries again until the timeout."""
         try:
             return open_session(listen=listen, connect=self.connect, config_file=config_file, mode=mode,
-                                wait=self.timeout if wait else 0.0)
-        except UnreachableError:
+                                wait=self.timeout if wait else 0.0, identity=self.identity)
+        except UnreachableError as exc:
+            if self.identity is not None:
+                raise TwinClientError(f"no twin serves robot {self.robot!r}: {exc}") from None
             raise TwinClientError(f"no twin serves robot {self.robot!r}: nothing answers at "
                                   f"{', '.join(self.connect)} (is `omnitwin serve` running?)") from None
 

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from twin import protocol
-from twin.infra import DEFAULT_ENDPOINT, SessionError, make_config
+from twin.infra import DEFAULT_ENDPOINT, SECURE_ENDPOINT, Identity, SessionError, load_identity, make_config
 from twin.model.control import Gains
 from twin.model.limits import Envelope, check_period
 from twin.model.models import MODELS
@@ -67,7 +67,10 @@ class ServerConfig:
     ``command_timeout`` [s] a command waits for the loop before it is withdrawn;
     ``envelope`` where a robot may be before it counts as diverged and is stopped
     (:class:`twin.model.limits.Envelope`); ``command_queue`` commands that may wait for the
-    loop (past it a command is refused at once as busy); ``max_message_size`` [bytes] the
+    loop (past it a command is refused at once as busy); ``secure`` a certificate folder of
+    the secure profile (:mod:`twin.infra.security`: TLS only, by default on
+    :data:`twin.infra.SECURE_ENDPOINT`, each peer's role decides what it may do), or its
+    checked :class:`twin.infra.Identity`; ``max_message_size`` [bytes] the
     largest message the server's Zenoh session takes in (Zenoh drops a larger one before it
     is assembled);
     ``publish_backlog`` robot states the publisher may hold before dropping ticks (at most
@@ -97,9 +100,10 @@ class ServerConfig:
     duration: float | None = None
     max_lag: float = 0.25
     zenoh: bool = True
-    listen: Sequence[str] = (DEFAULT_ENDPOINT,)
+    listen: Sequence[str] | None = None
     connect: Sequence[str] = ()
     zenoh_config: str | Path | None = None
+    secure: str | Path | Identity | None = None
     command_timeout: float = 5.0
     command_queue: int = 1024
     envelope: Envelope = field(default_factory=Envelope)
@@ -157,6 +161,12 @@ class ServerConfig:
             raise ValueError(f"state_topics must be one of {', '.join(protocol.STATE_TOPICS)}, "
                              f"got {self.state_topics!r}")
         protocol.fleet_state_key(self.name)  # a valid name, or ProtocolError (a ValueError)
+        if self.secure is not None and not isinstance(self.secure, Identity):
+            put("secure", load_identity(self.secure, "server"))  # SecurityError (a RuntimeError) naming the file
+        if self.secure is not None and self.secure.role != "server":
+            raise ValueError(f"a server joins as role 'server', not {self.secure.role!r}")
+        if self.listen is None:
+            put("listen", (SECURE_ENDPOINT if self.secure is not None else DEFAULT_ENDPOINT,))
         for name in ("listen", "connect"):
             value = getattr(self, name)
             put(name, (value,) if isinstance(value, str) else tuple(value))
@@ -166,7 +176,8 @@ class ServerConfig:
                 raise ValueError(f"Zenoh config file not found: {self.zenoh_config}")
         if self.zenoh:
             try:
-                make_config(self.listen, self.connect, self.zenoh_config)  # endpoints well formed
+                make_config(self.listen, self.connect, self.zenoh_config, identity=self.secure,
+                            served=self.ids())  # endpoints well formed (TLS ones when secure)
             except SessionError as exc:
                 raise ValueError(str(exc)) from None
 

@@ -169,7 +169,8 @@ class TwinServer:
             cfg = self.config
             try:
                 self._session = open_session(cfg.listen, cfg.connect, cfg.zenoh_config,
-                                             max_message_size=cfg.max_message_size)
+                                             max_message_size=cfg.max_message_size, identity=cfg.secure,
+                                             served=self.robot_ids)
             except SessionError as exc:
                 self._done.set()
                 raise ServerError(str(exc)) from None

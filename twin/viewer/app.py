@@ -28,7 +28,8 @@ import viser
 from twin import assets
 from twin.model.params import RobotParams
 from twin.service.interface import Twin
-from twin.viewer.gui import ControlPanel
+from twin.viewer.access import Gatekeeper, allowed_origins
+from twin.viewer.gui import ControlPanel, StatusLine
 from twin.viewer.plots import LivePlots
 from twin.viewer.scene import FleetScene
 
@@ -70,6 +71,9 @@ class ViewerConfig:
     scene_rate, plot_rate [Hz]: most scene and plot updates per second.
     info_interval [s]: how often the GUI re-reads the selected robot's info.
     plot_window [s]: the plots' sliding window. trail_length [s]: how much path is kept.
+    read_only: no controls at all. token: a browser gets controls of its own once it has
+    entered this token in the panel (the others stay read-only). origins: page origins
+    accepted besides the viewer's own (:mod:`twin.viewer.access`).
     """
 
     host: str = "127.0.0.1"
@@ -80,8 +84,16 @@ class ViewerConfig:
     plot_window: float = 10.0
     trail_length: float = 120.0
     label: str = "omnitwin"
+    read_only: bool = False
+    token: str | None = None
+    origins: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
+        if self.read_only and self.token is not None:
+            raise ValueError("a read-only viewer has no controls to unlock: give read_only or a token, not both")
+        if self.token is not None and not (isinstance(self.token, str) and len(self.token) >= 8):
+            raise ValueError("a viewer token must be at least 8 characters")
+        object.__setattr__(self, "origins", tuple(self.origins))
         for name in ("scene_rate", "plot_rate", "info_interval", "plot_window", "trail_length"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
@@ -134,7 +146,10 @@ class Viewer:
         self.server: viser.ViserServer | None = None
         self.scene: FleetScene | None = None
         self.plots: LivePlots | None = None
-        self.panel: ControlPanel | None = None
+        self.panel: ControlPanel | None = None  # the shared controls (open mode)
+        self.panels: dict[int | None, ControlPanel] = {}  # by browser (None: the shared one)
+        self.selected = 0  # the robot the status, plots and scene label follow
+        self.gate: Gatekeeper | None = None
         self.updates = 0
         self._latest: Any = None
         self._pending: deque[Any] = deque(maxlen=512)
@@ -172,7 +187,16 @@ class Viewer:
             position, look_at = framing(self._starts, self._reach, server.initial_camera.fov, ASSUMED_ASPECT)
             server.initial_camera.position, server.initial_camera.look_at = position, look_at
             self.scene = FleetScene(server, [_params(i) for i in infos], ids, trail_length=cfg.trail_length)
-            self.panel = ControlPanel(server, self.twin, on_select=self._select, on_view=self._view)
+            self.status = StatusLine(server.gui)
+            self.gate = Gatekeeper(server, allowed_origins(cfg.host, server.get_port(), cfg.origins), cfg.token,
+                                   cfg.read_only, on_unlock=self._give_controls)
+            server.on_client_connect(self.gate.on_connect)
+            server.on_client_disconnect(self._forget)
+            if self.gate.mode == "open":
+                self.panel = self.panels[None] = self._panel(server.gui)
+                self.panel.apply_info(infos[0])
+            elif self.gate.mode == "read-only":
+                server.gui.add_markdown("**Read-only viewer**: the twin is driven over Zenoh only.")
             period = float(infos[0].get("period", 0.02))
             self.plot_panel = server.gui.add_panel()
             with self.plot_panel.add_tab("Plots", viser.Icon.CHART_LINE):
@@ -180,7 +204,6 @@ class Viewer:
             self.plot_panel.dock_left()
             server.gui.main_panel.dock_right()
             self.plot_panel.set_width(400)
-            self.panel.apply_info(infos[0])
         except BaseException:
             self.server.stop()
             raise
@@ -229,8 +252,26 @@ class Viewer:
         self._actions.put(lambda: self._apply_view(name, value))
         self._wake.set()
 
+    def _panel(self, gui: viser.GuiApi) -> ControlPanel:
+        assert self.gate is not None
+        return ControlPanel(gui, self.twin, on_select=self._select, on_view=self._view,
+                            may_drive=self.gate.may_drive)
+
+    def _give_controls(self, client: viser.ClientHandle) -> None:
+        """A browser entered the token: controls of its own, in its own panel."""
+        panel = self._panel(client.gui)
+        panel.apply_info(self.twin.info(panel.robot_id))
+        self.panels[client.client_id] = panel
+        self._wake.set()
+
+    def _forget(self, client: viser.ClientHandle) -> None:
+        assert self.gate is not None
+        self.gate.on_disconnect(client)
+        self.panels.pop(client.client_id, None)
+
     def _apply_select(self, index: int) -> None:
         assert self.scene is not None and self.plots is not None
+        self.selected = index
         self.scene.select(index)
         self._pending.clear()
         self.plots.clear()
@@ -262,7 +303,7 @@ class Viewer:
                 break
             now = time.monotonic()
             try:
-                assert self.server is not None and self.panel is not None and self.plots is not None
+                assert self.server is not None and self.plots is not None
                 with self.server.atomic():
                     while not self._actions.empty():
                         self._actions.get_nowait()()
@@ -276,13 +317,14 @@ class Viewer:
                     if now - last_plot >= 1.0 / cfg.plot_rate:
                         self.plots.refresh()
                         last_plot = now
-                    if self.panel.refresh_due() or now - last_info >= cfg.info_interval:
-                        self._refresh_info()
+                    due = now - last_info >= cfg.info_interval
+                    self._refresh_info(due)
+                    if due:
                         last_info = now
                     if snapshot is not None and now - last_status >= 0.25:
-                        self.panel.show_status(float(snapshot.t), bool(snapshot.running), str(snapshot.mode),
-                                               int(snapshot.overruns), getattr(snapshot, "rate", None),
-                                               self._bridge_note(snapshot))
+                        self.status.show(self.twin.robot_ids[self.selected], float(snapshot.t),
+                                         bool(snapshot.running), str(snapshot.mode), int(snapshot.overruns),
+                                         getattr(snapshot, "rate", None), self._bridge_note(snapshot))
                         last_status = now
                 self.server.flush()
             except Exception as exc:  # keep showing: report each distinct failure once
@@ -294,11 +336,10 @@ class Viewer:
 
     def _bridge_note(self, snapshot: Any) -> str:
         """The selected robot's bridge status in hardware mode, else nothing."""
-        assert self.panel is not None
         bridge = getattr(snapshot, "bridge", None)
         if not bridge:
             return ""
-        i = self.panel.selected
+        i = self.selected
         fault = getattr(snapshot, "fault", None)
         note = f"bridge {bridge[i]}"
         if fault and fault[i]:
@@ -306,8 +347,8 @@ class Viewer:
         return note
 
     def _drain_plots(self) -> None:
-        assert self.plots is not None and self.panel is not None
-        i = self.panel.selected
+        assert self.plots is not None
+        i = self.selected
         while self._pending:
             snap = self._pending.popleft()
             s = snap.sample
@@ -358,9 +399,18 @@ class Viewer:
             if np.linalg.norm(np.asarray(camera.look_at) - target) > 1e-3:
                 camera.position = target + offset  # moves look_at with it, onto the target
 
-    def _refresh_info(self) -> None:
-        assert self.panel is not None and self.scene is not None
-        info = self.twin.info(self.panel.robot_id)
-        self.panel.apply_info(info)
-        if "plant" in info:
-            self.scene.set_robot_params(self.panel.selected, _params(info))
+    def _refresh_info(self, due: bool) -> None:
+        """Every panel that asked (a command answered, another robot picked), or all when
+        ``due``, shown its robot's info; the scene drawn with the selected robot's plant."""
+        assert self.scene is not None
+        infos: dict[int, dict[str, Any]] = {}
+        for panel in list(self.panels.values()):
+            if panel.refresh_due() or due:
+                if panel.selected not in infos:
+                    infos[panel.selected] = self.twin.info(panel.robot_id)
+                panel.apply_info(infos[panel.selected])
+        if due and self.selected not in infos:
+            infos[self.selected] = self.twin.info(self.twin.robot_ids[self.selected])
+        for i, info in infos.items():
+            if "plant" in info:
+                self.scene.set_robot_params(i, _params(info))

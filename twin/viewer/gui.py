@@ -39,7 +39,7 @@ from twin.model.params import RANGES, RobotParams
 from twin.protocol.commands import DEFAULT_FRAME, FRAMES, MAX_RATE, MIN_RATE
 from twin.service.interface import Twin
 
-__all__ = ["PAYLOAD_FOOTPRINT", "ControlPanel", "payload_inertia"]
+__all__ = ["PAYLOAD_FOOTPRINT", "ControlPanel", "StatusLine", "payload_inertia"]
 
 AXES = ("x", "y", "phi")
 MODES = ("ideal", "hardware")
@@ -72,17 +72,21 @@ def _range_hint(help_text: str | None, meta: dict[str, Any]) -> str:
 class ControlPanel:
     """The GUI on ``server`` for ``backend``'s robots.
 
-    ``on_select(index)`` is called when the user picks another robot; ``on_view`` with
-    ``("follow" | "frames" | "trails" | "clear_trails", value)`` for the view controls and
-    ``("frame", client_id)`` for the browser that asked to frame the selected robot.
+    ``gui`` is where the controls go: the server's (every browser shares them) or one
+    client's (``client.gui``: that browser's own). ``on_select(index)`` is called when the user
+    picks another robot; ``on_view`` with ``("follow" | "frames" | "trails" | "clear_trails",
+    value)`` for the view controls and ``("frame", client_id)`` for the browser that asked to
+    frame the selected robot. ``may_drive(client_id)`` says whether a browser may change
+    anything: an event from one that may not is refused and changes nothing.
     """
 
     def __init__(
-        self, server: viser.ViserServer, backend: Twin,
+        self, gui: viser.GuiApi, backend: Twin,
         on_select: Callable[[int], None] = lambda i: None,
         on_view: Callable[[str, Any], None] = lambda name, value: None,
+        may_drive: Callable[[int], bool] = lambda client_id: True,
     ) -> None:
-        self.server, self.backend = server, backend
+        self.gui, self.backend, self.may_drive = gui, backend, may_drive
         self.robot_ids = list(backend.robot_ids)
         self.on_select, self.on_view = on_select, on_view
         self.selected = 0
@@ -95,8 +99,6 @@ class ControlPanel:
         self._info: dict[str, Any] = {}
         self._trajectory_seen: dict[str, Any] | None = None
         self.last_error: str | None = None
-        gui = server.gui
-        self.status = gui.add_markdown("connecting...")
         self.refusal = gui.add_markdown("", visible=False)
         self.robot = gui.add_dropdown("Robot", self.robot_ids, initial_value=self.robot_ids[0],
                                       disabled=len(self.robot_ids) == 1, hint="the robot this panel acts on")
@@ -139,11 +141,11 @@ class ControlPanel:
             self.trails = gui.add_checkbox("Show trails", True,
                                            hint="actual (blue), desired (green), steering axes 1 and 2")
             self.clear = gui.add_button("Clear trails")
-        self.frame_robot.on_click(lambda e: self.on_view("frame", e.client_id))
-        self.follow.on_update(lambda e: self.on_view("follow", self.follow.value))
-        self.frames.on_update(lambda e: self.on_view("frames", self.frames.value))
-        self.trails.on_update(lambda e: self.on_view("trails", self.trails.value))
-        self.clear.on_click(lambda e: self.on_view("clear_trails", True))
+        self.frame_robot.on_click(lambda e: self._view(e, "frame", e.client_id))
+        self.follow.on_update(lambda e: self._view(e, "follow", self.follow.value))
+        self.frames.on_update(lambda e: self._view(e, "frames", self.frames.value))
+        self.trails.on_update(lambda e: self._view(e, "trails", self.trails.value))
+        self.clear.on_click(lambda e: self._view(e, "clear_trails", True))
 
     def _build_mode(self, gui: viser.GuiApi) -> None:
         with gui.add_folder("Feedback"):
@@ -175,7 +177,7 @@ class ControlPanel:
         for handle in self.trajectory_inputs.values():
             handle.remove()
         inputs: dict[str, Any] = {}
-        gui = self.server.gui
+        gui = self.gui
         with self.trajectory_params:
             for pname, meta in trajectories.parameters(name).items():
                 value = meta["default"] if values is None or pname not in values else values[pname]
@@ -267,10 +269,32 @@ class ControlPanel:
     def robot_id(self) -> str:
         return self.robot_ids[self.selected]
 
+    def _allowed(self, event: Any) -> bool:
+        """Whether the browser behind ``event`` may change anything (see ``may_drive``); an event
+        that no browser sent (a call from code in this process) may."""
+        client_id = getattr(event, "client_id", None)
+        if client_id is None or self.may_drive(client_id):
+            return True
+        client = getattr(event, "client", None)
+        if client is not None:
+            client.add_notification("read-only", "this browser may not change the twin", color="red",
+                                    auto_close_seconds=8.0)
+        return False
+
+    def _view(self, event: Any, name: str, value: Any) -> None:
+        if self._allowed(event):
+            self.on_view(name, value)
+
     def _send(self, event: Any, verb: str, payload: dict[str, Any], group: str | None = None) -> Future | None:
         """Submit a command for the selected robot. A refusal is shown to the user who sent it
         and on the refusal line, and the controls of ``group`` go back to the twin's values."""
         client = getattr(event, "client", None)
+        if not self._allowed(event):  # nothing sent; the control goes back to the twin's value
+            if group is not None:
+                self._refused.add(group)
+                self._edited.pop(group, None)
+            self._refresh_wanted = True
+            return None
         try:
             future = self.backend.submit(self.robot_id, verb, payload)
         except Exception as exc:  # refused before queueing (a bad payload)
@@ -358,6 +382,8 @@ class ControlPanel:
             self._send(event, "params", {"controller": dict(plant)}, "params.controller")
 
     def _select(self, event: Any) -> None:
+        if not self._allowed(event):
+            return
         with self._lock:
             self.selected = self.robot_ids.index(self.robot.value)
             self._trajectory_seen = None
@@ -444,11 +470,19 @@ class ControlPanel:
             text += f" · bridge {ready}{external}{lockstep}"
         return text
 
-    def show_status(self, t: float, running: bool, mode: str, overruns: int, rate: float | None = None,
-                    note: str = "") -> None:
-        """The status line: simulated time, clock, real-time factor, mode, overruns, a note."""
+
+
+class StatusLine:
+    """One line at the top of the panel, for every browser: the robot shown, simulated time,
+    clock, real-time factor, mode, overruns and a note (the bridge's status)."""
+
+    def __init__(self, gui: viser.GuiApi) -> None:
+        self.text = gui.add_markdown("connecting...")
+
+    def show(self, robot: str, t: float, running: bool, mode: str, overruns: int, rate: float | None = None,
+             note: str = "") -> None:
         clock = "running" if running else "paused"
         factor = "" if rate is None else (" · as fast as possible" if rate == 0 else f" · ×{rate:g}")
         extra = f" · {note}" if note else ""
-        self.status.content = (f"**{self.robot_id}** · t = {t:.2f} s · {clock}{factor} · mode {mode}{extra} · "
-                               f"overruns {overruns}")
+        self.text.content = (f"**{robot}** · t = {t:.2f} s · {clock}{factor} · mode {mode}{extra} · "
+                             f"overruns {overruns}")
