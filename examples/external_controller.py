@@ -35,16 +35,25 @@ from twin.model.params import RobotParams
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--connect", default="tcp/127.0.0.1:7447", help="the server's Zenoh endpoint")
+    parser.add_argument("--connect", default=None,
+                        help="the server's Zenoh endpoint (default: tcp/127.0.0.1:7447, tls/... with --secure)")
     parser.add_argument("--robot", default="robot0", help="robot id (default: robot0)")
     parser.add_argument("--trajectory", default="table3", help="what to track (default: table3, Section 6.2)")
     parser.add_argument("--duration", type=float, default=20.0, help="simulated seconds to drive (default: 20)")
     parser.add_argument("--resume", action="store_true", help="resume the server's clock once connected")
     parser.add_argument("--timeout", type=float, default=5.0, help="seconds to wait for counts (default: 5)")
+    parser.add_argument("--secure", metavar="DIR", help="join the secure profile with the certificates in DIR")
+    parser.add_argument("--role", default=None,
+                        help="the role to join as with --secure (default: controller-ROBOT; --resume also joins "
+                             "as operator, the role that may send commands)")
     args = parser.parse_args(argv)
+    connect = args.connect or ("tls/127.0.0.1:7447" if args.secure else "tcp/127.0.0.1:7447")
+    role = args.role or f"controller-{args.robot}"
 
     try:
-        twin = TwinClient(args.connect, args.robot, timeout=args.timeout)
+        twin = TwinClient(connect, args.robot, timeout=args.timeout, secure=args.secure, role=role)
+        clock = twin if not (args.secure and args.resume) else TwinClient(
+            connect, args.robot, timeout=args.timeout, secure=args.secure, role="operator")
     except TwinClientError as exc:
         print(f"external_controller: {exc}", file=sys.stderr)
         return 2
@@ -66,13 +75,15 @@ def main(argv: list[str] | None = None) -> int:
                           file=sys.stderr)
                     return 1
                 if n == 0 and args.resume:  # the bridge is there and we hear it: start the clock
-                    twin.resume()
+                    clock.resume()
                 desired = path.sample(counts.t)
                 volts = program.step(counts, desired.position, desired.velocity, desired.acceleration)
                 board.write(counts.seq, volts)
                 errors.append(desired.position - program.program.dead_reckoning.q[:3])
         finally:
             board.close()
+            if clock is not twin:
+                clock.close()
     e = np.abs(np.array(errors))
     print(f"drove {len(errors)} periods ({len(errors) * period:g} s) through the bridge; dead-reckoned "
           f"|e| max [{e[:, 0].max():.4f} m, {e[:, 1].max():.4f} m, {e[:, 2].max():.4f} rad], "

@@ -21,13 +21,17 @@ from twin import TwinClient, TwinClientError
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--connect", default="tcp/127.0.0.1:7447", help="the twin's Zenoh endpoint")
+    parser.add_argument("--connect", default=None,
+                        help="the twin's Zenoh endpoint (default: tcp/127.0.0.1:7447, tls/... with --secure)")
+    parser.add_argument("--secure", metavar="DIR", help="join the secure profile with the certificates in DIR")
+    parser.add_argument("--role", default="observer", help="the role to join as with --secure (default: observer)")
     parser.add_argument("--server", default="twin", help="the server's --name (default: twin)")
     parser.add_argument("--count", type=int, default=0, help="stop after this many periods (default: never)")
     parser.add_argument("--every", type=int, default=50, help="print one period in this many (default: 50)")
     args = parser.parse_args()
 
-    with TwinClient(connect=args.connect, wait=False) as client:
+    connect = args.connect or ("tls/127.0.0.1:7447" if args.secure else "tcp/127.0.0.1:7447")
+    with TwinClient(connect=connect, wait=False, secure=args.secure, role=args.role) as client:
         stream = client.subscribe_fleet(server=args.server)
         seen = 0
         try:

@@ -4,9 +4,11 @@ Start a twin (``omnitwin serve``), then:
 
     python examples/subscribe_errors.py                      # every robot on tcp/127.0.0.1:7447
     python examples/subscribe_errors.py --robot robot0 --count 100
+    python examples/subscribe_errors.py --secure certs       # a twin served with --secure certs
 
-This is a plain Zenoh subscriber on ``omnitwin/**/state``: the messages are JSON documents
-(see docs/protocol.md), so any Zenoh client in any language reads them the same way.
+This is a plain Zenoh subscriber on ``omnitwin/*/state``: the messages are JSON documents
+(see docs/protocol.md), so any Zenoh client in any language reads them the same way; with
+``--secure`` it shows the observer's certificate over TLS, as any Zenoh program can.
 """
 
 from __future__ import annotations
@@ -14,21 +16,34 @@ from __future__ import annotations
 import argparse
 import json
 import threading
+from pathlib import Path
 
 import zenoh
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--connect", default="tcp/127.0.0.1:7447", help="the twin's Zenoh endpoint")
-    parser.add_argument("--robot", default="**", help="a robot id, or ** for every robot (default)")
+    parser.add_argument("--connect", default=None,
+                        help="the twin's Zenoh endpoint (default: tcp/127.0.0.1:7447, tls/... with --secure)")
+    parser.add_argument("--robot", default="*", help="a robot id, or * for every robot (default)")
+    parser.add_argument("--secure", metavar="DIR", help="link over TLS with the certificates in DIR (omnitwin "
+                                                         "secure init), as plain Zenoh does it")
+    parser.add_argument("--role", default="observer", help="the certificate to show with --secure (default: observer)")
     parser.add_argument("--count", type=int, default=0, help="stop after this many messages (default: never)")
     args = parser.parse_args()
 
     conf = zenoh.Config()
-    conf.insert_json5("mode", '"peer"')
-    conf.insert_json5("connect/endpoints", json.dumps([args.connect]))
-    conf.insert_json5("listen/endpoints", '["tcp/127.0.0.1:0"]')
+    connect = args.connect or ("tls/127.0.0.1:7447" if args.secure else "tcp/127.0.0.1:7447")
+    conf.insert_json5("mode", '"client"' if args.secure else '"peer"')
+    conf.insert_json5("connect/endpoints", json.dumps([connect]))
+    if args.secure:  # TLS with mutual authentication: the CA, this role's certificate and key
+        d = Path(args.secure)
+        conf.insert_json5("transport/link/tls", json.dumps({
+            "root_ca_certificate": str(d / "ca.pem"), "enable_mtls": True,
+            "connect_certificate": str(d / f"{args.role}.pem"), "connect_private_key": str(d / f"{args.role}-key.pem"),
+        }))
+    else:
+        conf.insert_json5("listen/endpoints", '["tcp/127.0.0.1:0"]')
     conf.insert_json5("scouting/multicast/enabled", "false")
     conf.insert_json5("scouting/gossip/enabled", "false")
 

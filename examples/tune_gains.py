@@ -41,13 +41,18 @@ def rms_error(twin: TwinClient, kp: float, kv: float, seconds: float) -> float:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--connect", default="tcp/127.0.0.1:7447", help="the twin's Zenoh endpoint")
+    parser.add_argument("--connect", default=None,
+                        help="the twin's Zenoh endpoint (default: tcp/127.0.0.1:7447, tls/... with --secure)")
+    parser.add_argument("--secure", metavar="DIR", help="join the secure profile with the certificates in DIR")
+    parser.add_argument("--role", default="operator", help="the role to join as with --secure (default: operator)")
     parser.add_argument("--robot", default="robot0")
     parser.add_argument("--seconds", type=float, default=5.0, help="simulated seconds per candidate")
     parser.add_argument("--timeout", type=float, default=5.0, help="seconds to wait for the twin and each reply")
     args = parser.parse_args()
     try:
-        with TwinClient(connect=args.connect, robot=args.robot, timeout=args.timeout) as twin:
+        connect = args.connect or ("tls/127.0.0.1:7447" if args.secure else "tcp/127.0.0.1:7447")
+        with TwinClient(connect=connect, robot=args.robot, timeout=args.timeout, secure=args.secure,
+                        role=args.role) as twin:
             before = twin.info()["gains"]
             print(f"{args.robot}: gains now Kp = {before['kp']}, Kv = {before['kv']}")
             results = []

@@ -32,6 +32,11 @@ BAD_VALUES: dict[str, tuple[str, ...]] = {
     "endpoint": ("localhost:7447", "tcp/127.0.0.1:99999", "tcp/127.0.0.1"),
     "robot_id": ("a/b", "", "-x", "x" * 65),
     "robot_ids": ("a,a", "a,,b", "ok,a/b"),
+    "role": ("admin", "bridge-a/b", "bridge-"),
+    "hosts": ("a b", "-x", "a,,b"),
+    "absolute_path": ("relative/path",),
+    "viewer_token": ("short", "has a space", ""),
+    "origin": ("evil.com", "ftp://evil.com", "http://x/path"),
 }
 """Values each converter (named as argparse names it) must refuse."""
 
@@ -49,18 +54,28 @@ before any work, with a one-line error (walked below with a bad value too)."""
 START_BAD = {"--viewer-host": "::2", "--host": "::2"}
 """A bad value for each option of :data:`CHECKED_AT_START`: an address not on this machine."""
 
-POSITIONALS = {"simulate": ["table3"], "compare": ["table3"], "export": ["table3"], "replay": [A_FILE]}
+POSITIONALS = {"simulate": ["table3"], "compare": ["table3"], "export": ["table3"], "replay": [A_FILE],
+               "secure init": ["/tmp/omnitwin-never-written"], "secure config": [str(REPO)]}
 """What the subcommands need besides the option under test."""
 
 
-def _subcommands() -> dict[str, argparse.ArgumentParser]:
-    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
-    return dict(sub.choices)
+def _subcommands(parser: argparse.ArgumentParser | None = None, prefix: str = "") -> dict[str, argparse.ArgumentParser]:
+    """Every (sub)subcommand's parser by its words (``"secure init"``)."""
+    parser = parser or build_parser()
+    found: dict[str, argparse.ArgumentParser] = {}
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                words = f"{prefix} {name}".strip()
+                nested = _subcommands(sub, words)
+                found.update(nested or {words: sub})
+    return found
 
 
 def _options() -> list[tuple[str, argparse.Action]]:
     return [(name, action) for name, parser in _subcommands().items() for action in parser._actions
-            if not isinstance(action, argparse._HelpAction) and action.nargs != 0]
+            if not isinstance(action, argparse._HelpAction) and action.nargs != 0
+            and not isinstance(action, argparse._SubParsersAction)]
 
 
 def _cases() -> list[tuple[str, str | None, str]]:
@@ -100,10 +115,11 @@ def test_every_bad_value_is_a_one_line_error_with_exit_2(capsys):
     assert len(cases) > 100
     for name, option, value in cases:
         positionals = POSITIONALS.get(name, [])
-        argv = [name, *positionals, option, value] if option else [name, value]
+        words = name.split()
+        argv = [*words, *positionals, option, value] if option else [*words, value]
         code = main(argv)
         err = capsys.readouterr().err.strip()
-        named = option or "scenario" if name != "replay" else option or "recording"
+        named = option or {"replay": "recording", "secure init": "DIR", "secure config": "DIR"}.get(name, "scenario")
         if code != 2 or "\n" in err or "Traceback" in err or not err.startswith("omnitwin") or named not in err:
             failures.append(f"{argv}: exit {code}, stderr {err!r}")
     assert not failures, "\n".join(failures)

@@ -15,7 +15,10 @@ had let through from the attacker before it would already have reached the spy.
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 import threading
+from pathlib import Path
 
 import pytest
 
@@ -26,6 +29,7 @@ from twin.infra import Declarations, UnreachableError, load_identity, open_sessi
 from twin.infra import security
 from twin.service import TwinClient, TwinClientError
 from twin.service.config import ServerConfig
+from twin.service.hardware_mode import HardwareConfig
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -240,3 +244,91 @@ def test_the_bridge_of_robot0_drives_robot0_in_hardware_mode(certs, tmp_path):
                                        secure=load_identity(certs, "bridge-robot0")), log=lambda text: None)
         with pytest.raises(BridgeError, match="no server answers"):
             impostor.start()  # bridge-robot0 may not even read robot1's info
+
+
+# -- any Zenoh program, and a router between ------------------------------------------------
+
+
+def _printed_config(capsys, *argv: str):
+    """The Zenoh config ``omnitwin secure config`` prints, loaded by Zenoh itself."""
+    import zenoh
+
+    from twin.cli import main
+
+    assert main(["secure", "config", *argv]) == 0
+    return zenoh.Config.from_json5(capsys.readouterr().out)
+
+
+def test_a_router_between_carries_the_same_rules(certs, capsys):
+    """The deployment of docs/deploy.md: a Zenoh router (here Zenoh's own router mode, with the
+    config ``omnitwin secure config --role router`` prints), the twin linked to it as the
+    server, and programs that join through the router with the configs printed for their roles."""
+    import zenoh
+
+    from tests.serving import free_port
+
+    router_ep = f"tls/127.0.0.1:{free_port()}"
+    router = zenoh.open(_printed_config(capsys, str(certs), "--role", "router", "--listen", router_ep))
+    try:
+        with running_server(ServerConfig(scenario="table3", secure=certs, connect=[router_ep])) as server:
+            observer = zenoh.open(_printed_config(capsys, str(certs), "--role", "observer", "--connect", router_ep))
+            operator = zenoh.open(_printed_config(capsys, str(certs), "--role", "operator", "--connect", router_ep))
+            try:
+                states = []
+                sub = observer.declare_subscriber(protocol.state_key("robot0"), lambda s: states.append(s))
+                wait_for(lambda: len(states) >= 5, what="states through the router")
+                wait_for(lambda: protocol.alive_key("robot0") in tokens(operator, protocol.ALIVE_ALL, timeout=1.0),
+                         what="the twin's token through the router")
+                assert _cmd(observer, "robot0", "pause") == []
+                assert [r["ok"] for r in _cmd(operator, "robot0", "pause")] == [True]
+                assert server.info("robot0")["clock"] == "paused"
+                assert [r["ok"] for r in _cmd(operator, "robot0", "resume")] == [True]
+                sub.undeclare()
+            finally:
+                observer.close()
+                operator.close()
+    finally:
+        router.close()
+
+
+# -- the examples and the CLI, over the secure profile --------------------------------------
+
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
+
+
+def _example(script: str, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, str(EXAMPLES / script), *args], capture_output=True, text=True, timeout=60)
+
+
+def test_the_zenoh_examples_join_with_a_role(certs, endpoint):
+    plain = _example("subscribe_errors.py", "--connect", endpoint, "--secure", str(certs), "--count", "10")
+    assert plain.returncode == 0, plain.stderr
+    assert len(plain.stdout.splitlines()) == 10 and "robot" in plain.stdout
+    fleet = _example("fleet_monitor.py", "--connect", endpoint, "--secure", str(certs), "--count", "1")
+    assert fleet.returncode == 1 and "is it serving with --state fleet" in fleet.stdout  # it joined and listened
+    listed = subprocess.run([sys.executable, "-m", "twin", "ls", "--connect", endpoint, "--secure", str(certs)],
+                            capture_output=True, text=True, timeout=60)
+    assert listed.returncode == 0 and "robot0" in listed.stdout and "robot1" in listed.stdout, listed.stderr
+    healthy = subprocess.run([sys.executable, "-m", "twin", "health", "--connect", endpoint, "--secure", str(certs)],
+                             capture_output=True, text=True, timeout=60)
+    assert healthy.returncode == 0, healthy.stdout + healthy.stderr
+
+
+@pytest.mark.timeout(150)
+def test_an_external_controller_drives_through_its_bridge_with_their_roles(certs):
+    config = ServerConfig(scenario="table3", mode="hardware", lockstep=True, rate=0.0, paused=True, secure=certs,
+                          hardware=HardwareConfig(external_controller=True))
+    with running_server(config) as server:
+        ep = server.config.listen[0]
+        bridge = subprocess.Popen([sys.executable, "-m", "twin", "bridge", "--robot", "robot0", "--connect", ep,
+                                   "--secure", str(certs)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        try:
+            wait_for(lambda: server.info("robot0")["hardware"]["bridge_ready"], timeout=60, what="the bridge")
+            run = _example("external_controller.py", "--connect", ep, "--secure", str(certs), "--duration", "4",
+                           "--resume")
+            assert run.returncode == 0, run.stderr
+            assert "drove 200 periods" in run.stdout
+            assert server.latest().k >= 200
+        finally:
+            bridge.terminate()
+            bridge.wait(15)
