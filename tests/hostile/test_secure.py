@@ -25,8 +25,7 @@ import pytest
 from tests.serving import running_server, wait_for
 from twin import protocol
 from twin.hardware.bridge import Bridge, BridgeConfig, BridgeError
-from twin.infra import Declarations, UnreachableError, load_identity, open_session, query, tokens
-from twin.infra import security
+from twin.infra import Declarations, UnreachableError, load_identity, open_session, query, security, tokens
 from twin.service import TwinClient, TwinClientError
 from twin.service.config import ServerConfig
 from twin.service.hardware_mode import HardwareConfig
@@ -135,9 +134,9 @@ def test_no_certificate_or_another_cas_cannot_connect(certs, endpoint, tmp_path)
         zenoh.open(conf)  # TLS, the right CA, but no client certificate: the handshake is refused
     other = tmp_path / "other"
     security.init(other, robots=["robot0"])
-    with pytest.raises(UnreachableError, match="that takes .*operator.pem"):
+    with pytest.raises(UnreachableError, match=r"that takes .*operator\.pem"):
         open_session(connect=[endpoint], mode="client", identity=load_identity(other, "operator"), wait=2)
-    with pytest.raises(TwinClientError, match="operator.pem"):
+    with pytest.raises(TwinClientError, match=r"operator\.pem"):
         TwinClient(connect=endpoint, secure=other, role="operator", timeout=2)
 
 

@@ -11,8 +11,7 @@ import pytest
 from cryptography import x509
 from cryptography.x509.oid import NameOID
 
-from twin.infra import SecurityError, SessionError, load_identity, make_config
-from twin.infra import security
+from twin.infra import SecurityError, SessionError, load_identity, make_config, security
 
 
 @pytest.fixture(scope="module")
@@ -65,7 +64,7 @@ def test_a_file_that_cannot_be_used_is_named(certs, tmp_path):
     with pytest.raises(SecurityError, match="not signed by the certificate authority"):
         load_identity(folder, "observer")
     shutil.copy(certs / "observer.pem", folder / "observer.pem")  # the right certificate, another's key
-    with pytest.raises(SecurityError, match="observer-key.pem: not the key of"):
+    with pytest.raises(SecurityError, match=r"observer-key\.pem: not the key of"):
         load_identity(folder, "observer")
     shutil.copy(certs / "observer-key.pem", folder / "observer-key.pem")
     (folder / "observer-key.pem").chmod(0o644)
@@ -74,10 +73,10 @@ def test_a_file_that_cannot_be_used_is_named(certs, tmp_path):
     (folder / "observer-key.pem").chmod(0o600)
     assert load_identity(folder, "observer").role == "observer"
     later = datetime.datetime.now(datetime.UTC) + datetime.timedelta(days=400)
-    with pytest.raises(SecurityError, match="observer.pem: expired on"):
+    with pytest.raises(SecurityError, match=r"observer\.pem: expired on"):
         load_identity(folder, "observer", now=later)
     (folder / "ca.pem").write_text("not a certificate")
-    with pytest.raises(SecurityError, match="ca.pem: not a PEM certificate"):
+    with pytest.raises(SecurityError, match=r"ca\.pem: not a PEM certificate"):
         load_identity(folder, "observer")
 
 

@@ -65,6 +65,7 @@ class Gatekeeper:
         self._refused: set[int] = set()
         self._failures: dict[int, tuple[int, float]] = {}  # client: (wrong tokens in a row, when the last came)
         self._warned = False
+        self.refusals = 0  # browsers refused for their origin, since start
 
     @property
     def mode(self) -> str:
@@ -83,6 +84,7 @@ class Gatekeeper:
         verdict = self._origin_verdict(client.client_id)  # decided before the first await
         if verdict is not True:
             self._refused.add(client.client_id)
+            self.refusals += 1
             log.warning("viewer: browser %s refused: %s", client.client_id, verdict)
             await self._disconnect(client.client_id, verdict)
             return

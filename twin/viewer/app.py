@@ -366,7 +366,7 @@ class Viewer:
         canvas's shape decides the distance), and again when its canvas changes shape while the
         camera is still where it was put; frame the selected robot for a browser that asked."""
         assert self.server is not None and self.scene is not None
-        clients = self.server.get_clients()
+        clients = self._browsers()
         for gone in set(self._framed) - set(clients):
             del self._framed[gone]
         for client_id, client in clients.items():
@@ -387,10 +387,15 @@ class Viewer:
             camera.position, camera.look_at = framing(points, self._reach, fov, aspect)
             self._framed[client_id] = (aspect, np.asarray(camera.position).copy())
 
+    def _browsers(self) -> dict[int, Any]:
+        """The connected browsers, without those being disconnected for their origin."""
+        assert self.server is not None and self.gate is not None
+        return {cid: c for cid, c in self.server.get_clients().items() if not self.gate.refused(cid)}
+
     def _camera_follow(self, target: np.ndarray) -> None:
         assert self.server is not None
         target = np.asarray(target, dtype=float) + np.array([0.0, 0.0, 0.3])
-        for client in self.server.get_clients().values():
+        for client in self._browsers().values():
             camera = client.camera
             try:
                 offset = np.asarray(camera.position) - np.asarray(camera.look_at)
