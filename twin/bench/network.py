@@ -9,6 +9,13 @@ in this process (two processes, as a user runs them):
   stamp (taken by the server's loop right after the step), one robot at T = 20 ms; it includes
   the hand-over to the publisher thread, JSON encoding, Zenoh and decoding;
 - step jitter: ``late``, how late each tick started after its deadline, as the server reports it;
+- the secure profile against the open one (:mod:`twin.infra.security`): two servers of one
+  robot run at once, one on TCP with no certificates, one with ``--secure`` (TLS with mutual
+  authentication and the access rules), and are measured in alternating windows of the same
+  run: publish-to-receive latency of state, and the round trip of a command from an
+  ``operator`` client (``rate`` with the factor the server already has: the server applies
+  commands as they arrive, between ticks, and replies once applied, so this is the wire both
+  ways, the decoding and bounds checks, and the wake-up of the server's loop);
 - the largest fleet served in real time at T = 20 ms: fleets of growing size, each served for a
   few seconds to a subscriber of ``omnitwin/*/state`` (a Zenoh ring buffer: every state
   crosses the loopback link, but Python does not touch them, so the client's own speed does
@@ -32,6 +39,7 @@ import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -57,10 +65,12 @@ def _free_port() -> int:
 
 
 class _Served:
-    """An ``omnitwin serve`` subprocess on a free loopback port."""
+    """An ``omnitwin serve`` subprocess on a free loopback port (TLS with ``secure``)."""
 
-    def __init__(self, args: Sequence[str]) -> None:
-        self.endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    def __init__(self, args: Sequence[str], secure: str | None = None) -> None:
+        self.endpoint = f"{'tcp' if secure is None else 'tls'}/127.0.0.1:{_free_port()}"
+        if secure is not None:
+            args = [*args, "--secure", secure]
         cmd = [sys.executable, "-m", "twin", "serve", "--no-viewer", "--log-level", "warning",
                "--listen", self.endpoint, *args]
         self.spawned = time.monotonic()
@@ -160,6 +170,45 @@ def _latency_and_jitter(report: Report, seconds: float) -> None:
     report("zenoh: step jitter p99, 1 robot", _pct(late, 99) * 1e3, "ms")
 
 
+def _secure_against_open(report: Report, seconds: float, rounds: int = 3) -> None:
+    """Latency of state and of a command round trip, open and secure side by side."""
+    from twin.infra import load_identity, security
+    from twin.service import TwinClient
+
+    figures: dict[str, dict[str, list[float]]] = {p: {"state": [], "command": []} for p in ("open", "secure")}
+    with tempfile.TemporaryDirectory() as certs:
+        security.init(certs, robots=("robot0",))
+        args = ["--rate", "1", "--scenario", "table3"]
+        with _Served(args) as plain, _Served(args, secure=certs) as secured:
+            plain.wait_ready(), secured.wait_ready()
+            identity = load_identity(certs, "operator")
+            with (open_session(connect=plain.endpoint) as z_open,
+                  open_session(connect=secured.endpoint, identity=identity) as z_secure,
+                  TwinClient(plain.endpoint) as c_open,
+                  TwinClient(secured.endpoint, secure=certs, role="operator") as c_secure):
+                sides = {"open": (_Watcher(z_open), c_open), "secure": (_Watcher(z_secure), c_secure)}
+                for watcher, _ in sides.values():
+                    if not watcher.first.wait(20):
+                        raise RuntimeError("no state received from omnitwin serve")
+                time.sleep(0.5)
+                for _ in range(rounds):  # alternate: both profiles see the same machine load
+                    for profile, (watcher, client) in sides.items():
+                        watcher.states["robot0"].clear()
+                        watcher.recording = True
+                        end = time.monotonic() + seconds / rounds
+                        while time.monotonic() < end:
+                            sent = time.perf_counter()
+                            client.rate(1.0)
+                            figures[profile]["command"].append(time.perf_counter() - sent)
+                        watcher.recording = False
+                        figures[profile]["state"] += [received - s.wall for received, s in watcher.states["robot0"]]
+    for what, label in (("state", "publish-to-receive latency of state"), ("command", "command round trip")):
+        for q in (50, 99):
+            for profile, samples in figures.items():
+                report(f"zenoh: {label} p{q}, {profile} profile ({len(samples[what])} samples, side by side)",
+                       _pct(samples[what], q) * 1e3, "ms")
+
+
 def _fleet_trial(n: int, seconds: float, state: str = "robot") -> dict[str, Any]:
     """Serve n robots at rate 1 for ``seconds``, publishing ``state`` topics; what happened."""
     edges = ("robot0", f"robot{n - 1}")
@@ -222,5 +271,6 @@ def run(report: Report, seconds: float = 3.0, fleets: Sequence[int] = FLEETS) ->
     """
     report("zenoh: load average over the last minute before these runs", os.getloadavg()[0], "")
     _latency_and_jitter(report, seconds)
+    _secure_against_open(report, seconds)
     _largest_fleet(report, seconds, fleets)
     _largest_fleet(report, seconds, fleets, state="fleet")
