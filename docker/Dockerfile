@@ -6,7 +6,7 @@
 # Run (Zenoh on 7447; the container's health check asks the twin's info queryable):
 #   docker run --rm -p 7447:7447 omnitwin
 #   docker run --rm -p 7447:7447 omnitwin --listen tcp/0.0.0.0:7447 --robots 10 --no-viewer
-# docker/compose.yaml runs it with a Zenoh router and the hardware bridge.
+# docker/compose.yaml runs it with a Zenoh router and the hardware bridge, secure profile.
 FROM python:3.11-slim
 
 ENV PYTHONDONTWRITEBYTECODE=1 \
@@ -14,8 +14,11 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
     PIP_NO_CACHE_DIR=1 \
     PIP_DISABLE_PIP_VERSION_CHECK=1
 
-# An unprivileged user owns nothing but its home; the package is installed by root.
-RUN useradd --create-home --uid 10001 --user-group --shell /usr/sbin/nologin twin
+# An unprivileged user owns nothing but its home and the mount points of the secure profile's
+# certificates (docker/compose.yaml's volumes take this ownership); the package is installed by root.
+RUN useradd --create-home --uid 10001 --user-group --shell /usr/sbin/nologin twin \
+    && mkdir -p /certs /secure/router /secure/twin /secure/bridge \
+    && chown twin:twin /certs /secure/router /secure/twin /secure/bridge
 
 WORKDIR /src
 COPY pyproject.toml README.md ./

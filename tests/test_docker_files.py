@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from tests.serving import start_process
+from tests.serving import free_port, start_process
 from tests.waiting import wait_for
 from twin.cli import build_parser
 
@@ -102,31 +102,54 @@ def test_dockerignore_keeps_the_context_small() -> None:
     assert {"!pyproject.toml", "!README.md", "!twin/**"} <= set(patterns)
 
 
-def test_compose_services_and_their_commands() -> None:
-    spec = compose()
+def omnitwin_lines(script: str) -> list[list[str]]:
+    """The omnitwin command lines of a shell script (one command per line)."""
+    return [shlex.split(line) for line in script.splitlines() if line.strip().startswith("omnitwin ")]
+
+
+def test_compose_services_and_their_commands(tmp_path) -> None:
+    stack = Stack(tmp_path)
+    spec = stack.spec
     services = spec["services"]
-    assert set(services) == {"router", "twin", "bridge"}
-    router = services["router"]
-    assert router["image"].startswith("eclipse/zenoh:")
-    assert "--no-multicast-scouting" in router["command"] and "tcp/0.0.0.0:7447" in router["command"]
+    assert set(services) == {"certs", "router", "twin", "bridge"}
+    assert set(spec["volumes"]) == {"certs", "router-certs", "twin-certs", "bridge-certs"}
     for name in ("router", "twin"):
         for port in services[name].get("ports", []):
             assert str(port).startswith("127.0.0.1:"), f"{name} publishes {port} beyond this host"
+    # certs: the CA and every role once, the router's config, and each service its own files only
+    certs = services["certs"]
+    assert certs["entrypoint"] == ["sh", "-ec"] and certs["image"] == services["twin"]["image"]
+    lines = [parses(stack.map("certs", argv)) for argv in omnitwin_lines(certs["command"][0])]
+    assert [(a.command, a.action) for a in lines] == [("secure", "init"), ("secure", "config")]
+    assert lines[0].keep and {"router", "twin"} <= set(lines[0].hosts) and lines[0].robots == ["robot0"]
+    assert lines[1].role == "router" and lines[1].listen == [f"tls/127.0.0.1:{stack.ports['router']}"]
+    copies = {line.split()[-1]: line.split()[1:-1] for line in certs["command"][0].splitlines()
+              if line.strip().startswith("cp ")}
+    assert all("/certs/ca-key.pem" not in files for files in copies.values()), "the CA's key leaves its volume"
+    assert {f.rsplit("/", 1)[1] for f in copies["/secure/bridge/"]} == {
+        "ca.pem", "bridge-robot0.pem", "bridge-robot0-key.pem", "observer.pem", "observer-key.pem"}
+    router = services["router"]
+    assert router["image"].startswith("eclipse/zenoh:")
+    assert router["command"][:2] == ["-c", "/certs/router.json5"] and "none" in router["command"]
+    assert router["volumes"] == ["router-certs:/certs:ro"]
     twin = services["twin"]
     assert twin["build"] == {"context": "..", "dockerfile": "docker/Dockerfile"}
     assert (DOCKER / ".." / twin["build"]["dockerfile"]).resolve() == (DOCKER / "Dockerfile").resolve()
     entry = exec_form(instruction("ENTRYPOINT")[-1])
-    serve = parses(entry + twin["command"])
-    assert "tcp/router:7447" in serve.connect and serve.robot_ids == ["robot0"]
+    assert "tls/router:7447" in twin["command"] and "/certs" in twin["command"]
+    serve = parses(stack.map("twin", entry + twin["command"]))
+    assert serve.secure == stack.volumes["twin-certs"] and serve.robot_ids == ["robot0"]
+    assert twin["volumes"] == ["twin-certs:/certs:ro"]
+    assert twin["depends_on"]["certs"]["condition"] == "service_completed_successfully"
     bridge = services["bridge"]
     assert bridge["image"] == twin["image"]
-    args = parses(bridge["entrypoint"] + bridge["command"])
-    assert args.command == "bridge" and args.robot == "robot0" and "tcp/router:7447" in args.connect
+    assert {"tls/router:7447", "tls/twin:7447"} <= set(bridge["command"])
+    args = parses(stack.map("bridge", bridge["entrypoint"] + bridge["command"]))
+    assert args.command == "bridge" and args.robot == "robot0" and args.secure == stack.volumes["bridge-certs"]
     assert bridge["depends_on"]["twin"]["condition"] == "service_healthy"
-    test = bridge["healthcheck"]["test"]
-    assert test[0] == "CMD" and parses(test[1:]).command == "health"
-
-
+    for name in ("twin", "bridge"):
+        test = services[name]["healthcheck"]["test"]
+        assert test[0] == "CMD" and "--secure" in test and parses(stack.map(name, test[1:])).command == "health"
 
 
 def local(argv: list[str], port: int) -> list[str]:
@@ -160,3 +183,112 @@ def test_the_images_commands_run_directly() -> None:
         assert proc.wait(15) == 0
     result = subprocess.run(health, capture_output=True, text=True, timeout=30)
     assert result.returncode == 1 and result.stdout.startswith("unhealthy: "), shlex.join(health)
+
+
+class Stack:
+    """docker/compose.yaml's services run directly on this machine: each named volume a folder of
+    ``tmp``, each service's mounts mapped onto those folders, every address on loopback (the
+    services' port 7447 and the viewer's 8080 each a free port)."""
+
+    def __init__(self, tmp: Path) -> None:
+        self.spec = compose()
+        self.volumes = {name: tmp / name for name in self.spec["volumes"]}
+        for path in self.volumes.values():
+            path.mkdir()
+        self.ports = {name: free_port() for name in ("router", "twin", "bridge", "viewer")}
+
+    def mounts(self, service: str) -> dict[str, Path]:
+        """Where ``service``'s mount points are here (the certs service also sees the others')."""
+        found = {}
+        for volume in self.spec["services"][service].get("volumes", []):
+            name, mount = volume.split(":")[:2]
+            found[mount] = self.volumes[name]
+        return found
+
+    def argv(self, service: str, argv: list[str]) -> list[str]:
+        """``argv`` as ``service`` runs it, mapped here (omnitwin run by this Python)."""
+        out = self.map(service, argv)
+        return [sys.executable, "-m", "twin", *out[1:]] if out[0] == "omnitwin" else out
+
+    def map(self, service: str, argv: list[str]) -> list[str]:
+        own = self.ports["router" if service == "certs" else service]  # certs writes the router's listen
+        mounts = sorted(self.mounts(service).items(), key=lambda m: -len(m[0]))  # /secure/twin before /secure
+
+        def one(arg: str) -> str:
+            arg = arg.replace("router:7447", f"127.0.0.1:{self.ports['router']}")
+            arg = arg.replace("twin:7447", f"127.0.0.1:{self.ports['twin']}")
+            arg = arg.replace("0.0.0.0:7447", f"127.0.0.1:{own}").replace("127.0.0.1:7447", f"127.0.0.1:{own}")
+            if arg == "0.0.0.0":
+                return "127.0.0.1"
+            if arg == "8080":
+                return str(self.ports["viewer"])
+            for mount, path in mounts:
+                if arg == mount or arg.startswith(mount + "/"):
+                    return str(path) + arg[len(mount):]
+            return arg
+
+        return [one(a) for a in argv]
+
+
+def healthy_within(argv: list[str], timeout: float = 60) -> str:
+    tries: list[subprocess.CompletedProcess] = []
+
+    def healthy() -> subprocess.CompletedProcess | None:
+        tries.append(subprocess.run(argv, capture_output=True, text=True, timeout=30))
+        return tries[-1] if tries[-1].returncode == 0 else None
+
+    result = wait_for(healthy, timeout=timeout, interval=0.0,  # each try is a process that takes a second
+                      what=lambda: f"{shlex.join(argv)} healthy (last: {tries[-1].stdout + tries[-1].stderr!r})")
+    return result.stdout
+
+
+@pytest.mark.timeout(180)
+def test_the_secure_compose_stack_runs_directly(tmp_path) -> None:
+    """The certs service's script makes the certificates, the router's config and each service's
+    own folder; Zenoh's router mode runs that config from the router's folder; the twin and
+    the bridge start with their commands and folders; both health checks say healthy; and a
+    program on the host joins through the router with a role's certificate (as the file's
+    header says), while a session without one is not let in."""
+    import zenoh
+
+    stack = Stack(tmp_path)
+    services = stack.spec["services"]
+    script = "\n".join(shlex.join(stack.argv("certs", shlex.split(line)))
+                       for line in services["certs"]["command"][0].splitlines() if line.strip())
+    done = subprocess.run(["sh", "-ec", script], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stdout + done.stderr
+    again = subprocess.run(["sh", "-ec", script], capture_output=True, text=True, timeout=60)
+    assert again.returncode == 0 and "kept " in again.stdout, again.stdout + again.stderr  # restarts keep the CA
+    router_dir = stack.volumes["router-certs"]
+    assert sorted(p.name for p in router_dir.iterdir()) == ["ca.pem", "router-key.pem", "router.json5", "router.pem"]
+    config = json.loads((router_dir / "router.json5").read_text())
+    tls = config["transport"]["link"]["tls"]
+    for field in ("root_ca_certificate", "listen_certificate", "listen_private_key"):  # the router's own mount
+        tls[field] = str(stack.mounts("router")["/certs"] / Path(tls[field]).name)
+    assert config["listen"]["endpoints"] == [f"tls/127.0.0.1:{stack.ports['router']}"]
+    router = zenoh.open(zenoh.Config.from_json5(json.dumps(config)))
+    processes: list[subprocess.Popen] = []
+    try:
+        entry = exec_form(instruction("ENTRYPOINT")[-1])
+        twin = subprocess.Popen(stack.argv("twin", entry + services["twin"]["command"]), text=True,
+                                stdout=(tmp_path / "twin.log").open("w"), stderr=subprocess.STDOUT)
+        processes.append(twin)
+        print(healthy_within(stack.argv("twin", services["twin"]["healthcheck"]["test"][1:])))
+        bridge = services["bridge"]
+        processes.append(subprocess.Popen(stack.argv("bridge", bridge["entrypoint"] + bridge["command"]), text=True,
+                                          stdout=(tmp_path / "bridge.log").open("w"), stderr=subprocess.STDOUT))
+        print(healthy_within(stack.argv("bridge", bridge["healthcheck"]["test"][1:])))
+        through = f"tls/127.0.0.1:{stack.ports['router']}"
+        ls = subprocess.run([sys.executable, "-m", "twin", "ls", "--connect", through,
+                             "--secure", str(stack.volumes["certs"])], capture_output=True, text=True, timeout=30)
+        assert ls.returncode == 0 and "robot0" in ls.stdout, ls.stdout + ls.stderr
+        plain = subprocess.run([sys.executable, "-m", "twin", "ls", "--timeout", "1",
+                                "--connect", f"tcp/127.0.0.1:{stack.ports['router']}"],
+                               capture_output=True, text=True, timeout=30)
+        assert plain.returncode != 0 and "robot0" not in plain.stdout, plain.stdout
+    finally:
+        for proc in reversed(processes):
+            proc.send_signal(signal.SIGTERM)
+        codes = [proc.wait(15) for proc in processes]
+        router.close()
+    assert codes == [0, 0], [(tmp_path / f"{n}.log").read_text() for n in ("twin", "bridge")]

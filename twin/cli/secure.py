@@ -39,6 +39,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     i.add_argument("--days", type=number(1, 3650, integer=True), default=365,
                    help="days each role's certificate is valid (default: 365; the CA: ten years)")
     i.add_argument("--force", action="store_true", help="replace an existing CA (every old certificate stops working)")
+    i.add_argument("--keep", action="store_true",
+                   help="leave a folder that already has a CA as it is, if it holds every role asked for (for "
+                        "scripts and containers that run more than once)")
     i.set_defaults(func=init)
 
     c = actions.add_parser("config", help="print the Zenoh JSON5 config a role joins with",
@@ -68,6 +71,8 @@ def init(args: argparse.Namespace) -> int:
     from twin.infra.security import DEFAULT_HOSTS
     from twin.infra.security import init as make
 
+    if args.keep and (Path(args.dir) / "ca.pem").exists():
+        return _keep(args)
     try:
         written = make(args.dir, robots=args.robots, hosts=args.hosts or DEFAULT_HOSTS, days=args.days,
                        force=args.force)
@@ -76,6 +81,20 @@ def init(args: argparse.Namespace) -> int:
     roles = sorted({p.stem for p in written if not p.stem.endswith("-key") and p.stem != "ca"})
     print(f"wrote {len(written)} files in {args.dir}: the CA and roles {', '.join(roles)}")
     print(f"keep {Path(args.dir) / 'ca-key.pem'} offline; give each program only its role's certificate and key")
+    return 0
+
+
+def _keep(args: argparse.Namespace) -> int:
+    from twin.infra import SecurityError, load_identity
+    from twin.infra.security import FIXED_ROLES
+
+    wanted = [*FIXED_ROLES, *(f"{kind}-{rid}" for rid in args.robots for kind in ("bridge", "controller"))]
+    try:
+        for name in wanted:
+            load_identity(args.dir, name)
+    except SecurityError as exc:
+        raise CommandError(f"{exc}; --keep leaves {args.dir} as it is (--force makes a new CA)") from None
+    print(f"kept {args.dir}: its CA and the certificates of {', '.join(wanted)} are valid")
     return 0
 
 
