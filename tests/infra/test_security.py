@@ -116,3 +116,39 @@ def test_configs_use_tls_with_mutual_authentication(certs):
         security.zenoh_config(load_identity(certs, "observer"), connect=["tcp/127.0.0.1:7447"])
     with pytest.raises(SessionError, match="TLS only"):
         make_config(connect="tcp/127.0.0.1:7447", identity=load_identity(certs, "observer"))
+
+
+def test_issue_rotates_a_role_with_the_same_ca_and_the_others_keep_working(certs, tmp_path):
+    """``omnitwin secure issue``: a new key and certificate for one role; a twin still on its old
+    server certificate takes the rotated operator (same CA), and a folder without the CA's key
+    cannot issue."""
+    from tests.serving import running_server
+    from twin.service import TwinClient
+    from twin.service.config import ServerConfig
+
+    folder = tmp_path / "rotated"
+    shutil.copytree(certs, folder)
+    old = _certificate(folder / "operator.pem")
+    old_key = (folder / "operator-key.pem").read_bytes()
+    written = security.issue(folder, ["operator"], days=30)
+    assert sorted(p.name for p in written) == ["operator-key.pem", "operator.pem"]
+    new = _certificate(folder / "operator.pem")
+    assert new.serial_number != old.serial_number and (folder / "operator-key.pem").read_bytes() != old_key
+    assert new.issuer == _certificate(folder / "ca.pem").subject
+    left = new.not_valid_after_utc - datetime.datetime.now(datetime.UTC)
+    assert datetime.timedelta(days=29) < left <= datetime.timedelta(days=30)
+    assert _certificate(folder / "server.pem") == _certificate(certs / "server.pem")  # untouched
+    with running_server(ServerConfig(scenario="table3", secure=folder)) as server:
+        with TwinClient(server.config.listen[0], secure=folder, role="operator", timeout=10) as client:
+            assert client.pause()["clock"] == "paused"
+    (folder / "ca-key.pem").unlink()
+    with pytest.raises(SecurityError, match=r"ca-key\.pem: no such file"):
+        security.issue(folder, ["observer"])
+
+
+def test_docs_hold_the_rules_as_shipped():
+    """docs/security.md shows rules_markdown() (scripts/protocol_docs.py writes it)."""
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[2] / "docs" / "security.md").read_text()
+    assert security.rules_markdown() in text

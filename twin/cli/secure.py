@@ -44,6 +44,20 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "scripts and containers that run more than once)")
     i.set_defaults(func=init)
 
+    r = actions.add_parser("issue", help="(re)issue the certificates of some roles with DIR's CA (rotation)",
+                           description="A new key and certificate for each ROLE, signed by DIR/ca.pem with "
+                                       "DIR/ca-key.pem: rotate a role's certificate, or add a robot's bridge-<id> and "
+                                       "controller-<id>, without a new CA (the other certificates stay valid).")
+    r.add_argument("dir", type=existing_folder, metavar="DIR", help="the certificate folder (omnitwin secure init)")
+    r.add_argument("--role", type=role, action="append", required=True, dest="roles", metavar="ROLE",
+                   help="a role to issue, repeatable")
+    r.add_argument("--hosts", type=hosts, metavar="H,...",
+                   help="for server and router: the names and addresses they are reached by (default: localhost, "
+                        "127.0.0.1, ::1)")
+    r.add_argument("--days", type=number(1, 3650, integer=True), default=365,
+                   help="days the certificates are valid (default: 365)")
+    r.set_defaults(func=reissue)
+
     c = actions.add_parser("config", help="print the Zenoh JSON5 config a role joins with",
                            description="Print the Zenoh configuration (JSON5) of ROLE: TLS endpoints, mutual "
                                        "authentication with DIR's certificates and, for the server and a router, the "
@@ -81,6 +95,19 @@ def init(args: argparse.Namespace) -> int:
     roles = sorted({p.stem for p in written if not p.stem.endswith("-key") and p.stem != "ca"})
     print(f"wrote {len(written)} files in {args.dir}: the CA and roles {', '.join(roles)}")
     print(f"keep {Path(args.dir) / 'ca-key.pem'} offline; give each program only its role's certificate and key")
+    return 0
+
+
+def reissue(args: argparse.Namespace) -> int:
+    from twin.infra import SecurityError
+    from twin.infra.security import DEFAULT_HOSTS, issue
+
+    try:
+        written = issue(args.dir, args.roles, hosts=args.hosts or DEFAULT_HOSTS, days=args.days)
+    except (SecurityError, OSError) as exc:
+        raise CommandError(str(exc)) from None
+    print(f"wrote {len(written)} files in {args.dir}: roles {', '.join(args.roles)}; restart the programs that "
+          "use them (they read their certificate when they start)")
     return 0
 
 

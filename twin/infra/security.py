@@ -57,8 +57,10 @@ __all__ = [
     "dumps",
     "grants",
     "init",
+    "issue",
     "load_identity",
     "roles_in",
+    "rules_markdown",
     "served_roles",
     "tls_settings",
     "zenoh_config",
@@ -150,6 +152,22 @@ def grants(role: str) -> tuple[Grant, ...]:
             Grant("publish", (protocol.dac_key(rid),)), *own)
 
 
+_SAYS = {"subscribe": "subscribe (receive the puts)", "publish": "put", "query": "query (receive the replies)",
+         "token": "declare liveliness tokens", "watch": "see liveliness tokens (subscribe, query)",
+         "all": "everything (put, subscribe, query, reply, serve queries, tokens)"}
+
+
+def rules_markdown() -> str:
+    """The rules as a Markdown table, one row per grant (per-robot roles shown for ``<id>``):
+    what docs/security.md shows, generated from :data:`GRANTS` and :func:`grants`."""
+    rows = ["| role | may | on keys |", "|---|---|---|"]
+    for role in (*FIXED_ROLES, "bridge-robot0", "controller-robot0"):
+        for grant in grants(role):
+            keys = ", ".join(f"`{k.replace('/robot0/', '/<id>/')}`" for k in grant.keys)
+            rows.append(f"| `{role.replace('-robot0', '-<id>')}` | {_SAYS[grant.action]} | {keys} |")
+    return "\n".join(rows) + "\n"
+
+
 def access_control(roles: Iterable[str]) -> dict[str, Any]:
     """Zenoh's ``access_control`` section for the server (or a router) giving each of ``roles``
     its :func:`grants`, everything else denied."""
@@ -185,22 +203,17 @@ def init(directory: str | Path, robots: Sequence[str] = ("robot0",), hosts: Sequ
     from cryptography import x509
     from cryptography.hazmat.primitives import hashes
     from cryptography.hazmat.primitives.asymmetric import ec
-    from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
     folder = Path(directory)
-    for rid in robots:
-        protocol.check_robot_id(rid)
-    if not 1 <= days <= CA_DAYS:
-        raise SecurityError(f"days: must be between 1 and {CA_DAYS}, got {days}")
+    roles = _roles_of(robots)
+    _check_days(days)
     if (folder / "ca.pem").exists() and not force:
         raise SecurityError(f"{folder / 'ca.pem'} exists: a new CA would make every certificate signed by it "
                             "useless; pass --force to replace it")
     folder.mkdir(parents=True, exist_ok=True)
     now = datetime.datetime.now(datetime.UTC)
     ca_key = ec.generate_private_key(ec.SECP256R1())
-    ca_name = x509.Name([x509.NameAttribute(NameOID.ORGANIZATION_NAME, "omnitwin"),
-                         x509.NameAttribute(NameOID.COMMON_NAME, "omnitwin certificate authority")])
-    ca = (x509.CertificateBuilder().subject_name(ca_name).issuer_name(ca_name).public_key(ca_key.public_key())
+    ca = (x509.CertificateBuilder().subject_name(_ca_name()).issuer_name(_ca_name()).public_key(ca_key.public_key())
           .serial_number(x509.random_serial_number())
           .not_valid_before(now - datetime.timedelta(minutes=5)).not_valid_after(now + datetime.timedelta(days=CA_DAYS))
           .add_extension(x509.BasicConstraints(ca=True, path_length=0), critical=True)
@@ -210,14 +223,66 @@ def init(directory: str | Path, robots: Sequence[str] = ("robot0",), hosts: Sequ
           .add_extension(x509.SubjectKeyIdentifier.from_public_key(ca_key.public_key()), critical=False)
           .sign(ca_key, hashes.SHA256()))
     written = [_write_pem(folder / "ca.pem", ca), _write_key(folder / "ca-key.pem", ca_key)]
+    return written + _sign_roles(folder, ca, ca_key, roles, hosts, days)
+
+
+def issue(directory: str | Path, roles: Sequence[str], hosts: Sequence[str] = DEFAULT_HOSTS,
+          days: int = CERTIFICATE_DAYS) -> list[Path]:
+    """(Re)issue the certificate and a new key of each of ``roles`` with the CA of ``directory``
+    (its ``ca-key.pem`` must be there): rotation without a new CA, or a new robot's roles.
+    The other certificates stay valid. Returns the files written."""
+    from cryptography.hazmat.primitives import serialization
+
+    folder = Path(directory)
+    for role in roles:
+        check_role(role)
+    _check_days(days)
+    ca = _read_certificate(folder / "ca.pem")
+    try:
+        ca_key = serialization.load_pem_private_key(_read(folder / "ca-key.pem"), password=None)
+    except ValueError:
+        raise SecurityError(f"{folder / 'ca-key.pem'}: not a PEM private key") from None
+    if ca_key.public_key() != ca.public_key():
+        raise SecurityError(f"{folder / 'ca-key.pem'}: not the key of {folder / 'ca.pem'}")
+    return _sign_roles(folder, ca, ca_key, list(roles), hosts, days)
+
+
+def _roles_of(robots: Sequence[str]) -> list[str]:
+    for rid in robots:
+        protocol.check_robot_id(rid)
+    return [*FIXED_ROLES, *(f"{kind}-{rid}" for rid in robots for kind in ("bridge", "controller"))]
+
+
+def _check_days(days: int) -> None:
+    if not 1 <= days <= CA_DAYS:
+        raise SecurityError(f"days: must be between 1 and {CA_DAYS}, got {days}")
+
+
+def _ca_name() -> Any:
+    from cryptography import x509
+    from cryptography.x509.oid import NameOID
+
+    return x509.Name([x509.NameAttribute(NameOID.ORGANIZATION_NAME, "omnitwin"),
+                      x509.NameAttribute(NameOID.COMMON_NAME, "omnitwin certificate authority")])
+
+
+def _sign_roles(folder: Path, ca: Any, ca_key: Any, roles: Sequence[str], hosts: Sequence[str],
+                days: int) -> list[Path]:
+    """A new key and a certificate signed by ``ca`` for each of ``roles``, written in ``folder``."""
+    from cryptography import x509
+    from cryptography.hazmat.primitives import hashes
+    from cryptography.hazmat.primitives.asymmetric import ec
+    from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
+
+    now = datetime.datetime.now(datetime.UTC)
     alt_names = [_alt_name(h) for h in hosts]
-    roles = [*FIXED_ROLES, *(f"{kind}-{rid}" for rid in robots for kind in ("bridge", "controller"))]
+    written = []
     for role in roles:
         key = ec.generate_private_key(ec.SECP256R1())
         builder = (x509.CertificateBuilder()
                    .subject_name(x509.Name([x509.NameAttribute(NameOID.ORGANIZATION_NAME, "omnitwin"),
                                             x509.NameAttribute(NameOID.COMMON_NAME, role)]))
-                   .issuer_name(ca_name).public_key(key.public_key()).serial_number(x509.random_serial_number())
+                   .issuer_name(ca.subject).public_key(key.public_key()).serial_number(x509.random_serial_number())
                    .not_valid_before(now - datetime.timedelta(minutes=5))
                    .not_valid_after(now + datetime.timedelta(days=days))
                    .add_extension(x509.BasicConstraints(ca=False, path_length=None), critical=True)
