@@ -119,7 +119,8 @@ def test_every_bad_value_is_a_one_line_error_with_exit_2(capsys):
         argv = [*words, *positionals, option, value] if option else [*words, value]
         code = main(argv)
         err = capsys.readouterr().err.strip()
-        named = option or {"replay": "recording", "secure init": "DIR", "secure config": "DIR"}.get(name, "scenario")
+        named = option or {"replay": "recording", "secure init": "DIR", "secure config": "DIR",
+                               "secure issue": "DIR"}.get(name, "scenario")
         if code != 2 or "\n" in err or "Traceback" in err or not err.startswith("omnitwin") or named not in err:
             failures.append(f"{argv}: exit {code}, stderr {err!r}")
     assert not failures, "\n".join(failures)
