@@ -134,6 +134,8 @@ def open_viewer(context: object, url: str, timeout: float = WAIT, size: tuple[in
         return page
     notice = page.locator("#webgl-software-rendering")
     notice.wait_for(timeout=timeout * 1000)
-    notice.locator(".mantine-Notification-closeButton").click()
+    # A DOM click on the button, not a pointer click: a pointer click scrolls and hit-tests
+    # first, which a busy SwiftShader page can take longer than a minute to answer.
+    notice.locator(".mantine-Notification-closeButton").dispatch_event("click")
     notice.wait_for(state="detached", timeout=timeout * 1000)
     return page
