@@ -24,6 +24,7 @@ ROBOT_ON_CANVAS_JS = """(index) => {
   if (!mesh || !m.camera || !m.canvas) return null;
   const pose = m.camera.matrixWorld.clone();
   mesh.getMatrixAt(index, pose);
+  const local = pose.elements.slice(12, 14);  // the instance's (x, y) in the scene's own frame: the twin's
   pose.premultiply(mesh.matrixWorld);
   const box = m.canvas.getBoundingClientRect();
   // The platform's top corners and its point O, in frame O [m], as drawn.
@@ -33,7 +34,7 @@ ROBOT_ON_CANVAS_JS = """(index) => {
     const hit = document.elementFromPoint(px, py);
     return {x: px, y: py, seen: v.z < 1 && hit !== null && m.canvas.parentElement.contains(hit)};
   });
-  return {canvas: [box.left, box.top, box.width, box.height], points};
+  return {canvas: [box.left, box.top, box.width, box.height], points, position: local};
 }"""
 """Where robot ``index`` is drawn: its platform's corners and centre in page pixels, each
 ``seen`` when it is on the 3D canvas and nothing (a panel) covers it there."""
@@ -78,6 +79,18 @@ def gui_input(page, label: str):
 
 def where_drawn(page) -> dict:
     return page.evaluate(ROBOT_ON_CANVAS_JS, 0)
+
+
+def followed(page, target) -> dict | None:
+    """Where the robot is drawn, once the page shows it at ``target`` (x, y) [m] and the camera
+    has caught up with it (its point O within the middle half of the canvas), else None."""
+    drawn = where_drawn(page)
+    if not drawn or np.hypot(*(np.array(drawn["position"]) - target)) > 1e-3:
+        return None
+    left, top, width, height = drawn["canvas"]
+    centre = drawn["points"][4]
+    caught_up = abs(centre["x"] - (left + width / 2)) < width / 4 and abs(centre["y"] - (top + height / 2)) < height / 4
+    return drawn if caught_up else None
 
 
 def framed(drawn: dict | None) -> bool:
@@ -150,26 +163,28 @@ def test_a_new_trajectory_in_the_page_starts_where_the_robot_is(page, client, pa
         client.trajectory("table3")
 
 
+@pytest.mark.timeout(400)
 def test_camera_follow_keeps_a_robot_on_figure8_beside_the_panels(page, client, paused_twin):
     server = paused_twin[0]
     wait_for(lambda: framed(where_drawn(page)), timeout=WAIT, what="the robot framed at first")
     page.get_by_role("tab", name="Run").click()
     page.get_by_text("Camera follow").click()
     assert client.trajectory("figure8", width=1.5, height=0.75, period=20.0)["ok"]
-    assert client.rate(2.0)["ok"] and client.resume()["ok"]
     try:
         start = server.latest().sample.q[0, :2].copy()
         seen: list[dict] = []
-
-        def travelled() -> bool:
-            seen.append(where_drawn(page))
+        # The twin steps 1 s at a time and the page is looked at after each step (once the
+        # camera has caught up), however fast the browser draws.
+        while float(np.linalg.norm(server.latest().sample.q[0, :2] - start)) <= 1.0:
+            assert len(seen) < 30, "the robot did not get 1 m from its start in 30 s of the figure eight"
+            k = client.step(50)["k"]
+            target = server.latest().sample.q[0, :2]
+            assert server.latest().k == k
+            seen.append(wait_for(lambda target=target: followed(page, target), timeout=WAIT,
+                                 what=lambda target=target: f"the camera on the robot at {target} after a step "
+                                                            f"(drawn: {where_drawn(page)})"))
             assert all(p["seen"] for p in seen[-1]["points"]), \
                 f"the robot left the view while followed: drawn at {seen[-1]}"
-            return float(np.linalg.norm(server.latest().sample.q[0, :2] - start)) > 1.0
-
-        wait_for(travelled, timeout=WAIT, what="the robot 1 m from where it started the figure eight")
         assert len(seen) >= 3, f"only {len(seen)} looks at the page while the robot moved"
     finally:
-        client.pause()
-        client.rate(1.0)
         page.get_by_text("Camera follow").click()

@@ -497,8 +497,6 @@ class TwinServer:
     def _drain_commands(self) -> bool:
         """Apply the queued commands, for up to :data:`APPLY_BUDGET` of a period since the last
         tick (the rest wait for the next); True if any was applied."""
-        changed: set[int] = set()
-        every = False
         applied = 0
         budget = APPLY_BUDGET * (self._wall_period() or self.period)
         start = time.monotonic()
@@ -518,14 +516,13 @@ class TwinServer:
             except Exception as exc:  # a bug, not bad input (that was refused in submit)
                 log.exception("applying %s to %s failed", cmd.verb, self.robot_ids[index])
                 reply = protocol.error_reply(f"{cmd.verb}: internal error: {exc}")
+            # info is current before the reply goes out: a client that reads it right after sees the change
+            if isinstance(cmd, protocol.SetModel):
+                self._info = [self._fleet.robot_info(i) for i in range(len(self.robot_ids))]
+            elif cmd.verb not in protocol.CLOCK_VERBS:
+                self._info[index] = self._fleet.robot_info(index)
             if reply is not None:
                 fut.set_result(reply)
-            if isinstance(cmd, protocol.SetModel):
-                every = True
-            elif cmd.verb not in protocol.CLOCK_VERBS:
-                changed.add(index)
-        for i in range(len(self.robot_ids)) if every else changed:
-            self._info[i] = self._fleet.robot_info(i)
         self._applying_since_tick += time.monotonic() - start
         if not self._commands.empty() and self._applying_since_tick < budget:
             self._wake.set()  # more to do at the next wake-up
