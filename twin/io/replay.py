@@ -39,7 +39,7 @@ import zenoh
 from twin import protocol
 from twin.io.recording import RecordingError, RecordingReader, robot_of
 from twin.service.front import ZenohFront
-from twin.service.interface import Observer, Observers
+from twin.service.interface import Observer, Observers, take_command
 from twin.service.snapshot import Snapshot, snapshot_from_states
 
 __all__ = ["Player", "ReplayError", "Tick"]
@@ -167,15 +167,9 @@ class Player:
                ) -> concurrent.futures.Future[dict[str, Any]]:
         """A command, as the server takes it: pause, resume, step, rate (the speed) and reset
         (back to the start) act on the replay; anything else is refused."""
-        fut: concurrent.futures.Future[dict[str, Any]] = concurrent.futures.Future()
-        if robot_id not in self._infos:
-            fut.set_result(protocol.error_reply(f"unknown robot {robot_id!r}; this replay plays "
-                                                f"{', '.join(self.robot_ids)}"))
-            return fut
-        try:
-            cmd = protocol.decode_command(verb, payload)
-        except protocol.ProtocolError as exc:
-            fut.set_result(protocol.error_reply(str(exc)))
+        cmd, fut = take_command(robot_id in self._infos, lambda: f"this replay plays {', '.join(self.robot_ids)}",
+                                robot_id, verb, payload)
+        if cmd is None:
             return fut
         with self._lock:
             if isinstance(cmd, protocol.Pause):

@@ -14,9 +14,10 @@ import threading
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from typing import Any, Protocol
 
+from twin import protocol
 from twin.service.snapshot import Snapshot
 
-__all__ = ["CommandObserver", "Observer", "Observers", "Twin"]
+__all__ = ["CommandObserver", "Observer", "Observers", "Twin", "take_command"]
 
 log = logging.getLogger(__name__)
 
@@ -94,3 +95,19 @@ class Observers:
                 log.exception("%s %r raised; it is removed", self._what, fn)
                 self.remove(fn)
 
+
+def take_command(known: bool, served: Callable[[], str], robot_id: object, verb: str,
+                 payload: Mapping[str, Any] | bytes | None
+                 ) -> tuple[protocol.Command | None, concurrent.futures.Future[dict[str, Any]]]:
+    """The first step of every twin's ``submit``: a future for the reply, and the command decoded
+    and checked (:func:`twin.protocol.decode_command`), or None when the future already holds the
+    refusal (``known`` False: a robot this twin does not serve, ``served()`` saying which it does)."""
+    fut: concurrent.futures.Future[dict[str, Any]] = concurrent.futures.Future()
+    if not known:
+        fut.set_result(protocol.error_reply(f"unknown robot {robot_id!r}; {served()}"))
+        return None, fut
+    try:
+        return protocol.decode_command(verb, payload), fut
+    except protocol.ProtocolError as exc:
+        fut.set_result(protocol.error_reply(str(exc)))
+        return None, fut

@@ -59,7 +59,7 @@ from twin.service.config import ServerConfig
 from twin.service.fleet import Fleet
 from twin.service.front import ZenohFront
 from twin.service.hardware_mode import HardwareConfig, HardwareMode
-from twin.service.interface import CommandObserver, Observer, Observers
+from twin.service.interface import CommandObserver, Observer, Observers, take_command
 from twin.service.snapshot import Snapshot
 
 __all__ = ["ServerError", "TwinServer"]
@@ -269,17 +269,12 @@ class TwinServer:
     def _submit(self, robot_id: str, verb: str, payload: Mapping[str, Any] | bytes | None = None
                 ) -> concurrent.futures.Future[dict[str, Any]]:
         """Validate and queue (see :meth:`submit`)."""
-        fut: concurrent.futures.Future[dict[str, Any]] = concurrent.futures.Future()
         index = self._index.get(robot_id) if isinstance(robot_id, str) else None
-        if index is None:
-            fut.set_result(protocol.error_reply(f"unknown robot {robot_id!r}; this server serves "
-                                                f"{self._describe_ids()}"))
+        cmd, fut = take_command(index is not None, lambda: f"this server serves {self._describe_ids()}", robot_id, verb,
+                                payload)
+        if cmd is None:
             return fut
-        try:
-            cmd = protocol.decode_command(verb, payload)
-        except protocol.ProtocolError as exc:
-            fut.set_result(protocol.error_reply(str(exc)))
-            return fut
+        assert index is not None
         with self._submit_lock:
             if self._stopping:
                 fut.set_result(protocol.error_reply("server stopped"))
