@@ -1,0 +1,2 @@
+"""The twin learns its machine: identification, online estimation, adaptive control.
+"""
