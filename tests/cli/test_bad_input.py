@@ -49,7 +49,8 @@ before any work, with a one-line error (walked below with a bad value too)."""
 START_BAD = {"--viewer-host": "::2", "--host": "::2"}
 """A bad value for each option of :data:`CHECKED_AT_START`: an address not on this machine."""
 
-POSITIONALS = {"simulate": ["table3"], "compare": ["table3"], "export": ["table3"], "replay": [A_FILE]}
+POSITIONALS = {"simulate": ["table3"], "compare": ["table3"], "export": ["table3"], "replay": [A_FILE],
+               "identify": [A_FILE]}
 """What the subcommands need besides the option under test."""
 
 

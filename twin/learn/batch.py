@@ -21,6 +21,7 @@ belongs (docs/learning.md section 5); they are taken from the nominal parameters
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,6 +36,7 @@ from twin.model.params import RANGES, RobotParams
 __all__ = [
     "FILTER_ORDER",
     "FILTER_RATE",
+    "JACKKNIFE_BLOCKS",
     "MAX_CONDITION",
     "NOT_IDENTIFIABLE",
     "Identification",
@@ -169,7 +171,8 @@ def robot_params(theta: np.ndarray, nominal: RobotParams, estimated: tuple[str, 
             put(f"sg{i}", th[f"ms{i}"] / m_i, f"ms{i} / m{i}")
             sg = values[f"sg{i}"]
         if f"J{i}" in estimated:
-            put(f"I{i}", th[f"J{i}"] - m_i * sg * sg - 2 * Iw * d * d / r**2, f"J{i} - m{i} sg{i}^2 - 2 Iw{i} d{i}^2 / r{i}^2")
+            put(f"I{i}", th[f"J{i}"] - m_i * sg * sg - 2 * Iw * d * d / r**2,
+                f"J{i} - m{i} sg{i}^2 - 2 Iw{i} d{i}^2 / r{i}^2")
     extra = [f"{n} = {th[n]:.6g} {PARAMETER_UNITS[n]}" for n in ("mx", "my", "bw", "cw", "bs", "cs") if n in estimated]
     if extra:
         notes.append("not in Table 1 (the paper's and the exact model have none): " + ", ".join(extra))
@@ -185,16 +188,34 @@ def _hac(scores: np.ndarray, lags: int) -> np.ndarray:
     return S
 
 
+JACKKNIFE_BLOCKS = 6
+"""The blocks of the delete-one-block jackknife that checks the standard errors (docs/learning.md section 5)."""
+
+
+def _jackknife(X: np.ndarray, rhs: np.ndarray, blocks: int) -> np.ndarray:
+    """The delete-one-block jackknife's standard errors (p,) of least squares on the rows
+    X (K, 3, p), rhs (K, 3), cut in time into ``blocks`` consecutive blocks."""
+    edges = np.linspace(0, len(X), blocks + 1).astype(int)
+    XtX, Xty = np.einsum("kij,kil->jl", X, X), np.einsum("kij,ki->j", X, rhs)
+    estimates = []
+    for a, b in itertools.pairwise(edges):
+        Xb, yb = X[a:b], rhs[a:b]
+        estimates.append(np.linalg.solve(XtX - np.einsum("kij,kil->jl", Xb, Xb), Xty - np.einsum("kij,ki->j", Xb, yb)))
+    est = np.array(estimates)
+    return np.sqrt((blocks - 1) / blocks * np.sum((est - est.mean(axis=0)) ** 2, axis=0))
+
+
 def identify(series: Series, params: RobotParams, casters: str = "exact", *, friction: bool = True,
              filter_rate: float | None = None, max_condition: float = MAX_CONDITION,
-             lags: int | None = None) -> Identification:
+             lags: int | None = None, blocks: int = JACKKNIFE_BLOCKS) -> Identification:
     """Least squares on the period equations of ``series`` (see the module docstring).
 
     ``params``: the nominal Table 1 values (geometry, gain factors, what is not estimated);
     ``casters``: ``exact`` or ``paper``; ``friction``: estimate the four friction coefficients
     (else they are fixed at 0); ``filter_rate``: the low-pass corner [rad/s] (default: none for
     states, :data:`FILTER_RATE` for counts); ``lags``: the standard errors' correlation window
-    [periods] (default: one second, plus the filter's memory).
+    [periods] (default: one second, plus the filter's memory); ``blocks``: the jackknife's
+    blocks (docs/learning.md section 5).
     """
     if filter_rate is None and series.source == "counts":
         filter_rate = FILTER_RATE
@@ -257,7 +278,9 @@ def identify(series: Series, params: RobotParams, casters: str = "exact", *, fri
     XtX_inv = np.linalg.inv(np.einsum("kij,kil->jl", X, X))
     cov = XtX_inv @ _hac(scores, lags) @ XtX_inv
     std = np.full(len(PARAMETERS), np.nan)
-    std[free] = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    fixed = [i for i in range(len(PARAMETERS)) if i not in free]
+    rhs = (y3 - X3[:, :, fixed] @ theta[fixed]) * weights
+    std[free] = np.sqrt(np.maximum(np.diag(cov), _jackknife(X, rhs, blocks) ** 2))
     estimated = tuple(PARAMETERS[i] for i in free)
     residual_rms = np.sqrt(np.mean((y3 - X3 @ theta) ** 2, axis=0)) / (scale * T)  # [N, N, N m]
     refused = {name: refused[name] for name in PARAMETERS if name in refused}

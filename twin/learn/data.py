@@ -9,8 +9,9 @@ used. Two sources make one:
 - :func:`from_counts`: only what the prototype's PC had (Section 5.2-5.3): the encoders'
   free-running counters at every instant and the D/A voltages it wrote. The steering angles
   are the steering counters (Eq 44 summed, absolute since the counters are functions of the
-  angle), the wheel rates the change of the wheel counters over the ``2 H`` periods around
-  each instant (Eq 42 over 2H periods, centred: no lag), the platform velocity Eq 6 of those,
+  angle), the wheel rates the slope at each instant of a quadratic fitted by least squares to
+  the wheel counters over the ``2 H`` periods around it (a Savitzky-Golay differentiator,
+  centred: no lag; Eq 42 is its one-period, one-sided case), the platform velocity Eq 6 of those,
   and the torques the board's model of the drives (:mod:`twin.hardware.board`: the D/A's
   quantization and rails, the drive's curve, the inverse of Eq 40) makes of the voltages.
 
@@ -22,17 +23,22 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
+from scipy.signal import savgol_coeffs
 
 from twin.hardware.board import TWO_PI, BoardParams, Drive, dac
 from twin.learn.regressor import PeriodEquations, period_equations, platform_frame
 from twin.model.kinematics import platform_velocity
 from twin.model.params import RobotParams
 
-__all__ = ["HALF_WINDOW", "STATUSES", "Series", "drive_torques", "from_counts", "from_states"]
+__all__ = ["HALF_WINDOW", "POLY_ORDER", "STATUSES", "Series", "drive_torques", "from_counts", "from_states"]
 
-HALF_WINDOW = 2
-"""H: the wheel and steering rates at an instant come from the counters over H periods either
-side (docs/learning.md section 4)."""
+HALF_WINDOW = 6
+"""H: the wheel rates at an instant come from the counters over H periods either side
+(docs/learning.md section 4)."""
+POLY_ORDER = 2
+"""The degree of the polynomial fitted to the wheel angles over those 2H + 1 readings, whose
+slope at the middle is the rate (a Savitzky-Golay differentiator)."""
 
 
 @dataclass(frozen=True)
@@ -121,8 +127,9 @@ def from_counts(wheel_total: np.ndarray, steer_total: np.ndarray, voltages: np.n
     theta = wheel_total * (TWO_PI / board.Qw)  # wheel angles [rad]
     psi = steer_total * (TWO_PI / board.Qs)  # steering angles relative to the platform (Eq 44, summed)
     w = np.full((n + 1, 4), np.nan)
-    if n + 1 > 2 * H:
-        w[H:n + 1 - H] = (theta[2 * H:] - theta[:n + 1 - 2 * H]) / (2 * H * period)  # Eq 42 over 2H periods
+    if n + 1 > 2 * H:  # a missing reading (NaN) spoils the rates of the window around it, no more
+        slope = savgol_coeffs(2 * H + 1, POLY_ORDER, deriv=1, delta=period, use="dot")
+        w[H:n + 1 - H] = sliding_window_view(theta, 2 * H + 1, axis=0) @ slope
     pose = np.zeros((n + 1, 5))
     pose[:, 3:] = np.nan_to_num(psi)
     v = platform_velocity(params, pose, np.nan_to_num(w))  # Eq 6, in the platform frame

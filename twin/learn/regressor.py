@@ -106,7 +106,8 @@ def columns(xp: ModuleType, p: Any, psi1, psi2, vx, vy, wz, ax, ay, az) -> list[
         rho = om - wz  # the caster's rate relative to the platform
         for acc, col in ((bw, _back(arm, c, n, (wr + wl) / r, d * (wr - wl) / (r * s))),
                          (cw, _back(arm, c, n, (tr + tl) / r, d * (tr - tl) / (r * s))),
-                         (bs, _back(arm, c, n, 0.0, rho / s)), (cs, _back(arm, c, n, 0.0, xp.tanh(rho / COULOMB_RATE) / s))):
+                         (bs, _back(arm, c, n, 0.0, rho / s)),
+                         (cs, _back(arm, c, n, 0.0, xp.tanh(rho / COULOMB_RATE) / s))):
             for j in range(3):
                 acc[j] = acc[j] + col[j]
         bs[2] = bs[2] - rho
