@@ -13,7 +13,7 @@ import contextlib
 import logging
 import math
 import os
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +23,7 @@ from twin.cli import CommandError
 from twin.infra import SessionError, check_endpoint
 from twin.model import trajectory
 from twin.model.control import KP_MAX, KV_MAX
+from twin.model.machine import Machine
 from twin.model.models import MODELS
 from twin.model.params import RobotParams
 from twin.protocol import ProtocolError, check_robot_id
@@ -34,6 +35,7 @@ __all__ = [
     "SCENARIO_NAMES",
     "add_gain_options",
     "add_log_level",
+    "add_machine_options",
     "add_model_options",
     "check_viewer_address",
     "configure_logging",
@@ -45,6 +47,7 @@ __all__ = [
     "gain",
     "gains",
     "input_file",
+    "load_machine",
     "load_params",
     "non_negative",
     "number",
@@ -58,6 +61,7 @@ __all__ = [
     "scenario_name",
     "scenario_or_recording",
     "staged_progress",
+    "timed_file",
     "write_output",
 ]
 
@@ -217,15 +221,47 @@ def configure_logging(args: argparse.Namespace) -> None:
     logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(name)s %(levelname)s: %(message)s")
 
 
-def add_model_options(parser: argparse.ArgumentParser) -> None:
-    """--plant, --controller, --params, --controller-params, --substeps."""
+def add_model_options(parser: argparse.ArgumentParser, adaptive: bool = False) -> None:
+    """--plant, --controller, --params, --controller-params, --substeps (with ``adaptive``, the
+    controller may be ``adaptive``: the exact model on the online estimate)."""
     models = sorted(MODELS)
     parser.add_argument("--plant", default="paper", choices=models, help="model that moves (default: paper)")
-    parser.add_argument("--controller", default="paper", choices=models, help="controller's model (default: paper)")
+    controllers = [*models, "adaptive"] if adaptive else models
+    parser.add_argument("--controller", default="paper", choices=controllers,
+                        help="controller's model (default: paper)" + (
+                            "; adaptive: the exact model with the parameters estimated online (certainty "
+                            "equivalence, docs/learning.md), starting from --controller-params" if adaptive else ""))
     parser.add_argument("--params", type=input_file, metavar="TOML", help="plant parameters (default: the scenario's)")
     parser.add_argument("--controller-params", type=input_file, metavar="TOML",
                         help="controller parameters (default: the scenario's)")
     parser.add_argument("--substeps", type=count, default=1, help="RK4 steps per sampling period (default: 1)")
+
+
+def timed_file(text: str) -> tuple[float, Path]:
+    """A converter to (time [s], file) from ``SECONDS:FILE``: a non-negative time, a file that exists."""
+    seconds, sep, name = text.partition(":")
+    if not sep:
+        raise argparse.ArgumentTypeError(f"expected SECONDS:FILE, got {text!r}")
+    return non_negative(seconds), input_file(name)
+
+
+def add_machine_options(parser: argparse.ArgumentParser) -> None:
+    """--machine and --machine-change: what the plant carries beyond its parameters (a payload,
+    friction: a [machine] table, docs/learning.md section 1), from the start and from a time on."""
+    parser.add_argument("--machine", type=input_file, metavar="TOML",
+                        help="the plant's payload and friction (a [machine] table; the controller does not know them)")
+    parser.add_argument("--machine-change", type=timed_file, action="append", metavar="SECONDS:TOML",
+                        help="from this time on the plant's payload and friction are those of TOML (a payload "
+                             "picked up); may be repeated")
+
+
+def load_machine(path: Path | None) -> Machine | None:
+    if path is None:
+        return None
+    try:
+        return Machine.from_toml(path)
+    except (OSError, ValueError) as exc:
+        raise CommandError(str(exc)) from None
 
 
 def add_gain_options(parser: argparse.ArgumentParser) -> None:
@@ -281,13 +317,13 @@ def staged_progress(desc: str) -> Iterator[Callable[[str, int, int], None]]:
             bar.close()
 
 
-def run_with_progress(sim, duration: float, desc: str):
-    """:func:`twin.sim.run` with a progress bar."""
+def run_with_progress(sim, duration: float, desc: str, events: Sequence[tuple[float, Callable]] = ()):
+    """:func:`twin.sim.run` with a progress bar (and its ``events``)."""
     from twin.sim import run
 
     steps = round(duration / sim.period)
     with progress(steps, desc) as bar:
-        return run(sim, duration, progress=lambda k: bar.update(k - bar.n))
+        return run(sim, duration, progress=lambda k: bar.update(k - bar.n), events=events)
 
 
 def write_output(path: Path | None, what: str, writer: Callable[..., object], *args: Any, **kwargs: Any) -> None:

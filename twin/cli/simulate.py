@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -14,10 +15,12 @@ from twin.cli import CommandError
 from twin.cli._common import (
     SCENARIO_HELP,
     add_gain_options,
+    add_machine_options,
     add_model_options,
     figure_file,
     folder,
     gains,
+    load_machine,
     load_params,
     non_negative,
     output_file,
@@ -36,7 +39,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("scenario", type=scenario_name, help=SCENARIO_HELP)
     p.add_argument("--duration", type=non_negative, help="seconds to simulate (default: the scenario's)")
     add_gain_options(p)
-    add_model_options(p)
+    add_model_options(p, adaptive=True)
+    add_machine_options(p)
     p.add_argument("--out", type=output_file(".csv"), metavar="CSV", help="write every sampling instant to this CSV")
     p.add_argument("--plot", type=figure_file, metavar="PNG", help="write a figure of the run")
     p.add_argument("--record", type=output_file(".mcap"), metavar="MCAP",
@@ -59,7 +63,7 @@ def _build(args: argparse.Namespace, name: str) -> tuple[sim.Simulation, sim.Sce
     try:
         scenario = sim.scenario(name)
         simulation = sim.build(
-            scenario, plant=args.plant, controller=args.controller,
+            scenario, plant=args.plant, controller="exact" if args.controller == "adaptive" else args.controller,
             plant_params=load_params(args.params), controller_params=load_params(args.controller_params),
             kp=gains(getattr(args, "kp", None), "kp"), kv=gains(getattr(args, "kv", None), "kv"),
             substeps=args.substeps,
@@ -67,6 +71,26 @@ def _build(args: argparse.Namespace, name: str) -> tuple[sim.Simulation, sim.Sce
     except (sim.ScenarioError, GainError, ParameterError, ValueError) as exc:
         raise CommandError(str(exc)) from None
     return simulation, scenario
+
+
+def _machine(args: argparse.Namespace, simulation: sim.Simulation, scenario: sim.Scenario
+             ) -> tuple[sim.Simulation, list[tuple[float, Callable[[sim.Simulation], None]]]]:
+    """The plant with --machine, the adaptive controller, and the --machine-change events."""
+    from twin.model.machine import MachineModel
+
+    plant_params = load_params(args.params) or scenario.plant_params
+    machine = load_machine(getattr(args, "machine", None))
+    if machine is not None:
+        simulation.set_plant(MachineModel(plant_params, machine, casters=args.plant))
+    if args.controller == "adaptive":
+        from twin.learn.adaptive import adaptive
+
+        simulation = adaptive(simulation, load_params(args.controller_params) or scenario.controller_params)
+    events = []
+    for at, path in getattr(args, "machine_change", None) or ():
+        later = MachineModel(plant_params, load_machine(path), casters=args.plant)
+        events.append((at, lambda s, plant=later: s.set_plant(plant)))
+    return simulation, events
 
 
 def format_summary(name: str, run: sim.Run, plant: str, controller: str) -> str:
@@ -82,17 +106,36 @@ def format_summary(name: str, run: sim.Run, plant: str, controller: str) -> str:
     return "\n".join(rows)
 
 
+def estimate_table(estimator, truth) -> str:
+    """The adaptive controller's final estimate: nominal, estimate, standard error (and the
+    plant's true value when the plant is a machine model)."""
+    from twin.learn.regressor import PARAMETER_UNITS, PARAMETERS
+
+    head = f"{'estimate':10}{'unit':>11}{'nominal':>13}{'estimate':>13}{'std error':>12}"
+    rows = [head + (f"{'plant':>13}" if truth is not None else "")]
+    for i in estimator.free:
+        name = PARAMETERS[i]
+        row = (f"{name:10}{PARAMETER_UNITS[name]:>11}{estimator.nominal[i]:13.6g}{estimator.theta[i]:13.6g}"
+               f"{estimator.std[i]:12.3g}")
+        rows.append(row + (f"{truth[i]:13.6g}" if truth is not None else ""))
+    return "\n".join(rows)
+
+
 def simulate(args: argparse.Namespace) -> int:
     from twin import plotting
     from twin.io import runs
 
     simulation, scenario = _build(args, args.scenario)
+    simulation, events = _machine(args, simulation, scenario)
     for warning in simulation.controller.gains.sampled(simulation.period):
         print(f"omnitwin simulate: warning: {warning}", file=sys.stderr)
     duration = scenario.duration if args.duration is None else args.duration
-    run = run_with_progress(simulation, duration, args.scenario)
+    run = run_with_progress(simulation, duration, args.scenario, events)
     run.scenario = args.scenario
     print(format_summary(args.scenario, run, args.plant, args.controller))
+    estimators = getattr(simulation, "estimators", None)
+    if estimators:
+        print(estimate_table(estimators[0], getattr(simulation.plant, "theta", None)))
     write_output(args.out, "CSV", run.write_csv)
     write_output(args.plot, "figure", plotting.plot_motion, run, simulation.plant.params, title=scenario.description)
     write_output(args.record, "recording", runs.write_run, run,

@@ -10,7 +10,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -77,20 +77,27 @@ DEFAULT_ENVELOPE = Envelope()
 
 
 def run(sim: Simulation, duration: float, progress: Callable[[int], None] | None = None,
-        envelope: Envelope | None = DEFAULT_ENVELOPE) -> Run:
+        envelope: Envelope | None = DEFAULT_ENVELOPE,
+        events: Sequence[tuple[float, Callable[[Simulation], None]]] = ()) -> Run:
     """Step ``sim`` for ``duration`` seconds and record every instant, both ends included.
 
     ``progress``, if given, is called with the number of periods done every few hundred. The
     run is checked against ``envelope`` as it goes (None: not at all): when a robot leaves it
     (diverged: non-finite, or too fast), the run stops at the first instant outside, which
-    is the last one recorded, and ``fault`` says why.
+    is the last one recorded, and ``fault`` says why. ``events``: (time [s], action) pairs;
+    each action is called with ``sim`` once, at the first sampling instant at or after its
+    time, before that instant is recorded (a payload picked up at t = 20 s: ``sim.set_plant``).
     """
     if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration >= 0):
         raise ValueError(f"duration must be a non-negative number of seconds, got {duration!r}")
     steps = round(duration / sim.period)
     rows: list = []
     fault = ""
+    pending = sorted(((math.ceil(t / sim.period - 1e-9), i, action) for i, (t, action) in enumerate(events)),
+                     key=lambda e: e[:2])
     for k in range(steps + 1):
+        while pending and pending[0][0] <= sim.k:
+            pending.pop(0)[2](sim)
         rows.append(sim.row())
         if envelope is not None and (k % CHECK_EVERY == 0 or k == steps):
             bad = _first_outside(envelope, rows, k + 1 - (k % CHECK_EVERY if k % CHECK_EVERY else CHECK_EVERY), sim)
