@@ -23,7 +23,9 @@ physically possible parameters (:func:`project`).
 Each update also gives the twin-vs-machine residual: the measured acceleration over the
 period minus the one the model (the estimate before the update) predicts for the same state
 and torques, platform frame [m/s^2, m/s^2, rad/s^2], and its normalised size against the
-spread the recent residuals had (a divergence flag when it exceeds what noise explains).
+spread the recent residuals had: a divergence flag when it exceeds what noise explains, on
+which the covariance goes back to its initial value (covariance resetting: the machine has
+changed, what was learnt no longer holds).
 """
 
 from __future__ import annotations
@@ -135,6 +137,15 @@ class RecursiveEstimator:
         Phi, y = period_row(self.params, before, after, u, self.period)
         Phi, y = Phi * self._row_scale[:, None], y * self._row_scale
         innovation = y - Phi @ self.theta
+        residual = self._residual(before, after, innovation)
+        a = math.exp(-self.period / NOISE_TIME)
+        square = innovation**2
+        normalised = float(np.sum(square / np.maximum(self.noise, NOISE_FLOOR))) if self.updates > 2 / (1 - a) \
+            else 0.0
+        diverged = normalised > DIVERGENCE
+        if diverged:  # the machine is not the model any more: start learning again from here
+            self.P = self._P0.copy()
+        self.noise = square if not self.updates else a * self.noise + (1 - a) * square
         A = Phi[:, self.free]
         PA = self.P @ A.T
         R = np.maximum(self.noise, NOISE_FLOOR) if self.updates else np.full(3, _IMPULSE**2)
@@ -147,13 +158,8 @@ class RecursiveEstimator:
         P = 0.5 * (P + P.T)
         over = np.max(np.diag(P) / np.diag(self._P0))
         self.P = P / over if over > 1.0 else P  # no wind-up: never looser than at the start
-        residual = self._residual(before, after, innovation)
-        a = math.exp(-self.period / NOISE_TIME)
-        square = innovation**2
-        normalised = float(np.sum(square / self.noise)) if self.updates > 2 / (1 - a) else 0.0
-        self.noise = square if not self.updates else a * self.noise + (1 - a) * square
         self.updates += 1
-        return Residual(residual, normalised, normalised > DIVERGENCE)
+        return Residual(residual, normalised, diverged)
 
     def _residual(self, before: Sequence[float], after: Sequence[float], innovation: np.ndarray) -> np.ndarray:
         """Measured minus predicted acceleration over the period, platform frame: the period's
