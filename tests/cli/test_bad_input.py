@@ -32,6 +32,7 @@ BAD_VALUES: dict[str, tuple[str, ...]] = {
     "endpoint": ("localhost:7447", "tcp/127.0.0.1:99999", "tcp/127.0.0.1"),
     "robot_id": ("a/b", "", "-x", "x" * 65),
     "robot_ids": ("a,a", "a,,b", "ok,a/b"),
+    "timed_file": ("x", "5", f"-1:{A_FILE}", "1:/nonexistent-omnitwin-file.toml", f"nan:{A_FILE}"),
 }
 """Values each converter (named as argparse names it) must refuse."""
 
@@ -50,7 +51,7 @@ START_BAD = {"--viewer-host": "::2", "--host": "::2"}
 """A bad value for each option of :data:`CHECKED_AT_START`: an address not on this machine."""
 
 POSITIONALS = {"simulate": ["table3"], "compare": ["table3"], "export": ["table3"], "replay": [A_FILE],
-               "identify": [A_FILE]}
+               "identify": [A_FILE], "adapt": ["figure8"]}
 """What the subcommands need besides the option under test."""
 
 
@@ -104,7 +105,7 @@ def test_every_bad_value_is_a_one_line_error_with_exit_2(capsys):
         argv = [name, *positionals, option, value] if option else [name, value]
         code = main(argv)
         err = capsys.readouterr().err.strip()
-        named = option or "scenario" if name != "replay" else option or "recording"
+        named = option or {"replay": "recording", "identify": "RUN.mcap"}.get(name, "scenario")
         if code != 2 or "\n" in err or "Traceback" in err or not err.startswith("omnitwin") or named not in err:
             failures.append(f"{argv}: exit {code}, stderr {err!r}")
     assert not failures, "\n".join(failures)

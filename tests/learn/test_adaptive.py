@@ -120,3 +120,19 @@ def test_simulate_adaptive_cli(tmp_path, capsys) -> None:
     estimate, truth = float(row.split()[3]), float(row.split()[-1])
     assert truth == pytest.approx(MachineModel(P, random_payload(SEED + 2)).theta[0], rel=1e-5)
     assert estimate == pytest.approx(truth, rel=0.02)
+
+
+def test_adapt_report_with_a_payload_picked_up(tmp_path, capsys) -> None:
+    toml = tmp_path / "payload.toml"
+    machine = random_payload(SEED + 3)
+    machine.to_toml(toml)
+    assert main(["adapt", "figure8", "--duration", "16", "--machine-change", f"8:{toml}"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    table = lines[2:5]  # after the title and the header: nominal, matched, adaptive
+    rows = {line.split()[0]: [float(v) for v in line.split()[1:]] for line in table}
+    assert list(rows) == ["nominal", "matched", "adaptive"]
+    assert rows["adaptive"][2] <= rows["nominal"][2] / 10  # max over the second half [mm]
+    m = next(line for line in lines if line.strip().startswith("m "))
+    settled = float(m.split("from")[1].split("s")[0])
+    assert 8.0 <= settled <= 9.0  # re-identified within a second of the pick-up
+    assert float(m.split("truth")[1]) == pytest.approx(MachineModel(P, machine).theta[0], rel=1e-5)

@@ -32,18 +32,20 @@ class AdaptiveSimulation(Simulation):
     its model), ``casters``, ``friction`` and ``forgetting_time`` for the estimators. The
     controller given is used for its gains; its model is replaced at once by the machine
     model of ``params``. ``estimators`` holds one estimator per robot, ``residuals`` the
-    latest residual of each (None before the first period).
+    latest residual of each (None before the first period); with ``keep_history``,
+    ``history`` gets every robot's estimate (N, 14) after each period.
     """
 
     def __init__(self, plant: Any, controller: Any, trajectory: Any, q0: np.ndarray, xv0: np.ndarray | None = None,
                  period: float = 0.02, substeps: int = 1, backend: str = "python", *,
                  params: RobotParams = RobotParams(), casters: str = "exact", friction: bool = False,
-                 forgetting_time: float = FORGETTING_TIME, **kwargs: Any) -> None:
+                 forgetting_time: float = FORGETTING_TIME, keep_history: bool = False, **kwargs: Any) -> None:
         super().__init__(plant, controller, trajectory, q0, xv0, period, substeps, backend, **kwargs)
         self.params, self.casters = params, casters
         self.estimators = [RecursiveEstimator(params, self.period, casters, friction, forgetting_time)
                            for _ in range(self.n_robots)]
         self.residuals: list[Residual | None] = [None] * self.n_robots
+        self.history: list[np.ndarray] | None = [] if keep_history else None
         self._adopt()
 
     def _adopt(self) -> None:
@@ -66,6 +68,8 @@ class AdaptiveSimulation(Simulation):
             b = [*ends[0][0][i].tolist(), *ends[0][1][i].tolist()]
             a = [*ends[1][0][i].tolist(), *ends[1][1][i].tolist()]
             self.residuals[i] = estimator.update(b, a, torques[:, i % torques.shape[1]].tolist())
+        if self.history is not None:
+            self.history.append(np.array([e.theta for e in self.estimators]))
         self._adopt()
 
 
