@@ -321,7 +321,8 @@ def test_bad_state_messages_are_refused(rng, change, message):
 
 
 def test_every_schema_is_a_valid_json_schema():
-    assert set(protocol.SCHEMAS) == {"state", "fleet/state", "info", "reply", *(f"cmd/{v}" for v in protocol.VERBS)}
+    assert set(protocol.SCHEMAS) == {"state", "fleet/state", "info", "estimate", "reply",
+                                     *(f"cmd/{v}" for v in protocol.VERBS)}
     for schema in (*protocol.SCHEMAS.values(), *protocol.HW_SCHEMAS.values(), protocol.COMMAND_RECORD_SCHEMA):
         jsonschema.Draft202012Validator.check_schema(schema)
 

@@ -97,6 +97,8 @@ def _schema_for(key: str) -> tuple[str, dict[str, Any]]:
         return "omnitwin.State", protocol.STATE_SCHEMA
     if kind == "info":
         return "omnitwin.Info", protocol.SCHEMAS["info"]
+    if kind == "estimate":
+        return "omnitwin.Estimate", protocol.SCHEMAS["estimate"]
     if kind == "command":
         verb = protocol.parse_key(key).verb or ""
         return f"omnitwin.cmd.{verb}", protocol.command_record_schema(verb)

@@ -11,6 +11,7 @@ client library, the viewer, the recorder and the bridge agree on it:
 - :mod:`twin.protocol.state`: state messages, one robot or a whole fleet;
 - :mod:`twin.protocol.info`: the info message;
 - :mod:`twin.protocol.hardware`: hardware-mode messages (D/A, counts, torques);
+- :mod:`twin.protocol.estimate`: the online estimate and the twin-vs-machine residual;
 - :mod:`twin.protocol.records`: what recordings hold beside the messages (a command and its reply);
 - :mod:`twin.protocol.schemas`: every JSON schema, for docs/protocol.md.
 
@@ -37,6 +38,7 @@ from twin.protocol.commands import (
     Step,
     decode_command,
 )
+from twin.protocol.estimate import ESTIMATE_NAMES, EstimateMessage
 from twin.protocol.hardware import HW_STATUSES, MAX_HW_PAYLOAD, CountsMessage, DacMessage, TorqueMessage
 from twin.protocol.info import Info, decode_info
 from twin.protocol.keys import (
@@ -57,6 +59,7 @@ from twin.protocol.keys import (
     cmd_key,
     counts_key,
     dac_key,
+    estimate_key,
     fleet_state_key,
     info_key,
     parse_key,
@@ -99,6 +102,7 @@ __all__ = [
     "COMMAND_RECORD_SCHEMA",
     "DEFAULT_FRAME",
     "ENCODING",
+    "ESTIMATE_NAMES",
     "FLEET",
     "FLEET_PER_ROBOT",
     "FLEET_STATE",
@@ -129,6 +133,7 @@ __all__ = [
     "CommandRecord",
     "CountsMessage",
     "DacMessage",
+    "EstimateMessage",
     "FleetState",
     "FleetStateMessage",
     "Info",
@@ -163,6 +168,7 @@ __all__ = [
     "encode_reply",
     "encode_states",
     "error_reply",
+    "estimate_key",
     "fleet_state_key",
     "hw_schemas_markdown",
     "info_key",

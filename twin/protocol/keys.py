@@ -11,7 +11,9 @@
 - hardware mode (the interface board, emulated by ``omnitwin bridge``):
   ``omnitwin/<id>/hw/dac`` (controller to bridge), ``omnitwin/<id>/hw/counts`` (bridge to
   controller), ``omnitwin/<id>/plant/torque`` (bridge to server) and the liveliness token
-  ``omnitwin/<id>/bridge/alive``.
+  ``omnitwin/<id>/bridge/alive``;
+- ``omnitwin/<id>/estimate``: the online estimate of the robot's parameters and the
+  twin-vs-machine residual, once per period, from a server run with ``--estimate``.
 """
 
 from __future__ import annotations
@@ -39,6 +41,7 @@ __all__ = [
     "cmd_key",
     "counts_key",
     "dac_key",
+    "estimate_key",
     "fleet_state_key",
     "info_key",
     "parse_key",
@@ -84,7 +87,7 @@ def robot_order(robot_id: str) -> tuple[Any, ...]:
     return tuple(int(part) if part.isdigit() else part for part in re.split(r"(\d+)", robot_id))
 
 
-KINDS = ("state", "cmd", "info", "alive", "hw/dac", "hw/counts", "plant/torque", "bridge/alive")
+KINDS = ("state", "cmd", "info", "alive", "hw/dac", "hw/counts", "plant/torque", "bridge/alive", "estimate")
 """What a robot's key may carry: the chunks after ``omnitwin/<id>/`` (``cmd`` is followed by a verb)."""
 FLEET_STATE = "fleet/state"
 """The kind of ``omnitwin/@fleet/<server>/state``."""
@@ -133,6 +136,11 @@ def alive_key(robot_id: str) -> str:
 def dac_key(robot_id: str) -> str:
     """``omnitwin/<id>/hw/dac``."""
     return robot_key(robot_id, "hw/dac")
+
+
+def estimate_key(robot_id: str) -> str:
+    """``omnitwin/<id>/estimate``."""
+    return robot_key(robot_id, "estimate")
 
 
 def counts_key(robot_id: str) -> str:

@@ -14,6 +14,7 @@ from typing import Any
 import msgspec
 
 from twin.protocol.commands import WIRE_TYPES
+from twin.protocol.estimate import EstimateMessage
 from twin.protocol.hardware import CountsMessage, DacMessage, TorqueMessage
 from twin.protocol.info import Info
 from twin.protocol.records import CommandRecord
@@ -57,11 +58,13 @@ SCHEMAS: dict[str, dict[str, Any]] = {
     "fleet/state": schema_of(FleetStateMessage, "omnitwin/@fleet/<server>/state: every robot of one server at one "
                                                 "tick; the lists are in the order of robots."),
     "info": schema_of(Info, "omnitwin/<id>/info: the robot's full current configuration."),
+    "estimate": schema_of(EstimateMessage, "omnitwin/<id>/estimate: the online estimate of the robot's parameters "
+                                           "and the twin-vs-machine residual, once per period (serve --estimate)."),
     "reply": schema_of(Reply, "The reply to every command: ok true with the new values, or ok false with an error."),
     **{f"cmd/{verb}": schema_of(type_, f"omnitwin/<id>/cmd/{verb}: {' '.join((type_.__doc__ or '').split())}")
        for verb, type_ in WIRE_TYPES.items()},
 }
-"""Every JSON schema by key suffix: state, fleet/state, info, reply and cmd/<verb>."""
+"""Every JSON schema by key suffix: state, fleet/state, info, estimate, reply and cmd/<verb>."""
 
 HW_SCHEMAS: dict[str, dict[str, Any]] = {
     "hw/dac": schema_of(DacMessage),
