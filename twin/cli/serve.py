@@ -95,6 +95,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     v.add_argument("--viewer-port", type=port, default=8080, help="viewer port (default: 8080)")
     p.add_argument("--record", type=output_file(".mcap"), metavar="MCAP",
                    help="record every tick's states and every command with its reply to this MCAP file")
+    p.add_argument("--estimate", action="store_true",
+                   help="estimate each robot's parameters online (RLS, docs/learning.md) and publish the estimate and "
+                        "the twin-vs-machine residual on omnitwin/<id>/estimate (recorded with --record)")
     add_log_level(p)
     p.set_defaults(func=serve)
 
@@ -179,6 +182,7 @@ def serve(args: argparse.Namespace) -> int:
     stop = threading.Event()
     previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
     viewer = None
+    estimation = None
     started = None
     try:
         try:
@@ -188,6 +192,10 @@ def serve(args: argparse.Namespace) -> int:
         started = time.monotonic()
         if recorder is not None and server.session is not None:
             recorder.listen(server.session, server.robot_ids)
+        if args.estimate:
+            from twin.service.estimation import OnlineEstimation
+
+            estimation = OnlineEstimation(server, listeners=[recorder.message] if recorder is not None else ()).start()
         ids = server.robot_ids
         where = ", ".join(server.config.listen) or f"the endpoints of {args.zenoh_config}"
         robots = ids[0] if len(ids) == 1 else f"{ids[0]} ... {ids[-1]} ({len(ids)} robots)"
@@ -210,6 +218,8 @@ def serve(args: argparse.Namespace) -> int:
         t0 = time.monotonic()
         if viewer is not None:
             viewer.stop()
+        if estimation is not None:
+            estimation.close()
         server.stop()
         if recorder is not None:
             recorder.close()

@@ -24,6 +24,7 @@ from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import zenoh
 
 from twin import protocol
@@ -37,7 +38,8 @@ from twin.infra import (
     query,
     tokens,
 )
-from twin.protocol import DEFAULT_FRAME, FleetState, State
+from twin.model.params import RobotParams
+from twin.protocol import DEFAULT_FRAME, EstimateMessage, FleetState, State
 from twin.protocol.guard import Ignored, SequenceGuard
 
 __all__ = ["StateStream", "Subscription", "TwinClient", "TwinClientError"]
@@ -223,6 +225,42 @@ class TwinClient:
         tick, from a server run with ``--state fleet`` or ``both``. Otherwise as :meth:`subscribe`."""
         key = protocol.FLEET_STATE_ALL if server == "*" else protocol.fleet_state_key(server)
         return self._subscribe(key, FleetState.from_json, callback, maxlen, lambda f: f.server)
+
+    def subscribe_estimate(self, callback: Callable[[EstimateMessage], None] | None = None, robot: str | None = None,
+                           maxlen: int = 1000) -> Subscription | StateStream:
+        """Subscribe to ``omnitwin/<robot>/estimate``: the online estimate and the
+        twin-vs-machine residual (:class:`~twin.protocol.EstimateMessage`), from a server run
+        with ``--estimate``. Otherwise as :meth:`subscribe`."""
+        key = protocol.estimate_key(self.robot if robot is None else robot)
+        return self._subscribe(key, EstimateMessage.from_json, callback, maxlen, lambda _: key)
+
+    def adopt_estimate(self, timeout: float | None = None) -> tuple[dict[str, Any], list[str]]:
+        """Give the robot's controller the estimated parameters: wait for the next estimate,
+        turn it into Table 1's parameters (:func:`twin.learn.batch.robot_params`, from the
+        controller's current ones) and send them as a ``params`` command. Returns the reply
+        and notes on what Table 1 cannot hold (the payload's c.g. offset, friction);
+        :class:`TwinClientError` if no estimate comes within ``timeout``."""
+        from twin.learn.batch import robot_params
+        from twin.learn.regressor import PARAMETERS
+
+        timeout = self.timeout if timeout is None else timeout
+        stream = self.subscribe_estimate(maxlen=1)
+        try:
+            msg = stream.get(timeout)
+        except TwinClientError:
+            raise TwinClientError(f"no estimate of {self.robot!r} within {timeout:g} s (is the server run with "
+                                  "--estimate?)") from None
+        finally:
+            stream.close()
+        current = RobotParams.from_dict(self.info()["controller"]["params"])
+        theta = np.zeros(len(PARAMETERS))
+        for name, value in zip(msg.names, msg.theta):
+            theta[PARAMETERS.index(name)] = value
+        params, notes = robot_params(theta, current, tuple(msg.names))
+        changes = {k: v for k, v in params.to_dict().items() if v != getattr(current, k)}
+        if not changes:
+            return {"ok": True, "controller": current.to_dict()}, notes
+        return self.params(controller=changes), notes
 
     def _subscribe(self, key: str, decode: Callable[[bytes], Any], callback: Callable[[Any], None] | None,
                    maxlen: int, stream_of: Callable[[Any], str]) -> Subscription | StateStream:
