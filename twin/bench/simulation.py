@@ -101,7 +101,7 @@ def bench_accuracy(report: Report, quick: bool = False) -> None:
         report(f"table3 {duration:g} s, {substeps} substep(s): max position error", error, "m")
 
 
-SECTIONS = ("model", "fleet", "accuracy", "zenoh")
+SECTIONS = ("model", "fleet", "accuracy", "zenoh", "learning")
 
 
 def run(report: Report, quick: bool = False, sections: tuple[str, ...] = SECTIONS) -> None:
@@ -119,3 +119,10 @@ def run(report: Report, quick: bool = False, sections: tuple[str, ...] = SECTION
             report(f"zenoh benchmarks unavailable ({exc})", math.nan, "")
         else:
             network.run(report)
+    if "learning" in sections:
+        try:
+            from twin.bench import learning
+        except ImportError as exc:  # learning sits above the simulator, beside the server
+            report(f"learning benchmarks unavailable ({exc})", math.nan, "")
+        else:
+            learning.run(report, quick)

@@ -245,11 +245,17 @@ def period_equations(params: RobotParams, psi: np.ndarray, v: np.ndarray, u: np.
 
 
 def period_row(p: Any, before: Sequence[float], after: Sequence[float], u: Sequence[float],
-               period: float) -> tuple[np.ndarray, np.ndarray]:
+               period: float, cache: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
     """One period's (Phi (3, 14), y (3,)) from (psi1, psi2, vx, vy, wz) at its two ends and its
-    torques u (4), on Python floats (what the online estimator calls every period)."""
-    G0, N0 = momentum_terms(math, p, *before)
+    torques u (4), on Python floats (what the online estimator calls every period). ``cache``:
+    a dict that keeps the last end's momentum terms, which the next period starts from."""
+    key0, key1 = tuple(before), tuple(after)
+    cached = None if cache is None else cache.get(key0)
+    G0, N0 = cached if cached is not None else momentum_terms(math, p, *before)
     G1, N1 = momentum_terms(math, p, *after)
+    if cache is not None:
+        cache.clear()
+        cache[key1] = (G1, N1)
     h = 0.5 * period
     Phi = np.array([[g1[j] - g0[j] + h * (n0[j] + n1[j]) for g0, g1, n0, n1 in zip(G0, G1, N0, N1)]
                     for j in range(3)])

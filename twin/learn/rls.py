@@ -116,6 +116,7 @@ class RecursiveEstimator:
         self.theta = self.nominal.copy() if theta is None else project(theta)
         self.P = self._P0.copy()
         self.noise = np.full(3, math.nan)  # the residuals' running mean square per row (weighted units)
+        self._terms: dict = {}  # the last period's end, which the next one starts from
         self.updates = 0
 
     @property
@@ -134,7 +135,7 @@ class RecursiveEstimator:
         """One period: ``before`` and ``after`` = (psi1, psi2, vx, vy, wz) at its two ends
         (steering angles relative to the platform [rad], platform-frame velocity), ``u`` the
         torques held over it [N m]. Returns the period's residual (before the update)."""
-        Phi, y = period_row(self.params, before, after, u, self.period)
+        Phi, y = period_row(self.params, before, after, u, self.period, self._terms)
         Phi, y = Phi * self._row_scale[:, None], y * self._row_scale
         innovation = y - Phi @ self.theta
         residual = self._residual(before, after, innovation)
@@ -166,9 +167,11 @@ class RecursiveEstimator:
         impulse the model misses, -(y - Phi theta) / T, through the mass matrix at its middle."""
         mid = [0.5 * (a + b) for a, b in zip(before[:2], after[:2])]
         zero = 0.0
-        M = np.array([[sum(t * col[j] for t, col in zip(self.theta, columns(math, self.params, *mid, zero, zero,
-                                                                             zero, *unit)))
-                       for unit in ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))] for j in range(3)])
+        M = np.empty((3, 3))
+        theta = self.theta.tolist()  # floats: NumPy scalars would cost ten times as much here
+        for j, unit in enumerate(((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))):  # M's columns
+            cols = columns(math, self.params, *mid, zero, zero, zero, *unit)
+            M[:, j] = [sum(t * col[r] for t, col in zip(theta, cols)) for r in range(3)]
         return -np.linalg.solve(M, innovation / self._row_scale) / self.period
 
 
