@@ -122,3 +122,32 @@ def test_a_run_that_cannot_determine_a_parameter_refuses_it() -> None:
 def test_a_recording_without_counts_is_a_one_line_error(recordings, capsys) -> None:
     assert main(["identify", str(recordings["table3"]["state"]), "--from", "counts"]) != 0
     assert "hardware mode" in capsys.readouterr().err
+
+
+def test_friction_at_the_wheels_and_steering_axes_is_identified() -> None:
+    machine = random_payload(SEED + 2).replace(wheel_viscous=0.002, wheel_coulomb=0.004, steer_viscous=0.02,
+                                               steer_coulomb=0.01)
+    run = ideal_run("table3", machine, 30.0)
+    result = identify(from_states(run.q, run.xv, run.u, run.period), P)
+    truth = dict(zip(("bw", "cw", "bs", "cs"), MachineModel(P, machine).theta[10:]))
+    for name, value in truth.items():
+        assert result.value(name) == pytest.approx(value, rel=0.02), name
+    assert result.value("m") == pytest.approx(MachineModel(P, machine).theta[0], rel=0.002)
+
+
+def test_a_power_up_in_a_counts_recording_is_not_differentiated_across(recordings, tmp_path) -> None:
+    """A new resets value (the twin moved the robot, the board powered up) marks the period
+    before it unknown and no rate window spans it; the rest of the run is used."""
+    rec = open_recording(recordings["figure8"]["counts"])
+    messages = [r.data for r in rec.records(keys=[protocol.counts_key("robot0")])]
+    path = tmp_path / "powered.mcap"
+    with RecordingWriter(path, clock="sim", metadata={"period": "0.02"}) as writer:
+        for data in messages:
+            data = {**data, "resets": 1 if data["seq"] >= 700 else 0}
+            writer.write(protocol.counts_key("robot0"), data, round(data["t"] * 1e9), data["seq"])
+    data = series_from_counts(open_recording(path), "robot0", P)
+    _, used = data.equations(P)
+    assert not used[699]  # the period that ended at the power-up: its torque is not known
+    assert not used[692:706].any()  # no wheel rate from a window across it (H = 6 readings either side)
+    assert used[691]
+    assert used[100:680].all() and used[720:1400].all()
