@@ -45,7 +45,7 @@ __all__ = [
     "robot_params",
 ]
 
-FILTER_RATE = 1.0
+FILTER_RATE = 2.0
 """The low-pass filter's corner for encoder counts [rad/s] (docs/learning.md section 4)."""
 FILTER_ORDER = 4
 """Its order: that many first-order sections in series."""
