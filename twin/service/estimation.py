@@ -8,7 +8,8 @@ shows, held from there; in hardware mode the one the drives delivered, which the
 the period's end shows). After each period it publishes an
 :class:`twin.protocol.EstimateMessage` on ``omnitwin/<id>/estimate`` (and hands it to the
 ``listeners``, a recorder's say). A period across a reset, a fault, a paused or skipped
-clock is not used. ``latest(robot)`` is the last message (what "adopt" gives the controller).
+clock is not used; when the estimators fall behind the loop (a large fleet), ticks are dropped
+rather than queued without end. ``latest(robot)`` is the last message.
 """
 
 from __future__ import annotations
@@ -30,7 +31,9 @@ from twin.model.params import RobotParams
 __all__ = ["OnlineEstimation"]
 
 log = logging.getLogger(__name__)
-_STOP = object()
+QUEUE_SIZE = 1000
+"""Ticks queued for the estimators at most; more are dropped (counted in ``dropped``): a period
+whose ends are not both seen is not used, so a dropped tick costs two periods."""
 
 
 class OnlineEstimation:
@@ -56,10 +59,10 @@ class OnlineEstimation:
         self.error: BaseException | None = None
         self._latest: dict[str, protocol.EstimateMessage] = {}
         self._previous: Any = None
-        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self.dropped = 0  # ticks not used because the estimators were behind
+        self._queue: queue.Queue = queue.Queue(maxsize=QUEUE_SIZE)
         self._declared: Declarations | None = None
         self._publishers: list[Any] = []
-        self._observe = self._queue.put  # the server's observer: queue, return at once
         self._thread = threading.Thread(target=self._run, name="omnitwin-estimation", daemon=True)
         self._lock = threading.Lock()
         self._stopping = threading.Event()
@@ -74,6 +77,13 @@ class OnlineEstimation:
         self.server.add_observer(self._observe)
         return self
 
+    def _observe(self, snapshot: Any) -> None:
+        """The server's observer: queue the tick and return at once (drop it when the queue is full)."""
+        try:
+            self._queue.put_nowait(snapshot)
+        except queue.Full:
+            self.dropped += 1
+
     def latest(self, robot: str) -> protocol.EstimateMessage | None:
         """The robot's last estimate message (None before its first period)."""
         with self._lock:
@@ -84,17 +94,17 @@ class OnlineEstimation:
         self.server.remove_observer(self._observe)
         self._stopping.set()
         if self._thread.is_alive():
-            self._queue.put(_STOP)
             self._thread.join(timeout)
         if self._declared is not None:
             self._declared.close()
             self._declared = None
 
     def _run(self) -> None:
-        while True:
-            snapshot = self._queue.get()
-            if snapshot is _STOP or self._stopping.is_set():
-                return
+        while not self._stopping.is_set():
+            try:
+                snapshot = self._queue.get(timeout=0.1)
+            except queue.Empty:
+                continue
             try:
                 self._update(snapshot)
             except Exception as exc:  # report it, keep the server running
