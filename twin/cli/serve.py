@@ -123,7 +123,7 @@ def _config(args: argparse.Namespace) -> ServerConfig:
         raise CommandError(str(exc)) from None
 
 
-def _start_viewer(server: Any, args: argparse.Namespace) -> Any:
+def _start_viewer(server: Any, args: argparse.Namespace, estimates: Any = None) -> Any:
     """The browser viewer on ``server`` (:class:`twin.viewer.Viewer`), or None when headless.
 
     Without ``--no-viewer`` the viewer is started if the ``twin.viewer`` package can be
@@ -137,7 +137,7 @@ def _start_viewer(server: Any, args: argparse.Namespace) -> Any:
         log.warning("the viewer is not available (%s); running headless", exc)
         return None
     try:
-        viewer = Viewer(server, ViewerConfig(host=args.viewer_host, port=args.viewer_port)).start()
+        viewer = Viewer(server, ViewerConfig(host=args.viewer_host, port=args.viewer_port), estimates).start()
     except ViewerError as exc:
         raise CommandError(str(exc)) from None
     print(f"omnitwin serve: viewer on {viewer.url}", flush=True)
@@ -206,7 +206,7 @@ def serve(args: argparse.Namespace) -> int:
         print(f"omnitwin serve: state on {state}, commands on omnitwin/<id>/cmd/<verb>, "
               "info on omnitwin/<id>/info", flush=True)
         hints(server, args)
-        viewer = _start_viewer(server, args)
+        viewer = _start_viewer(server, args, None if estimation is None else estimation.latest)
         tune_for_real_time()
         while not stop.is_set() and not server.wait(0.1):
             pass

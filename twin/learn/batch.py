@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -42,6 +43,7 @@ __all__ = [
     "Identification",
     "identify",
     "lowpass",
+    "params_from_estimate",
     "robot_params",
 ]
 
@@ -177,6 +179,18 @@ def robot_params(theta: np.ndarray, nominal: RobotParams, estimated: tuple[str, 
     if extra:
         notes.append("not in Table 1 (the paper's and the exact model have none): " + ", ".join(extra))
     return RobotParams.from_dict(values), notes
+
+
+def params_from_estimate(names: Sequence[str], values: Sequence[float], current: RobotParams
+                         ) -> tuple[dict[str, float], list[str]]:
+    """What adopting an estimate changes: the Table 1 parameters (:func:`robot_params`, from
+    ``current``) of the estimated ``names`` and ``values`` that differ from ``current``, and the
+    notes on what Table 1 cannot hold (an online estimate's "adopt")."""
+    theta = np.zeros(len(PARAMETERS))
+    for name, value in zip(names, values):
+        theta[PARAMETERS.index(name)] = value
+    params, notes = robot_params(theta, current, tuple(names))
+    return {k: v for k, v in params.to_dict().items() if v != getattr(current, k)}, notes
 
 
 def _hac(scores: np.ndarray, lags: int) -> np.ndarray:

@@ -51,6 +51,9 @@ class EstimateMessage(Struct, frozen=True, forbid_unknown_fields=True):
                                                     "(about 3 while the model explains the machine)")]
     diverged: Annotated[bool, Meta(description="the residual exceeds what noise explains: the machine changed")]
     updates: Annotated[_Count, Meta(description="periods the estimator has used since it started")]
+    diverged_at: Annotated[float | None, Meta(description="simulated time [s] of the last period whose residual "
+                                                          "diverged (null: none yet), so a reader that samples the "
+                                                          "stream does not miss a flag of one period")] = None
     schema: Literal[SCHEMA_VERSION] = SCHEMA_VERSION
 
     def __post_init__(self) -> None:

@@ -24,7 +24,6 @@ from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import zenoh
 
 from twin import protocol
@@ -240,8 +239,7 @@ class TwinClient:
         controller's current ones) and send them as a ``params`` command. Returns the reply
         and notes on what Table 1 cannot hold (the payload's c.g. offset, friction);
         :class:`TwinClientError` if no estimate comes within ``timeout``."""
-        from twin.learn.batch import robot_params
-        from twin.learn.regressor import PARAMETERS
+        from twin.learn.batch import params_from_estimate
 
         timeout = self.timeout if timeout is None else timeout
         stream = self.subscribe_estimate(maxlen=1)
@@ -253,11 +251,7 @@ class TwinClient:
         finally:
             stream.close()
         current = RobotParams.from_dict(self.info()["controller"]["params"])
-        theta = np.zeros(len(PARAMETERS))
-        for name, value in zip(msg.names, msg.theta):
-            theta[PARAMETERS.index(name)] = value
-        params, notes = robot_params(theta, current, tuple(msg.names))
-        changes = {k: v for k, v in params.to_dict().items() if v != getattr(current, k)}
+        changes, notes = params_from_estimate(msg.names, msg.theta, current)
         if not changes:
             return {"ok": True, "controller": current.to_dict()}, notes
         return self.params(controller=changes), notes

@@ -58,6 +58,7 @@ class OnlineEstimation:
         self.published = 0
         self.error: BaseException | None = None
         self._latest: dict[str, protocol.EstimateMessage] = {}
+        self._diverged_at: list[float | None] = [None] * len(self.ids)
         self._previous: Any = None
         self.dropped = 0  # ticks not used because the estimators were behind
         self._queue: queue.Queue = queue.Queue(maxsize=QUEUE_SIZE)
@@ -128,10 +129,13 @@ class OnlineEstimation:
             residual = estimator.update([*psi0[i].tolist(), *v0[i].tolist()], [*psi1[i].tolist(), *v1[i].tolist()],
                                         held[i].tolist())
             free = estimator.free
+            if residual.diverged:
+                self._diverged_at[i] = snap.t
             msg = protocol.EstimateMessage(
                 snap.seq, snap.k, snap.t, [PARAMETERS[j] for j in free], estimator.theta[free].tolist(),
                 estimator.std[free].tolist(), estimator.nominal[free].tolist(),
-                tuple(residual.acceleration.tolist()), residual.normalised, residual.diverged, estimator.updates)
+                tuple(residual.acceleration.tolist()), residual.normalised, residual.diverged, estimator.updates,
+                self._diverged_at[i])
             raw = msg.to_json()
             with self._lock:
                 self._latest[rid] = msg

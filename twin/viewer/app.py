@@ -28,6 +28,7 @@ import viser
 from twin import assets
 from twin.model.params import RobotParams
 from twin.service.interface import Twin
+from twin.viewer.estimate import EstimatePanel
 from twin.viewer.gui import ControlPanel
 from twin.viewer.plots import LivePlots
 from twin.viewer.scene import FleetScene
@@ -128,9 +129,12 @@ class Viewer:
     >>> viewer.stop()                                              # doctest: +SKIP
     """
 
-    def __init__(self, twin: Twin, config: ViewerConfig = ViewerConfig()) -> None:
+    def __init__(self, twin: Twin, config: ViewerConfig = ViewerConfig(),
+                 estimates: Callable[[str], Any] | None = None) -> None:
         self.twin = twin
         self.config = config
+        self.estimates = estimates  # robot id -> its latest online estimate (serve --estimate), or None
+        self.estimate_panel: EstimatePanel | None = None
         self.server: viser.ViserServer | None = None
         self.scene: FleetScene | None = None
         self.plots: LivePlots | None = None
@@ -177,6 +181,10 @@ class Viewer:
             self.plot_panel = server.gui.add_panel()
             with self.plot_panel.add_tab("Plots", viser.Icon.CHART_LINE):
                 self.plots = LivePlots(server.gui, window=cfg.plot_window, period=period)
+            if self.estimates is not None:
+                with self.plot_panel.add_tab("Estimate", viser.Icon.GAUGE):
+                    self.estimate_panel = EstimatePanel(server.gui, self.estimates, self.panel.send_estimate,
+                                                        window=cfg.plot_window, period=period)
             self.plot_panel.dock_left()
             server.gui.main_panel.dock_right()
             self.plot_panel.set_width(400)
@@ -275,6 +283,8 @@ class Viewer:
                         self.updates += 1
                     if now - last_plot >= 1.0 / cfg.plot_rate:
                         self.plots.refresh()
+                        if self.estimate_panel is not None:
+                            self.estimate_panel.update(self.panel.robot_id)
                         last_plot = now
                     if self.panel.refresh_due() or now - last_info >= cfg.info_interval:
                         self._refresh_info()

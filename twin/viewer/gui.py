@@ -352,6 +352,19 @@ class ControlPanel:
         self._send(event, "params", {"plant": {"m": current["m"] + mass, "I": current["I"] + payload_inertia(mass)}},
                    "params.plant")
 
+    def send_estimate(self, event: Any, message: Any) -> None:
+        """"Adopt estimate": the selected robot's controller gets the online estimate
+        (``message``, a :class:`twin.protocol.EstimateMessage`) as Table 1's parameters
+        (:func:`twin.learn.batch.robot_params`, from the controller's current ones)."""
+        from twin.learn.batch import params_from_estimate
+
+        current = self.backend.info(self.robot_id).get("controller", {}).get("params")
+        if current is None:
+            return
+        changes, _ = params_from_estimate(message.names, message.theta, RobotParams.from_dict(current))
+        if changes:
+            self._send(event, "params", {"controller": changes}, "params.controller")
+
     def _send_match(self, event: Any) -> None:
         plant = self.backend.info(self.robot_id).get("plant", {}).get("params")
         if plant:
