@@ -54,3 +54,24 @@ def test_the_estimate_is_published_recorded_and_adopted(tmp_path, capsys) -> Non
     recorded = [r for r in rec.records(keys=[estimate_key("robot0")])]
     assert len(recorded) >= 600
     assert EstimateMessage.from_json(json.dumps(recorded[-1].data)).updates >= 600
+
+
+@pytest.mark.timeout(120)
+def test_a_served_machine_with_a_payload_off_centre_is_estimated() -> None:
+    from tests.learn.emulate import random_payload
+    from twin.model.machine import MachineModel
+
+    machine = random_payload(20261220)
+    with running_server(scenario="figure8", plant="exact", controller="exact", machine=machine, rate=0.0,
+                        paused=True, zenoh=False) as server:
+        assert server.info("robot0")["plant"]["machine"] == machine.to_dict()
+        estimation = OnlineEstimation(server).start()
+        try:
+            server.submit("robot0", "resume").result(5)
+            wait_for(lambda: estimation.published >= 500, timeout=60)
+        finally:
+            estimation.close()
+    truth = dict(zip(("m", "mx", "my", "I"), MachineModel(RobotParams(), machine).theta[:4]))
+    got = dict(zip(estimation.latest("robot0").names, estimation.latest("robot0").theta))
+    for name in ("m", "mx", "my"):
+        assert got[name] == pytest.approx(truth[name], abs=0.02 * truth["m"]), name

@@ -22,6 +22,7 @@ from twin.cli._common import (
     endpoint,
     gains,
     input_file,
+    load_machine,
     load_params,
     non_negative,
     output_file,
@@ -65,6 +66,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--scenario", default="table3", type=scenario_name,
                    help=SCENARIO_HELP + " (default: table3)")
     add_model_options(t)
+    t.add_argument("--machine", type=input_file, metavar="TOML",
+                   help="the plant's payload and friction (a [machine] table, docs/learning.md; the controller does "
+                        "not know them)")
     add_gain_options(t)
     c = p.add_argument_group("clock")
     c.add_argument("--rate", type=non_negative, metavar="R",
@@ -114,8 +118,9 @@ def _config(args: argparse.Namespace) -> ServerConfig:
         return ServerConfig(
             scenario=args.scenario, robots=args.robots, robot_ids=args.robot_ids, spacing=args.spacing,
             plant=args.plant, controller=args.controller, plant_params=load_params(args.params),
-            controller_params=load_params(args.controller_params), kp=gains(args.kp, "kp"), kv=gains(args.kv, "kv"),
-            period=args.period, substeps=args.substeps, rate=rate, paused=args.paused, duration=args.duration,
+            controller_params=load_params(args.controller_params), machine=load_machine(args.machine),
+            kp=gains(args.kp, "kp"), kv=gains(args.kv, "kv"), period=args.period, substeps=args.substeps, rate=rate,
+            paused=args.paused, duration=args.duration,
             listen=listen, connect=args.connect, zenoh_config=args.zenoh_config, state_topics=args.state,
             name=args.name, mode=args.mode, lockstep=args.lockstep, hardware=hardware,
         )

@@ -28,6 +28,9 @@ class ModelInfo(Struct, frozen=True, forbid_unknown_fields=True):
 
     model: Annotated[_Text, Meta(description="a name of twin.model.MODELS")]
     params: Annotated[dict[_Text, float], Meta(description="Table 1 field: value")] = {}
+    machine: Annotated[dict[_Text, float] | None,
+                       Meta(description="the plant's payload and friction beyond Table 1 (twin.model.machine.Machine "
+                                        "field: value), when the server was given one")] = None
 
 
 class GainsInfo(Struct, frozen=True, forbid_unknown_fields=True):

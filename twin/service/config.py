@@ -12,6 +12,7 @@ from twin import protocol
 from twin.infra import DEFAULT_ENDPOINT, SessionError, make_config
 from twin.model.control import Gains
 from twin.model.limits import Envelope, check_period
+from twin.model.machine import Machine
 from twin.model.models import MODELS
 from twin.model.params import RobotParams
 from twin.service.hardware_mode import HardwareConfig
@@ -54,7 +55,10 @@ class ServerConfig:
     Robots: ``robots`` robots with ids ``robot0``..., or the ids ``robot_ids``; all start at
     the scenario's pose, or on a square grid ``spacing`` metres apart (each robot's
     trajectory moved with it). Models (names of :data:`twin.model.MODELS`), parameters and
-    gains (one value or three) default to the scenario's.
+    gains (one value or three) default to the scenario's; ``machine`` (a
+    :class:`twin.model.machine.Machine`: a payload, friction) makes every robot's plant a
+    machine model of the plant's casters with it (docs/learning.md section 1; the controller
+    does not know it).
     Mode: ``mode`` "ideal" (full state feedback) or "hardware" (through a bridge per robot,
     ``hardware`` its settings, :class:`twin.service.hardware_mode.HardwareConfig`);
     ``lockstep`` makes each period wait for the bridge instead of the wall clock (with
@@ -88,6 +92,7 @@ class ServerConfig:
     controller: str = "paper"
     plant_params: RobotParams | None = None
     controller_params: RobotParams | None = None
+    machine: Machine | None = None
     kp: Any = None
     kv: Any = None
     period: float | None = None
@@ -135,6 +140,8 @@ class ServerConfig:
             params = getattr(self, f"{side}_params")
             if params is not None and not isinstance(params, RobotParams):
                 raise ValueError(f"{side}_params must be RobotParams, got {type(params).__name__}")
+        if self.machine is not None and not isinstance(self.machine, Machine):
+            raise ValueError(f"machine must be a Machine, got {type(self.machine).__name__}")
         put("kp", _gain("kp", self.kp))
         put("kv", _gain("kv", self.kv))
         _count("substeps", self.substeps)

@@ -18,6 +18,7 @@ from twin.model import trajectory as trajectories
 from twin.model.control import Gains, ResolvedAccelerationController
 from twin.model.dynamics import Model
 from twin.model.limits import Envelope, check_period
+from twin.model.machine import MachineModel
 from twin.model.models import make_model
 from twin.model.params import RobotParams
 from twin.service.config import ServerConfig
@@ -50,6 +51,7 @@ class Fleet:
         self.plant_params = [config.plant_params or sc.plant_params] * n
         self.controller_params = [config.controller_params or sc.controller_params] * n
         self.plant_name, self.controller_name = config.plant, config.controller
+        self.machine = config.machine
         cols = math.ceil(math.sqrt(n))
         offsets = config.spacing * np.array([[i % cols, i // cols] for i in range(n)], dtype=float)
         self.q0 = np.tile(np.asarray(sc.q0, dtype=float), (n, 1))
@@ -70,7 +72,7 @@ class Fleet:
         controller = ResolvedAccelerationController(
             self._model(config.controller, self.controller_params), Gains(self.kp, self.kv))
         self.sim = sim.Simulation(
-            self._model(config.plant, self.plant_params), controller, trajs, self.q0, self.xv0,
+            self._plant(config.plant, self.plant_params), controller, trajs, self.q0, self.xv0,
             period=period, substeps=config.substeps,
         )
         self.envelope = envelope or Envelope()
@@ -86,6 +88,12 @@ class Fleet:
     def _model(name: str, params: list[RobotParams]) -> Model:
         """One model for the fleet: shared parameters when every robot has the same (faster)."""
         return make_model(name, params[0] if len(set(params)) == 1 else params)
+
+    def _plant(self, name: str, params: list[RobotParams]) -> Model:
+        """The fleet's plant: the model ``name``, or with a machine the machine model of its casters."""
+        if self.machine is None:
+            return self._model(name, params)
+        return MachineModel(params[0] if len(set(params)) == 1 else params, self.machine, casters=name)
 
     def sample(self) -> sim.Sample:
         """The current instant, read-only, robot axis first; computed once per step or change."""
@@ -157,7 +165,7 @@ class Fleet:
         plant = controller = None
         if cmd.plant is not None:
             plant_params[i] = plant_params[i].replace(**cmd.changes("plant"))
-            plant = self._model(self.plant_name, plant_params)
+            plant = self._plant(self.plant_name, plant_params)
         if cmd.controller is not None:
             controller_params[i] = controller_params[i].replace(**cmd.changes("controller"))
             controller = self._model(self.controller_name, controller_params)
@@ -171,7 +179,7 @@ class Fleet:
 
     def set_model(self, i: int, cmd: protocol.SetModel) -> dict[str, Any]:
         """Another dynamic model for the plant and/or controller of every robot (one batch)."""
-        plant = None if cmd.plant is None else self._model(cmd.plant, self.plant_params)
+        plant = None if cmd.plant is None else self._plant(cmd.plant, self.plant_params)
         controller = None if cmd.controller is None else self._model(cmd.controller, self.controller_params)
         if plant is not None:
             self.sim.set_plant(plant)
@@ -189,7 +197,8 @@ class Fleet:
         """The static part of :meth:`TwinServer.info` for robot i."""
         rid = self.ids[i]
         return {
-            "plant": {"model": self.plant_name, "params": self.plant_params[i].to_dict()},
+            "plant": {"model": self.plant_name, "params": self.plant_params[i].to_dict(),
+                      **({"machine": self.machine.to_dict()} if self.machine is not None else {})},
             "controller": {"model": self.controller_name, "params": self.controller_params[i].to_dict()},
             "gains": self.gains(i),
             "trajectory": dict(self.trajectory_info[i]),
