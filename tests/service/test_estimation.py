@@ -75,3 +75,28 @@ def test_a_served_machine_with_a_payload_off_centre_is_estimated() -> None:
     got = dict(zip(estimation.latest("robot0").names, estimation.latest("robot0").theta))
     for name in ("m", "mx", "my"):
         assert got[name] == pytest.approx(truth[name], abs=0.02 * truth["m"]), name
+
+
+@pytest.mark.timeout(180)
+def test_serve_with_the_adaptive_controller_tracks_a_machine_it_does_not_know() -> None:
+    import numpy as np
+
+    from tests.learn.emulate import random_payload
+    from twin.model.machine import MachineModel
+
+    machine = random_payload(20261221)
+    errors = {}
+    for controller in ("exact", "adaptive"):
+        seen: list[np.ndarray] = []
+        with running_server(scenario="figure8", plant="exact", controller=controller, machine=machine, rate=0.0,
+                            paused=True, duration=20.0, zenoh=False) as server:
+            server.add_observer(lambda snap, seen=seen: seen.append(np.array(snap.sample.e[0])))
+            assert server.info("robot0")["controller"]["model"] == controller
+            server.submit("robot0", "resume").result(5)
+            assert server.wait(120)
+            if controller == "adaptive":
+                theta = np.atleast_2d(server._fleet.sim.controller.model.theta)
+                assert theta[0, 0] == pytest.approx(MachineModel(RobotParams(), machine).theta[0], rel=0.02)
+        e = np.array(seen)
+        errors[controller] = float(np.hypot(e[len(e) // 2:, 0], e[len(e) // 2:, 1]).max())
+    assert errors["adaptive"] <= errors["exact"] / 10, errors

@@ -65,7 +65,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="place the fleet on a square grid this many metres apart (default: 0, all at one pose)")
     t.add_argument("--scenario", default="table3", type=scenario_name,
                    help=SCENARIO_HELP + " (default: table3)")
-    add_model_options(t)
+    add_model_options(t, adaptive=True)
     t.add_argument("--machine", type=input_file, metavar="TOML",
                    help="the plant's payload and friction (a [machine] table, docs/learning.md; the controller does "
                         "not know them)")

@@ -33,7 +33,9 @@ class AdaptiveSimulation(Simulation):
     controller given is used for its gains; its model is replaced at once by the machine
     model of ``params``. ``estimators`` holds one estimator per robot, ``residuals`` the
     latest residual of each (None before the first period); with ``keep_history``,
-    ``history`` gets every robot's estimate (N, 14) after each period.
+    ``history`` gets every robot's estimate (N, 14) after each period. ``adapting`` False
+    stops giving the controller the estimate (the estimators keep learning): another model
+    set with :meth:`set_controller_model` then stays.
     """
 
     def __init__(self, plant: Any, controller: Any, trajectory: Any, q0: np.ndarray, xv0: np.ndarray | None = None,
@@ -46,12 +48,13 @@ class AdaptiveSimulation(Simulation):
                            for _ in range(self.n_robots)]
         self.residuals: list[Residual | None] = [None] * self.n_robots
         self.history: list[np.ndarray] | None = [] if keep_history else None
+        self.adapting = True
         self._adopt()
 
     def _adopt(self) -> None:
         theta = np.array([e.theta for e in self.estimators])
         self.set_controller_model(MachineModel(self.params, casters=self.casters,
-                                               theta=theta[0] if not self.fleet else theta))
+                                               theta=theta[0] if self.single else theta))  # one robot: floats
 
     def advance(self, u: Sequence[Any]) -> None:
         """One period with torques u held, then every estimator's update and the controller's new model."""
@@ -70,7 +73,8 @@ class AdaptiveSimulation(Simulation):
             self.residuals[i] = estimator.update(b, a, torques[:, i % torques.shape[1]].tolist())
         if self.history is not None:
             self.history.append(np.array([e.theta for e in self.estimators]))
-        self._adopt()
+        if self.adapting:
+            self._adopt()
 
 
 def adaptive(simulation: Simulation, params: RobotParams, **options: Any) -> AdaptiveSimulation:

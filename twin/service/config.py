@@ -58,7 +58,8 @@ class ServerConfig:
     gains (one value or three) default to the scenario's; ``machine`` (a
     :class:`twin.model.machine.Machine`: a payload, friction) makes every robot's plant a
     machine model of the plant's casters with it (docs/learning.md section 1; the controller
-    does not know it).
+    does not know it); ``controller`` "adaptive" runs the exact model on each robot's online
+    estimate (docs/learning.md section 7).
     Mode: ``mode`` "ideal" (full state feedback) or "hardware" (through a bridge per robot,
     ``hardware`` its settings, :class:`twin.service.hardware_mode.HardwareConfig`);
     ``lockstep`` makes each period wait for the bridge instead of the wall clock (with
@@ -135,8 +136,9 @@ class ServerConfig:
             _count("robots", self.robots)
         _positive("spacing", self.spacing, allow_zero=True)
         for side in ("plant", "controller"):
-            if getattr(self, side) not in MODELS:
-                raise ValueError(f"{side} must be one of {', '.join(sorted(MODELS))}, got {getattr(self, side)!r}")
+            known = sorted(MODELS) + (["adaptive"] if side == "controller" else [])
+            if getattr(self, side) not in known:
+                raise ValueError(f"{side} must be one of {', '.join(known)}, got {getattr(self, side)!r}")
             params = getattr(self, f"{side}_params")
             if params is not None and not isinstance(params, RobotParams):
                 raise ValueError(f"{side}_params must be RobotParams, got {type(params).__name__}")

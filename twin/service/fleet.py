@@ -14,6 +14,8 @@ from typing import Any
 import numpy as np
 
 from twin import protocol, sim
+from twin.learn.adaptive import AdaptiveSimulation, adaptive
+from twin.learn.rls import RecursiveEstimator
 from twin.model import trajectory as trajectories
 from twin.model.control import Gains, ResolvedAccelerationController
 from twin.model.dynamics import Model
@@ -69,12 +71,15 @@ class Fleet:
                 trajs.append(sc.trajectory)  # one shared object: its desired values are computed once
             info = {**sc.trajectory.to_dict(), "frame": "world", "t0": 0.0, "origin": list(origin)}
             self.trajectory_info.append(info)
+        adapting = config.controller == "adaptive"
         controller = ResolvedAccelerationController(
-            self._model(config.controller, self.controller_params), Gains(self.kp, self.kv))
+            self._model("exact" if adapting else config.controller, self.controller_params), Gains(self.kp, self.kv))
         self.sim = sim.Simulation(
             self._plant(config.plant, self.plant_params), controller, trajs, self.q0, self.xv0,
             period=period, substeps=config.substeps,
         )
+        if adapting:  # the exact model on each robot's online estimate, from the controller's parameters
+            self.sim = adaptive(self.sim, self.controller_params[0])
         self.envelope = envelope or Envelope()
         self.faults = [""] * n
         self._changes = 0
@@ -166,13 +171,19 @@ class Fleet:
         if cmd.plant is not None:
             plant_params[i] = plant_params[i].replace(**cmd.changes("plant"))
             plant = self._plant(self.plant_name, plant_params)
+        restart = None
         if cmd.controller is not None:
             controller_params[i] = controller_params[i].replace(**cmd.changes("controller"))
-            controller = self._model(self.controller_name, controller_params)
+            if self.controller_name == "adaptive":  # the estimator starts again from the new values
+                restart = RecursiveEstimator(controller_params[i], self.period)
+            else:
+                controller = self._model(self.controller_name, controller_params)
         if plant is not None:
             self.sim.set_plant(plant)
         if controller is not None:
             self.sim.set_controller_model(controller)
+        if restart is not None:
+            self.sim.estimators[i] = restart
         self.plant_params, self.controller_params = plant_params, controller_params
         self._changes += 1
         return {"plant": plant_params[i].to_dict(), "controller": controller_params[i].to_dict()}
@@ -185,6 +196,8 @@ class Fleet:
             self.sim.set_plant(plant)
             self.plant_name = cmd.plant
         if controller is not None:
+            if isinstance(self.sim, AdaptiveSimulation):
+                self.sim.adapting = False  # a named model from now on
             self.sim.set_controller_model(controller)
             self.controller_name = cmd.controller
         self._changes += 1

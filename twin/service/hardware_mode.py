@@ -22,6 +22,7 @@ from twin.hardware.controller_link import BoardClient, BoardController
 from twin.hardware.plant_link import PlantLink, Supervisor
 from twin.hardware.prototype import PrototypeController
 from twin.model.control import Gains, ResolvedAccelerationController
+from twin.model.machine import MachineModel
 from twin.model.models import make_model
 from twin.model.params import RobotParams
 from twin.protocol import bridge_alive_key, counts_key, dac_key, torque_key
@@ -89,7 +90,9 @@ class HardwareMode:
     def _controller(controller: ResolvedAccelerationController, i: int) -> ResolvedAccelerationController:
         """Robot i's share of the server's (fleet) controller: its model and its gains."""
         model = controller.model
-        if not isinstance(model.params, RobotParams):
+        if isinstance(model, MachineModel) and model.theta.ndim == 2:  # an adaptive fleet: robot i's estimate
+            model = MachineModel(model.params, casters=model.casters, theta=model.theta[i])
+        elif not isinstance(model.params, RobotParams):
             model = make_model(model.name, model.params[i])
         kp, kv = np.atleast_2d(controller.gains.kp), np.atleast_2d(controller.gains.kv)
         return ResolvedAccelerationController(model, Gains(kp[min(i, len(kp) - 1)], kv[min(i, len(kv) - 1)]))

@@ -239,8 +239,10 @@ class ControlPanel:
         for side in ("plant", "controller"):
             with gui.add_folder(side.capitalize()):
                 self.models[side] = gui.add_dropdown(
-                    "Model", sorted(MODELS), initial_value="paper",
-                    hint="paper: Eqs 28 and 32; exact: the first-principles plant (every robot)")
+                    "Model", sorted(MODELS) + (["adaptive"] if side == "controller" else []), initial_value="paper",
+                    hint="paper: Eqs 28 and 32; exact: the first-principles plant (every robot)" + (
+                        "; adaptive (serve --controller adaptive only): the exact model on the online estimate"
+                        if side == "controller" else ""))
                 self.models[side].on_update(lambda e, side=side: self._edit(
                     e, f"model.{side}", "model", {side: self.models[side].value}))
                 if side == "plant":
