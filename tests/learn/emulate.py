@@ -5,7 +5,7 @@ voltages, with the prototype's controller reading counts and writing voltages).
 Hardware mode here is the same code ``omnitwin serve --mode hardware`` and ``omnitwin
 bridge`` run (:class:`twin.hardware.bridge.BridgeCore`, :class:`twin.hardware.prototype.
 PrototypeController`), stepped in one process so a 30 s run takes seconds, not 30 s of wall
-time (the Zenoh path is tested in tests/hardware).
+time (the served path, with Zenoh, is tested in tests/learn/test_identify_served.py).
 """
 
 from __future__ import annotations

@@ -14,9 +14,10 @@ from a :class:`twin.learn.data.Series` (docs/learning.md sections 4-5):
    direction is fixed at its nominal value and reported as not determined;
 5. standard errors robust to the residuals' correlation in time (Newey-West, Bartlett weights).
 
-The casters' effective masses mu1, mu2 are never estimated: a mass at a steering axis moves
-with the platform and with the caster alike, so the equations cannot tell to which body it
-belongs (docs/learning.md section 5); they are taken from the nominal parameters.
+The casters' effective masses mu1, mu2 are never estimated: a point mass at a steering axis
+moves with the platform and with the caster alike, so the equations cannot tell to which body
+it belongs (an exact null direction of the regressor, docs/learning.md section 5); they are
+taken from the nominal parameters.
 """
 
 from __future__ import annotations
