@@ -16,6 +16,7 @@ from twin.learn.batch import identify
 from twin.learn.data import from_states
 from twin.model.machine import MachineModel
 from twin.model.params import RobotParams
+from twin.sim import TICK_ARRAYS, Run
 
 from .emulate import hardware_run, ideal_run, random_payload
 
@@ -142,3 +143,16 @@ def test_a_power_up_in_a_counts_recording_is_not_differentiated_across(recording
     assert not used[692:706].any()  # no wheel rate from a window across it (H = 6 readings either side)
     assert used[691]
     assert used[100:680].all() and used[720:1400].all()
+
+
+def test_a_recording_of_several_robots_needs_one_named(tmp_path, capsys) -> None:
+    run = ideal_run("table3", random_payload(SEED), 2.0)
+    path = tmp_path / "two.mcap"
+    arrays = {name: np.stack([getattr(run, name)] * 2, axis=1) for name in TICK_ARRAYS}
+    both = Run("table3", run.period, run.t, **arrays)
+    write_run(both, path)
+    assert main(["identify", str(path)]) == 2
+    assert "name one with --robot" in capsys.readouterr().err
+    assert main(["identify", str(path), "--robot", "robot7"]) == 2
+    assert "no robot 'robot7'" in capsys.readouterr().err
+    assert main(["identify", str(path), "--robot", "robot1"]) == 0

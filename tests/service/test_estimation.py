@@ -100,3 +100,10 @@ def test_serve_with_the_adaptive_controller_tracks_a_machine_it_does_not_know() 
         e = np.array(seen)
         errors[controller] = float(np.hypot(e[len(e) // 2:, 0], e[len(e) // 2:, 1]).max())
     assert errors["adaptive"] <= errors["exact"] / 10, errors
+
+
+@pytest.mark.timeout(60)
+def test_adopt_without_an_estimating_server_says_so(capsys) -> None:
+    with running_server(scenario="table3", rate=1.0) as server:
+        assert main(["adopt", "--connect", server.config.listen[0], "--timeout", "0.5"]) == 2
+    assert "is the server run with --estimate?" in capsys.readouterr().err
