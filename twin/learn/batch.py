@@ -12,7 +12,8 @@ from a :class:`twin.learn.data.Series` (docs/learning.md sections 4-5):
 4. the parameters the data cannot determine refused: while the equilibrated regressor's
    condition number exceeds ``max_condition``, the parameter that weighs most in its weakest
    direction is fixed at its nominal value and reported as not determined;
-5. standard errors robust to the residuals' correlation in time (Newey-West, Bartlett weights).
+5. standard errors: the larger of the least-squares ones robust to the residuals' correlation
+   in time (Newey-West, Bartlett weights) and a delete-one-block jackknife's.
 
 The casters' effective masses mu1, mu2 are never estimated: a point mass at a steering axis
 moves with the platform and with the caster alike, so the equations cannot tell to which body
