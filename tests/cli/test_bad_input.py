@@ -37,6 +37,7 @@ BAD_VALUES: dict[str, tuple[str, ...]] = {
     "absolute_path": ("relative/path",),
     "viewer_token": ("short", "has a space", ""),
     "origin": ("evil.com", "ftp://evil.com", "http://x/path"),
+    "timed_file": ("x", "5", f"-1:{A_FILE}", "1:/nonexistent-omnitwin-file.toml", f"nan:{A_FILE}"),
 }
 """Values each converter (named as argparse names it) must refuse."""
 
@@ -55,7 +56,8 @@ START_BAD = {"--viewer-host": "::2", "--host": "::2"}
 """A bad value for each option of :data:`CHECKED_AT_START`: an address not on this machine."""
 
 POSITIONALS = {"simulate": ["table3"], "compare": ["table3"], "export": ["table3"], "replay": [A_FILE],
-               "secure init": ["/tmp/omnitwin-never-written"], "secure config": [str(REPO)]}
+               "secure init": ["/tmp/omnitwin-never-written"], "secure config": [str(REPO)],
+               "identify": [A_FILE], "adapt": ["figure8"]}
 """What the subcommands need besides the option under test."""
 
 
@@ -120,7 +122,7 @@ def test_every_bad_value_is_a_one_line_error_with_exit_2(capsys):
         code = main(argv)
         err = capsys.readouterr().err.strip()
         named = option or {"replay": "recording", "secure init": "DIR", "secure config": "DIR",
-                               "secure issue": "DIR"}.get(name, "scenario")
+                           "secure issue": "DIR", "identify": "RUN.mcap"}.get(name, "scenario")
         if code != 2 or "\n" in err or "Traceback" in err or not err.startswith("omnitwin") or named not in err:
             failures.append(f"{argv}: exit {code}, stderr {err!r}")
     assert not failures, "\n".join(failures)

@@ -92,7 +92,8 @@ def test_the_rules_come_from_the_grants():
 
     assert allowed("observer", "ingress", "query") == {"omnitwin/*/info"}
     assert allowed("operator", "ingress", "query") == {"omnitwin/*/info", "omnitwin/*/cmd/**"}
-    assert allowed("observer", "ingress", "declare_subscriber") == {"omnitwin/*/state", "omnitwin/@fleet/*/state"}
+    assert allowed("observer", "ingress", "declare_subscriber") == {"omnitwin/*/state", "omnitwin/@fleet/*/state",
+                                                                    "omnitwin/*/estimate"}
     for role in ("observer", "operator", "bridge-robot0", "controller-robot0"):
         assert not allowed(role, "ingress", "declare_queryable") and not allowed(role, "ingress", "reply")
     for role in ("observer", "operator", "controller-robot0"):

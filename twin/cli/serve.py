@@ -24,6 +24,7 @@ from twin.cli._common import (
     endpoint,
     gains,
     input_file,
+    load_machine,
     load_params,
     non_negative,
     origin,
@@ -70,7 +71,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="place the fleet on a square grid this many metres apart (default: 0, all at one pose)")
     t.add_argument("--scenario", default="table3", type=scenario_name,
                    help=SCENARIO_HELP + " (default: table3)")
-    add_model_options(t)
+    add_model_options(t, adaptive=True)
+    t.add_argument("--machine", type=input_file, metavar="TOML",
+                   help="the plant's payload and friction (a [machine] table, docs/learning.md; the controller does "
+                        "not know them)")
     add_gain_options(t)
     c = p.add_argument_group("clock")
     c.add_argument("--rate", type=non_negative, metavar="R",
@@ -110,6 +114,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "only the viewer's own")
     p.add_argument("--record", type=output_file(".mcap"), metavar="MCAP",
                    help="record every tick's states and every command with its reply to this MCAP file")
+    p.add_argument("--estimate", action="store_true",
+                   help="estimate each robot's parameters online (RLS, docs/learning.md) and publish the estimate and "
+                        "the twin-vs-machine residual on omnitwin/<id>/estimate (recorded with --record)")
     add_log_level(p)
     p.set_defaults(func=serve)
 
@@ -126,8 +133,9 @@ def _config(args: argparse.Namespace) -> ServerConfig:
         return ServerConfig(
             scenario=args.scenario, robots=args.robots, robot_ids=args.robot_ids, spacing=args.spacing,
             plant=args.plant, controller=args.controller, plant_params=load_params(args.params),
-            controller_params=load_params(args.controller_params), kp=gains(args.kp, "kp"), kv=gains(args.kv, "kv"),
-            period=args.period, substeps=args.substeps, rate=rate, paused=args.paused, duration=args.duration,
+            controller_params=load_params(args.controller_params), machine=load_machine(args.machine),
+            kp=gains(args.kp, "kp"), kv=gains(args.kv, "kv"), period=args.period, substeps=args.substeps, rate=rate,
+            paused=args.paused, duration=args.duration,
             listen=listen, connect=args.connect, zenoh_config=args.zenoh_config, state_topics=args.state,
             name=args.name, mode=args.mode, lockstep=args.lockstep, hardware=hardware, secure=args.secure,
         )
@@ -135,7 +143,7 @@ def _config(args: argparse.Namespace) -> ServerConfig:
         raise CommandError(str(exc)) from None
 
 
-def _start_viewer(server: Any, args: argparse.Namespace) -> Any:
+def _start_viewer(server: Any, args: argparse.Namespace, estimates: Any = None) -> Any:
     """The browser viewer on ``server`` (:class:`twin.viewer.Viewer`), or None when headless.
 
     Without ``--no-viewer`` the viewer is started if the ``twin.viewer`` package can be
@@ -149,7 +157,7 @@ def _start_viewer(server: Any, args: argparse.Namespace) -> Any:
         log.warning("the viewer is not available (%s); running headless", exc)
         return None
     try:
-        viewer = Viewer(server, _viewer_config(args, ViewerConfig)).start()
+        viewer = Viewer(server, _viewer_config(args, ViewerConfig), estimates).start()
     except ViewerError as exc:
         raise CommandError(str(exc)) from None
     print(f"omnitwin serve: viewer on {viewer.url}", flush=True)
@@ -232,6 +240,7 @@ def serve(args: argparse.Namespace) -> int:
     stop = threading.Event()
     previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
     viewer = None
+    estimation = None
     started = None
     try:
         try:
@@ -241,6 +250,10 @@ def serve(args: argparse.Namespace) -> int:
         started = time.monotonic()
         if recorder is not None and server.session is not None:
             recorder.listen(server.session, server.robot_ids)
+        if args.estimate:
+            from twin.service.estimation import OnlineEstimation
+
+            estimation = OnlineEstimation(server, listeners=[recorder.message] if recorder is not None else ()).start()
         ids = server.robot_ids
         where = ", ".join(server.config.listen) or f"the endpoints of {args.zenoh_config}"
         robots = ids[0] if len(ids) == 1 else f"{ids[0]} ... {ids[-1]} ({len(ids)} robots)"
@@ -252,7 +265,7 @@ def serve(args: argparse.Namespace) -> int:
               "info on omnitwin/<id>/info", flush=True)
         hints(server, args)
         _warn_if_open(server)
-        viewer = _start_viewer(server, args)
+        viewer = _start_viewer(server, args, None if estimation is None else estimation.latest)
         tune_for_real_time()
         while not stop.is_set() and not server.wait(0.1):
             pass
@@ -264,6 +277,8 @@ def serve(args: argparse.Namespace) -> int:
         t0 = time.monotonic()
         if viewer is not None:
             viewer.stop()
+        if estimation is not None:
+            estimation.close()
         server.stop()
         if recorder is not None:
             recorder.close()

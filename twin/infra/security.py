@@ -7,7 +7,8 @@ control by the common name of the remote's certificate, with ``default_permissio
 
 Roles (a certificate's common name is its role):
 
-- ``observer``: subscribe to states (``omnitwin/<id>/state``, ``omnitwin/@fleet/<name>/state``),
+- ``observer``: subscribe to states (``omnitwin/<id>/state``, ``omnitwin/@fleet/<name>/state``)
+  and online estimates (``omnitwin/<id>/estimate``),
   watch liveliness tokens, query ``info``; nothing else;
 - ``operator``: what an observer may, and query ``cmd/**`` (drive the twin);
 - ``bridge-<id>``: for robot ``<id>`` only: subscribe to its ``state`` and ``hw/dac``, put its
@@ -125,7 +126,7 @@ class Grant:
             raise ValueError(f"unknown action {self.action!r}: one of {', '.join(_ACTIONS)}")
 
 
-_OBSERVE = (Grant("subscribe", (protocol.STATE_ALL, protocol.FLEET_STATE_ALL)),
+_OBSERVE = (Grant("subscribe", (protocol.STATE_ALL, protocol.FLEET_STATE_ALL, protocol.ESTIMATE_ALL)),
             Grant("query", (protocol.INFO_ALL,)),
             Grant("watch", (f"{protocol.PREFIX}/**",)))
 GRANTS: dict[str, tuple[Grant, ...]] = {

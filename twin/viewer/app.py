@@ -29,6 +29,7 @@ from twin import assets
 from twin.model.params import RobotParams
 from twin.service.interface import Twin
 from twin.viewer.access import Gatekeeper, allowed_origins
+from twin.viewer.estimate import EstimatePanel
 from twin.viewer.gui import ControlPanel, StatusLine
 from twin.viewer.plots import LivePlots
 from twin.viewer.scene import FleetScene
@@ -140,9 +141,12 @@ class Viewer:
     >>> viewer.stop()                                              # doctest: +SKIP
     """
 
-    def __init__(self, twin: Twin, config: ViewerConfig = ViewerConfig()) -> None:
+    def __init__(self, twin: Twin, config: ViewerConfig = ViewerConfig(),
+                 estimates: Callable[[str], Any] | None = None) -> None:
         self.twin = twin
         self.config = config
+        self.estimates = estimates  # robot id -> its latest online estimate (serve --estimate), or None
+        self.estimate_panel: EstimatePanel | None = None
         self.server: viser.ViserServer | None = None
         self.scene: FleetScene | None = None
         self.plots: LivePlots | None = None
@@ -201,6 +205,10 @@ class Viewer:
             self.plot_panel = server.gui.add_panel()
             with self.plot_panel.add_tab("Plots", viser.Icon.CHART_LINE):
                 self.plots = LivePlots(server.gui, window=cfg.plot_window, period=period)
+            if self.estimates is not None:
+                with self.plot_panel.add_tab("Estimate", viser.Icon.GAUGE):
+                    self.estimate_panel = EstimatePanel(server.gui, self.estimates, self._adopt_estimate,
+                                                        window=cfg.plot_window, period=period)
             self.plot_panel.dock_left()
             server.gui.main_panel.dock_right()
             self.plot_panel.set_width(400)
@@ -316,6 +324,8 @@ class Viewer:
                         self.updates += 1
                     if now - last_plot >= 1.0 / cfg.plot_rate:
                         self.plots.refresh()
+                        if self.estimate_panel is not None:
+                            self.estimate_panel.update(self.twin.robot_ids[self.selected])
                         last_plot = now
                     due = now - last_info >= cfg.info_interval
                     self._refresh_info(due)
@@ -386,6 +396,14 @@ class Viewer:
                 points = points[self.scene.selected: self.scene.selected + 1]
             camera.position, camera.look_at = framing(points, self._reach, fov, aspect)
             self._framed[client_id] = (aspect, np.asarray(camera.position).copy())
+
+    def _adopt_estimate(self, event: Any, message: Any) -> None:
+        """The Estimate tab's "Adopt estimate", through the controls of the browser that pressed it
+        (the shared ones in open mode; none for a read-only or locked browser: nothing is sent)."""
+        client = getattr(event, "client", None)
+        panel = self.panels.get(None) or (self.panels.get(client.client_id) if client is not None else None)
+        if panel is not None:
+            panel.send_estimate(event, message)
 
     def _browsers(self) -> dict[int, Any]:
         """The connected browsers, without those being disconnected for their origin."""
