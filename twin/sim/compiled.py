@@ -44,7 +44,8 @@ from twin.model.exact import ExactModel
 from twin.model.paper import PaperModel
 from twin.model.params import RobotParams
 
-__all__ = ["CONSTANTS", "KINDS", "cache_dir", "constants", "control", "ensure_ready", "integrate", "kind", "warm_up"]
+__all__ = ["CONSTANTS", "KINDS", "PARALLEL_FROM", "RECORD", "cache_dir", "constants", "control", "ensure_ready",
+           "integrate", "kind", "periods", "periods_parallel", "warm_up"]
 
 # Model classes the kernels know, by the integer that selects them inside compiled code.
 # Subclasses are not compiled: they may override any method.
@@ -143,8 +144,95 @@ def _rates(plant, K, f, y, u, out):
     out[8], out[9], out[10], out[11] = w
 
 
-def _jit(fn):
-    return numba.njit(cache=True, error_model="numpy", nogil=True)(fn)
+@register_jitable
+def _control_one(model, K, y, d, kp, kv, limit, u, e):
+    """Eqs 33-35 for one robot at state y: torques into u (clamped to +-limit), error into e;
+    returns the caster frames at y for K's steering axes."""
+    err, a = _control.reference_acceleration(y, d[0:3], d[3:6], d[6:9], kp, kv)
+    f = _frame(K, y)
+    if model == _PAPER:
+        torques = _paper.paper_torques(K.platform, K.paper1, K.paper2, f, y[7], a[0], a[1], a[2])
+    else:
+        torques = _exact.exact_torques(K.platform, K.exact1, K.exact2, f, y[7], a[0], a[1], a[2])
+    for j in range(4):
+        u[j] = min(max(torques[j], -limit), limit)
+    e[0], e[1], e[2] = err
+    return f
+
+
+@register_jitable
+def _integrate_one(plant, K, y, u, h, n, f0, first, limit, work):
+    """n RK4 steps of h [s] of one robot's state y, in place, torques u held (clamped to
+    +-limit in place); f0: the plant's caster frames at y, used for the first stage if
+    ``first``; work: (5, 12) scratch (the four stages and the stage state)."""
+    k1, k2, k3, k4, stage = work[0], work[1], work[2], work[3], work[4]
+    for j in range(4):
+        u[j] = min(max(u[j], -limit), limit)
+    for step in range(n):  # twin.sim._rk4, term by term
+        f = f0 if first and step == 0 else _frame(K, y)
+        _rates(plant, K, f, y, u, k1)
+        for j in range(12):
+            stage[j] = y[j] + 0.5 * h * k1[j]
+        _rates(plant, K, _frame(K, stage), stage, u, k2)
+        for j in range(12):
+            stage[j] = y[j] + 0.5 * h * k2[j]
+        _rates(plant, K, _frame(K, stage), stage, u, k3)
+        for j in range(12):
+            stage[j] = y[j] + h * k3[j]
+        _rates(plant, K, _frame(K, stage), stage, u, k4)
+        for j in range(12):
+            y[j] = y[j] + h / 6.0 * (k1[j] + 2.0 * (k2[j] + k3[j]) + k4[j])
+
+
+def _periods(plant, Kps, model, Kcs, Y, D, KP, KV, h, substeps, limit, same, out):
+    """n = D.shape[0] sampling periods of control (Eqs 33-35) and plant (RK4) for every robot,
+    in place: the same arithmetic, in the same order, as :func:`control` then
+    :func:`integrate` once per period.
+
+    plant, model: :data:`KINDS` codes; Kps, Kcs: their :func:`constants`, (1,) or (N,); Y: state
+    (12, N); D: desired values (n, 9, 1) or (n, 9, N) [pose; velocity; acceleration] at each
+    instant; KP, KV: gains (3, 1) or (3, N); h: RK4 step [s], ``substeps`` per period; ``same``:
+    the controller's steering axes are the plant's (its caster frames serve the first RK4
+    stage). out: (n, 23, N) receives at each instant, before its period is
+    stepped, y (12), wheel rates w (4) [rad/s], torques u (4) [N m] and error e (3) (its first
+    dimension 0: nothing is recorded). Robots are independent: a parallel loop over them gives
+    each the same bits as a serial one.
+    """
+    n, N, record = D.shape[0], Y.shape[1], out.shape[0] > 0
+    for i in numba.prange(N):
+        Kp = Kps[0 if Kps.shape[0] == 1 else i]
+        Kc = Kcs[0 if Kcs.shape[0] == 1 else i]
+        kp = KP[:, 0 if KP.shape[1] == 1 else i]
+        kv = KV[:, 0 if KV.shape[1] == 1 else i]
+        di = 0 if D.shape[2] == 1 else i
+        work = np.empty((5, 12))
+        y, u, e = Y[:, i].copy(), np.empty(4), np.empty(3)
+        for k in range(n):
+            f = _control_one(model, Kc, y, D[k, :, di], kp, kv, limit, u, e)
+            if record:
+                fp = f if same else _frame(Kp, y)
+                w = _kinematics.wheel_rates_from_frame(Kp.geometry, fp[4], fp[5], fp[8], fp[9])
+                for j in range(12):
+                    out[k, j, i] = y[j]
+                for j in range(4):
+                    out[k, 12 + j, i] = w[j]
+                    out[k, 16 + j, i] = u[j]
+                for j in range(3):
+                    out[k, 20 + j, i] = e[j]
+            _integrate_one(plant, Kp, y, u, h, substeps, f, same, limit, work)
+        Y[:, i] = y
+
+
+RECORD = 23
+"""Values :func:`periods` records per robot and instant: y (12), w (4), u (4), e (3)."""
+
+PARALLEL_FROM = 64
+"""Fleets of at least this many robots are stepped by :func:`periods_parallel` (on every core
+Numba is given, ``NUMBA_NUM_THREADS``); smaller ones, and one robot, by :func:`periods`."""
+
+
+def _jit(fn, parallel=False):
+    return numba.njit(cache=True, error_model="numpy", nogil=True, parallel=parallel)(fn)
 
 
 _saved_cache_dir = numba.config.CACHE_DIR
@@ -159,31 +247,15 @@ try:
         +-``limit`` (the drives' limit); F (10, N): the plant's caster frames at Y (from
         :func:`control`), used for the first stage if ``first``.
         """
-        y, k1, k2, k3, k4, stage = np.empty(12), np.empty(12), np.empty(12), np.empty(12), np.empty(12), np.empty(12)
-        u = np.empty(4)
+        work = np.empty((5, 12))
+        y, u = np.empty(12), np.empty(4)
         for i in range(Y.shape[1]):
             K = Ks[0 if Ks.shape[0] == 1 else i]
             y[:] = Y[:, i]
             u[:] = U[:, 0 if U.shape[1] == 1 else i]
-            for j in range(4):
-                u[j] = min(max(u[j], -limit), limit)
-            for step in range(n):  # twin.sim._rk4, term by term
-                if first and step == 0:
-                    f = (F[0, i], F[1, i], F[2, i], F[3, i], F[4, i], F[5, i], F[6, i], F[7, i], F[8, i], F[9, i])
-                else:
-                    f = _frame(K, y)
-                _rates(plant, K, f, y, u, k1)
-                for j in range(12):
-                    stage[j] = y[j] + 0.5 * h * k1[j]
-                _rates(plant, K, _frame(K, stage), stage, u, k2)
-                for j in range(12):
-                    stage[j] = y[j] + 0.5 * h * k2[j]
-                _rates(plant, K, _frame(K, stage), stage, u, k3)
-                for j in range(12):
-                    stage[j] = y[j] + h * k3[j]
-                _rates(plant, K, _frame(K, stage), stage, u, k4)
-                for j in range(12):
-                    y[j] = y[j] + h / 6.0 * (k1[j] + 2.0 * (k2[j] + k3[j]) + k4[j])
+            c = i if first else 0  # without ``first``, F may be a placeholder of one column
+            f = (F[0, c], F[1, c], F[2, c], F[3, c], F[4, c], F[5, c], F[6, c], F[7, c], F[8, c], F[9, c])
+            _integrate_one(plant, K, y, u, h, n, f, first, limit, work)
             Y[:, i] = y
 
     @_jit
@@ -196,23 +268,22 @@ try:
         or (3, N). F (10, N) receives the caster frames at Y for the model's steering axes
         (the plant's too, when it has the same L1 and L2: :func:`integrate` then reuses them).
         """
+        u, e = np.empty(4), np.empty(3)
         for i in range(Y.shape[1]):
             K = Ks[0 if Ks.shape[0] == 1 else i]
-            y = Y[:, i]
             d = D[:, 0 if D.shape[1] == 1 else i]
             kp = KP[:, 0 if KP.shape[1] == 1 else i]
             kv = KV[:, 0 if KV.shape[1] == 1 else i]
-            e, a = _control.reference_acceleration(y, d[0:3], d[3:6], d[6:9], kp, kv)
-            f = _frame(K, y)
+            f = _control_one(model, K, Y[:, i], d, kp, kv, limit, u, e)
             for j in range(10):
                 F[j, i] = f[j]
-            if model == _PAPER:
-                u = _paper.paper_torques(K.platform, K.paper1, K.paper2, f, y[7], a[0], a[1], a[2])
-            else:
-                u = _exact.exact_torques(K.platform, K.exact1, K.exact2, f, y[7], a[0], a[1], a[2])
             for j in range(4):
-                U[j, i] = min(max(u[j], -limit), limit)
-            E[0, i], E[1, i], E[2, i] = e
+                U[j, i] = u[j]
+            for j in range(3):
+                E[j, i] = e[j]
+
+    periods = _jit(_periods)
+    periods_parallel = _jit(_periods, parallel=True)
 finally:
     numba.config.CACHE_DIR = _saved_cache_dir
 
@@ -242,6 +313,10 @@ def warm_up() -> float:
     for code in KINDS.values():
         control(code, Ks, Y, np.zeros((9, 1)), one, one, np.empty((4, 1)), np.empty((3, 1)), F, 0.5)
         integrate(code, Ks, Y, np.zeros((4, 1)), 0.02, 1, F, True, 0.5)
+        for kernel in (periods, periods_parallel):
+            for same in (True, False):
+                kernel(code, Ks, code, Ks, Y, np.zeros((1, 9, 1)), one, one, 0.02, 1, 0.5, same,
+                       np.empty((1, RECORD, 1)))
     return time.perf_counter() - start
 
 

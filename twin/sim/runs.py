@@ -71,8 +71,9 @@ Run.__doc__ = (
     f"table with time first: {describe()} for one robot (shape (K+1, size)); a fleet adds the robot axis after time.")
 
 
-CHECK_EVERY = 50
-"""Sampling instants between two checks of the envelope in :func:`run`."""
+CHECK_EVERY = 500
+"""Sampling periods between two checks of the envelope in :func:`run`, stepped in one call of
+:meth:`Simulation.record` (10 s at T = 20 ms)."""
 DEFAULT_ENVELOPE = Envelope()
 
 
@@ -88,37 +89,33 @@ def run(sim: Simulation, duration: float, progress: Callable[[int], None] | None
     if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration >= 0):
         raise ValueError(f"duration must be a non-negative number of seconds, got {duration!r}")
     steps = round(duration / sim.period)
-    rows: list = []
+    chunks: list[np.ndarray] = []
     fault = ""
-    for k in range(steps + 1):
-        rows.append(sim.row())
-        if envelope is not None and (k % CHECK_EVERY == 0 or k == steps):
-            bad = _first_outside(envelope, rows, k + 1 - (k % CHECK_EVERY if k % CHECK_EVERY else CHECK_EVERY), sim)
-            if bad is not None:
-                index, reason = bad
-                del rows[index + 1:]
-                fault = f"stopped at t = {index * sim.period:g} s: {reason}"
-                break
-        if k < steps:
-            sim.step()
-        if progress is not None and (k % 250 == 0 or k == steps):
-            progress(k)
-    data = _rows(rows, sim)
+    k = 0
+    while True:  # CHECK_EVERY periods per call of the kernels, then the last instant
+        n = min(CHECK_EVERY, steps - k)
+        data = sim.record(n) if n else sim.rows_array([sim.row()])
+        bad = None if envelope is None else _first_outside(envelope, data, sim)
+        if bad is not None:
+            index, reason = bad
+            chunks.append(data[:index + 1])
+            fault = f"stopped at t = {(k + index) * sim.period:g} s: {reason}"
+            break
+        chunks.append(data)
+        if progress is not None and (n == 0 or (k + n) // 250 > k // 250):
+            progress(k + n)
+        if n == 0:
+            break
+        k += n
+    data = np.concatenate(chunks)
     parts = {name: np.moveaxis(data[:, cols], 1, -1) for name, cols in ROW_SLICES.items()}
     t = data[:, 0, 0] if sim.fleet else data[:, 0]
     return Run("", sim.period, t, **parts, fault=fault)
 
 
-def _rows(rows: list, sim: Simulation) -> np.ndarray:
-    """Rows of :meth:`Simulation.row` as one array (K, ROW_SIZE) or (K, ROW_SIZE, N)."""
-    data = np.array(rows) if sim.single else np.array([np.broadcast_arrays(*r) for r in rows])
-    return data[:, :, None] if sim.fleet and sim.single else data
-
-
-def _first_outside(envelope: Envelope, rows: list, start: int, sim: Simulation) -> tuple[int, str] | None:
-    """The first recorded instant from ``start`` on where a robot is outside ``envelope``, and why."""
-    start = max(0, start)
-    data = _rows(rows[start:], sim)
+def _first_outside(envelope: Envelope, data: np.ndarray, sim: Simulation) -> tuple[int, str] | None:
+    """The first of these rows (:meth:`Simulation.record`'s layout) where a robot is outside
+    ``envelope``: its index and why; None if every robot is inside at every one."""
     if not sim.fleet:
         data = data[:, :, None]
     n = data.shape[2]
@@ -129,4 +126,4 @@ def _first_outside(envelope: Envelope, rows: list, start: int, sim: Simulation) 
     first = int(np.argmax(bad))  # row-major: the earliest instant, then the first robot at it
     j, i = divmod(first, n)
     reason = envelope.reason(*(flat[name][first] for name in ("q", "xv", "w", "u")))
-    return start + j, (f"robot {i}: " if sim.fleet else "") + str(reason)
+    return j, (f"robot {i}: " if sim.fleet else "") + str(reason)

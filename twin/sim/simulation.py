@@ -30,11 +30,12 @@ from twin.model.dynamics import Model
 from twin.model.kinematics import caster_frame_velocities, wheel_rates_from_frame
 from twin.model.limits import DRIVE_TORQUE_LIMIT
 from twin.model.models import MODELS
-from twin.sim.fields import ROW_SLICES, Sample
+from twin.sim.fields import ROW_SIZE, ROW_SLICES, Sample
 
 __all__ = ["BACKENDS", "Simulation"]
 
-DESIRED_BLOCK = 256  # sampling instants of desired values evaluated at once
+DESIRED_BLOCK = 256  # sampling instants of desired values evaluated at once, per trajectory of several
+LONE_BLOCK = 3000  # the same, when every robot tracks one trajectory (60 s at T = 20 ms)
 BACKENDS = ("auto", "compiled", "python")
 
 
@@ -157,7 +158,7 @@ class Simulation:
         self._output_at: _ControlOutput | None = None
         self._plant_frame_at: tuple[int, tuple] | None = None
         self._compiled_control: _CompiledControl | None = None
-        self._desired: dict[int, tuple[int, np.ndarray, list]] = {}
+        self._desired: dict[int, list] = {}  # by id of trajectory: see _desired_block
         self._y_column: np.ndarray | None = None
         self._compiled = _load_compiled() if backend != "python" else None
         self._plant = plant
@@ -299,20 +300,33 @@ class Simulation:
         self._desired = {key: val for key, val in self._desired.items() if key in groups}
         self._output_at = None
 
+    def _desired_block(self, tr: trajectory.Trajectory, k: int, n: int) -> list:
+        """The cached block of ``tr``'s desired values that holds instants k .. k + n - 1, as
+        [first instant, array (B, 3 [pose, velocity, acceleration], 3), its floats or None];
+        sampled anew, from k on, when the cache does not hold them. A simulation that tracks
+        one trajectory samples :data:`LONE_BLOCK` instants at once (a call costs some 100 us
+        whatever its length), one that tracks several :data:`DESIRED_BLOCK` of each."""
+        entry = self._desired.get(id(tr))
+        if entry is None or not (entry[0] <= k and k + n <= entry[0] + len(entry[1])):
+            size = max(n, LONE_BLOCK if len(self._groups) == 1 else DESIRED_BLOCK)
+            entry = [k, np.stack(tr.sample((k + np.arange(size)) * self.period), axis=1), None]
+            self._desired[id(tr)] = entry
+        return entry
+
     def _desired_values(self, k: int) -> tuple[tuple, np.ndarray]:
         """Desired pose, velocity, acceleration at instant k: per component (floats for one
         robot, else arrays) and as one (9, 1) or (9, N) array, [pose; velocity; acceleration]."""
         blocks = []
         arrays = []
         for tr, _ in self._groups:
-            entry = self._desired.get(id(tr))
-            if entry is None or not (entry[0] <= k < entry[0] + DESIRED_BLOCK):
-                times = (k + np.arange(DESIRED_BLOCK)) * self.period
-                block = np.stack(tr.sample(times), axis=1)  # (BLOCK, 3 [pos, vel, acc], 3)
-                entry = (k, block, block.tolist() if self.single else [])  # floats for one robot
-                self._desired[id(tr)] = entry
+            entry = self._desired_block(tr, k, 1)
             arrays.append(entry[1][k - entry[0]])
-            blocks.append(entry[2][k - entry[0]] if self.single else arrays[-1])
+            if self.single:
+                if entry[2] is None:
+                    entry[2] = entry[1].tolist()  # floats for one robot
+                blocks.append(entry[2][k - entry[0]])
+            else:
+                blocks.append(arrays[-1])
         if len(blocks) == 1:
             return blocks[0], arrays[0].reshape(9, 1)
         out = np.empty((3, 3, self.n_robots))
@@ -407,9 +421,79 @@ class Simulation:
         return _sample(self.k, row[:, None] if self.fleet and self.single else row)
 
     def step(self, n: int = 1) -> None:
-        """Advance n sampling periods, the controller's torque held over each."""
+        """Advance n sampling periods, the controller's torque held over each.
+
+        On the compiled backend with no robot held, n > 1 periods are stepped in one call of
+        the kernels (:func:`twin.sim.compiled.periods`, the same arithmetic as n single steps)."""
+        if n > 1 and self._kernels is not None and self._held is None:
+            self._periods(n, record=False)
+            return
         for _ in range(n):
             self.advance(self._output().u)
+
+    def record(self, n: int) -> np.ndarray:
+        """Step n periods and return the n instants they start from, as rows of :meth:`row`:
+        shape (n, ROW_SIZE), or (n, ROW_SIZE, N) for a fleet. On the compiled backend in one
+        call of the kernels (when no robot is held); the rows and the state are those of n
+        calls of :meth:`row` and :meth:`step`, to the last bit."""
+        if not (isinstance(n, int) and n >= 0):
+            raise ValueError(f"n must be a non-negative integer, got {n!r}")
+        if self._kernels is not None and self._held is None:
+            return self._periods(n, record=True)
+        rows = []
+        for _ in range(n):
+            rows.append(self.row())
+            self.step()
+        return self.rows_array(rows)
+
+    def rows_array(self, rows: list) -> np.ndarray:
+        """Rows of :meth:`row` as one array, (n, ROW_SIZE) or (n, ROW_SIZE, N) for a fleet."""
+        if not rows:
+            return np.empty((0, ROW_SIZE, self.n_robots) if self.fleet else (0, ROW_SIZE))
+        data = np.array(rows) if self.single else np.array([np.broadcast_arrays(*r) for r in rows])
+        return data[:, :, None] if self.fleet and self.single else data
+
+    def _periods(self, n: int, record: bool) -> np.ndarray:
+        """n periods through :func:`twin.sim.compiled.periods` (its parallel twin for large
+        fleets); the rows of the instants stepped from if ``record`` (see :meth:`record`)."""
+        kernels, N = self._kernels, self.n_robots
+        desired = self._desired_span(self.k, n)
+        gains = self._gain_columns
+        out = np.empty((n if record else 0, self._compiled.RECORD, N))
+        y = self._state_array().copy()
+        kernel = self._compiled.periods_parallel if N >= self._compiled.PARALLEL_FROM else self._compiled.periods
+        if n:
+            kernel(kernels.plant, kernels.plant_constants, kernels.controller, kernels.controller_constants, y,
+                   desired, gains[0], gains[1], self.period / self.substeps, self.substeps, self.torque_limit,
+                   self._same_geometry, out)
+        rows = np.empty((n if record else 0, ROW_SIZE, N))
+        if record:
+            rows[:, 0] = (self.k + np.arange(n))[:, None] * self.period
+            for name, (start, stop) in _RECORDED.items():
+                rows[:, ROW_SLICES[name]] = out[:, start:stop]
+            rows[:, _DESIRED] = desired
+        if n:
+            previous = self._y
+            self._y = y[:, 0].tolist() if self.single else y
+            self._y_previous = previous if n == 1 else None  # the state before the last step, if known
+            self.k += n
+            self._state_changed()
+            self._y_column = y if self.single else None
+        return rows if self.fleet else rows[:, :, 0]
+
+    def _desired_span(self, k: int, n: int) -> np.ndarray:
+        """Desired values at instants k .. k + n - 1, shape (n, 9, 1) when every robot tracks
+        one trajectory, else (n, 9, N): [pose; velocity; acceleration] per instant."""
+        spans = []
+        for tr, _ in self._groups:
+            entry = self._desired_block(tr, k, n)
+            spans.append(entry[1][k - entry[0]:k - entry[0] + n].reshape(n, 9))
+        if len(spans) == 1:
+            return np.ascontiguousarray(spans[0][:, :, None])
+        out = np.empty((n, 9, self.n_robots))
+        for (_, idx), span in zip(self._groups, spans):
+            out[:, :, idx] = span[:, :, None]
+        return out
 
     def advance(self, u: Sequence[Any]) -> None:
         """Integrate one period with torques u held (per component, clamped to the drives'
@@ -455,6 +539,9 @@ class Simulation:
 
 
 _MODEL_NAMES = tuple(MODELS)
+_RECORDED = {"q": (0, 5), "xv": (5, 8), "theta": (8, 12), "w": (12, 16), "u": (16, 20), "e": (20, 23)}
+"""Where :func:`twin.sim.compiled.periods` records each array of a row, in its (23,) record."""
+_DESIRED = slice(ROW_SLICES["xd"].start, ROW_SLICES["xad"].stop)  # xd, xvd, xad: adjacent in a row
 _NO_FRAMES = np.empty((10, 1))  # stands for the frames when the compiled integrator computes its own
 
 
