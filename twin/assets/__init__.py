@@ -1,8 +1,11 @@
-"""The robot as files: meshes of the platform, casters and wheels (GLB), built from its parameters.
+"""The robot as files, built from its parameters: meshes of the platform, casters and wheels
+(GLB) and the robot as an MJCF model for MuJoCo.
 
-:mod:`twin.assets.meshes` builds them; ``omnitwin assets`` writes them into ``assets/``.
+:mod:`twin.assets.meshes` builds the meshes and :mod:`twin.assets.mjcf` the MJCF; ``omnitwin
+assets`` writes them into ``assets/`` (the MJCF with ``--mjcf``).
 """
 
+from twin.assets import mjcf
 from twin.assets.meshes import (
     AUX_WHEEL_RADIUS,
     PARTS,
@@ -32,6 +35,7 @@ __all__ = [
     "ghost",
     "glb",
     "load_glb",
+    "mjcf",
     "platform",
     "platform_underside",
     "reach",

@@ -58,7 +58,7 @@ divides the twin's 20 ms period, see the module's docstring."""
 WHEEL_SHARE = 0.05
 """Each wheel body's mass as a share of its caster assembly's mass m_i (at most)."""
 
-JOINTS = ("steer1", "steer2", "wheel_r1", "wheel_l1", "wheel_r2", "wheel_l2")
+JOINTS = ("steer1", "wheel_r1", "wheel_l1", "steer2", "wheel_r2", "wheel_l2")
 """The hinge joints after the platform's free joint, in the model's order (and qvel's)."""
 
 _FRICTION = 2.0  # sliding friction coefficient of the wheels on the floor [-]

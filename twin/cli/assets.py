@@ -1,4 +1,4 @@
-"""``omnitwin assets``: write the robot's meshes as GLB files."""
+"""``omnitwin assets``: write the robot's meshes as GLB files (and, with ``--mjcf``, its MJCF model)."""
 
 from __future__ import annotations
 
@@ -16,6 +16,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                                    "(Table 1 unless --params) and write one GLB file per part.")
     p.add_argument("--out", type=folder, default=Path("assets"), help="output folder (default: assets)")
     p.add_argument("--params", type=input_file, metavar="TOML", help="robot parameters (default: Table 1)")
+    p.add_argument("--mjcf", action="store_true",
+                   help="also write the robot as an MJCF model for MuJoCo (omnitwin.xml, docs/performance.md)")
     p.set_defaults(func=write_assets)
 
 
@@ -25,6 +27,8 @@ def write_assets(args: argparse.Namespace) -> int:
     params = load_params(args.params) or RobotParams()
     try:
         paths = assets.write(args.out, params)
+        if args.mjcf:
+            paths.append(assets.mjcf.write(args.out, params))
     except OSError as exc:
         raise CommandError(f"cannot write to {args.out}: {exc}") from None
     for path in paths:
