@@ -2,7 +2,9 @@
 
 Figures are medians over repeats, in one process, so ratios between them are meaningful
 even on a shared, noisy machine. Nothing here asserts a speed: tests check correctness,
-this module measures.
+this module measures. The ``mujoco`` section measures MuJoCo on the same machine, in the same
+process, interleaved round by round with the twin (:mod:`twin.bench.mujoco_robot`), and prints
+the ratios; no figure comes from elsewhere.
 """
 
 from __future__ import annotations
@@ -20,12 +22,11 @@ from twin import sim
 from twin.model.exact import ExactModel
 from twin.model.paper import PaperModel
 
-__all__ = ["FLEET_SIZES", "MUJOCO_MS_PER_SIM_SECOND", "SECTIONS", "Report", "machine", "median_time", "run"]
+__all__ = ["FLEET_SIZES", "SECTIONS", "Report", "machine", "median_time", "run"]
 
 Report = Callable[[str, float, str], None]
 
 FLEET_SIZES = (1, 10, 100, 1000, 10000)
-MUJOCO_MS_PER_SIM_SECOND = 3.4  # the mission's reference: MuJoCo, one robot, 2 ms step
 
 
 def machine() -> str:
@@ -54,7 +55,8 @@ def median_time(fn: Callable[[], object], number: int, repeat: int = 7) -> float
 
 
 def bench_model(report: Report, quick: bool = False) -> None:
-    """One robot: forward and inverse model calls, and a full control step."""
+    """One robot: forward and inverse model calls, a control step one call at a time (as the
+    server steps), and many periods per call (as ``simulate`` and ``--rate 0`` step)."""
     model = PaperModel()
     rng = np.random.default_rng(0)
     q, xv, u, a = rng.normal(size=5), rng.normal(size=3), rng.normal(size=4) * 0.1, rng.normal(size=3)
@@ -66,29 +68,34 @@ def bench_model(report: Report, quick: bool = False) -> None:
     for substeps in (1, 2, 4):
         s = sim.build("table3", substeps=substeps)
         per_step = median_time(s.step, n // 10)
-        report(f"control step, one robot, {substeps} RK4 substep(s), {s.backend} backend", per_step * 1e6, "us")
-        report(f"  wall time per simulated second (MuJoCo: {MUJOCO_MS_PER_SIM_SECOND} ms)",
-               per_step / s.period * 1e3, "ms")
+        report(f"control step, one robot, {substeps} RK4 substep(s), {s.backend} backend, one per call",
+               per_step * 1e6, "us")
+        report("  wall time per simulated second", per_step / s.period * 1e3, "ms")
+    s = sim.build("table3")
+    periods = 500
+    per_step = median_time(lambda: s.step(periods), 5 if quick else 20) / periods
+    report(f"control step, one robot, 1 RK4 substep, {s.backend} backend, {periods} per call", per_step * 1e6, "us")
+    report("  wall time per simulated second", per_step / s.period * 1e3, "ms")
     s = sim.build("table3", backend="python")
     per_step = median_time(s.step, n // 10)
     report("control step, one robot, 1 RK4 substep(s), python backend", per_step * 1e6, "us")
-    report(f"  wall time per simulated second (MuJoCo: {MUJOCO_MS_PER_SIM_SECOND} ms)", per_step / s.period * 1e3,
-           "ms")
+    report("  wall time per simulated second", per_step / s.period * 1e3, "ms")
 
 
 def bench_fleet(report: Report, quick: bool = False, substeps: int = 1) -> None:
-    """Fleets stepped as one batch: time per robot-step and the real-time factor."""
+    """Fleets stepped as one batch, one period per call (the server) and 50 per call (a
+    simulated second: ``simulate``, ``--rate 0``): time per robot-step and the real-time factor."""
     sizes = FLEET_SIZES[:-1] if quick else FLEET_SIZES
-    runs = [(n_robots, "auto") for n_robots in sizes] + [(1000, "python")]
-    for n_robots, backend in runs:
+    runs = [(n_robots, "auto", 1) for n_robots in sizes] + [(n_robots, "auto", 50) for n_robots in sizes]
+    runs.append((1000, "python", 1))
+    for n_robots, backend, per_call in runs:
         s = sim.build("table3", n_robots=n_robots, substeps=substeps, backend=backend)
-        steps = max(3, min(200, 20000 // n_robots))
-        per_step = median_time(s.step, steps, repeat=5)
-        name = f"fleet of {n_robots}" + (", python backend" if backend == "python" else "")
+        calls = max(3, min(200, 20000 // (n_robots * per_call)))
+        per_step = median_time(lambda s=s, per_call=per_call: s.step(per_call), calls, repeat=5) / per_call
+        name = f"fleet of {n_robots}" + (", python backend" if backend == "python" else "") + f", {per_call} per call"
         report(f"{name}: per robot-step ({substeps} substep, {s.backend})", per_step / n_robots * 1e6, "us")
         report(f"{name}: simulated seconds per wall second", s.period / per_step, "x")
-        report(f"{name}: wall time per robot per simulated second "
-               f"(MuJoCo: {MUJOCO_MS_PER_SIM_SECOND * 1e3:g} us)", per_step / s.period / n_robots * 1e6, "us")
+        report(f"{name}: wall time per robot per simulated second", per_step / s.period / n_robots * 1e6, "us")
 
 
 def bench_accuracy(report: Report, quick: bool = False) -> None:
@@ -101,7 +108,7 @@ def bench_accuracy(report: Report, quick: bool = False) -> None:
         report(f"table3 {duration:g} s, {substeps} substep(s): max position error", error, "m")
 
 
-SECTIONS = ("model", "fleet", "accuracy", "zenoh")
+SECTIONS = ("model", "fleet", "accuracy", "mujoco", "zenoh")
 
 
 def run(report: Report, quick: bool = False, sections: tuple[str, ...] = SECTIONS) -> None:
@@ -112,6 +119,15 @@ def run(report: Report, quick: bool = False, sections: tuple[str, ...] = SECTION
         bench_fleet(report, quick)
     if "accuracy" in sections:
         bench_accuracy(report, quick)
+    if "mujoco" in sections:
+        from twin.bench import against_mujoco, mujoco_robot
+
+        try:
+            mujoco_robot.require()
+        except mujoco_robot.MujocoMissingError as exc:
+            report(f"mujoco section skipped: {exc}", math.nan, "")
+        else:
+            against_mujoco.run(report, quick)
     if "zenoh" in sections:
         try:
             from twin.bench import network

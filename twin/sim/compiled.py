@@ -44,8 +44,8 @@ from twin.model.exact import ExactModel
 from twin.model.paper import PaperModel
 from twin.model.params import RobotParams
 
-__all__ = ["CONSTANTS", "KINDS", "PARALLEL_FROM", "RECORD", "cache_dir", "constants", "control", "ensure_ready",
-           "integrate", "kind", "periods", "periods_parallel", "warm_up"]
+__all__ = ["CONSTANTS", "KINDS", "RECORD", "cache_dir", "constants", "control", "ensure_ready", "integrate", "kind",
+           "periods", "periods_parallel", "warm_up"]
 
 # Model classes the kernels know, by the integer that selects them inside compiled code.
 # Subclasses are not compiled: they may override any method.
@@ -225,10 +225,6 @@ def _periods(plant, Kps, model, Kcs, Y, D, KP, KV, h, substeps, limit, same, out
 
 RECORD = 23
 """Values :func:`periods` records per robot and instant: y (12), w (4), u (4), e (3)."""
-
-PARALLEL_FROM = 64
-"""Fleets of at least this many robots are stepped by :func:`periods_parallel` (on every core
-Numba is given, ``NUMBA_NUM_THREADS``); smaller ones, and one robot, by :func:`periods`."""
 
 
 def _jit(fn, parallel=False):

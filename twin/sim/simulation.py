@@ -32,10 +32,14 @@ from twin.model.limits import DRIVE_TORQUE_LIMIT
 from twin.model.models import MODELS
 from twin.sim.fields import ROW_SIZE, ROW_SLICES, Sample
 
-__all__ = ["BACKENDS", "Simulation"]
+__all__ = ["BACKENDS", "PARALLEL_FROM", "Simulation"]
 
 DESIRED_BLOCK = 256  # sampling instants of desired values evaluated at once, per trajectory of several
 LONE_BLOCK = 3000  # the same, when every robot tracks one trajectory (60 s at T = 20 ms)
+PARALLEL_FROM = 64
+"""Fleets of at least this many robots are stepped on every core Numba is given
+(``NUMBA_NUM_THREADS``, by default all) when periods are stepped several per call (see
+:attr:`Simulation.parallel`); smaller ones, and one robot, on one."""
 BACKENDS = ("auto", "compiled", "python")
 
 
@@ -121,6 +125,10 @@ class Simulation:
     :meth:`set_controller_model` and :meth:`set_gains`, which keep what is precomputed from
     them right; ``plant`` and ``controller`` are read-only. :meth:`hold` stops some robots
     where they are (a fault): they are neither driven nor integrated until released.
+
+    ``parallel`` (True from :data:`PARALLEL_FROM` robots on) chooses the compiled kernel that
+    :meth:`step` with n > 1 and :meth:`record` use: the parallel one, a loop over robots spread
+    over the cores, or the serial one; each robot gets the same bits from both.
     """
 
     def __init__(
@@ -152,6 +160,7 @@ class Simulation:
         self.period = float(period)
         self.substeps = substeps
         self.torque_limit = float(torque_limit)
+        self.parallel = self.n_robots >= PARALLEL_FROM
         self.k = 0
         self._held: np.ndarray | None = None  # robots stopped where they are (None: none)
         self._y_previous: Any = None  # the state before the last step
@@ -461,7 +470,7 @@ class Simulation:
         gains = self._gain_columns
         out = np.empty((n if record else 0, self._compiled.RECORD, N))
         y = self._state_array().copy()
-        kernel = self._compiled.periods_parallel if N >= self._compiled.PARALLEL_FROM else self._compiled.periods
+        kernel = self._compiled.periods_parallel if self.parallel else self._compiled.periods
         if n:
             kernel(kernels.plant, kernels.plant_constants, kernels.controller, kernels.controller_constants, y,
                    desired, gains[0], gains[1], self.period / self.substeps, self.substeps, self.torque_limit,
