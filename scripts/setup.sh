@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Set up omnitwin on a fresh machine: Chromium for the browser tests, a virtual environment
-# in .venv with the package and its test tools. Safe to run again: when pyproject.toml and the
+# in .venv with the package, its test tools and MuJoCo (the bench's comparison). Safe to run again: when pyproject.toml and the
 # Python are what they were at the last install, it does nothing and says nothing (the package
 # is installed in editable mode, so edited sources need no reinstall).
 set -euo pipefail
@@ -32,7 +32,7 @@ if [ -x .venv/bin/python ] && [ -x .venv/bin/omnitwin ] && [ "$(cat "$stamp" 2>/
 fi
 [ -x .venv/bin/python ] || "$python" -m venv .venv
 .venv/bin/python -m pip install -q --disable-pip-version-check --upgrade pip
-.venv/bin/python -m pip install -q --disable-pip-version-check -e '.[test]'
+.venv/bin/python -m pip install -q --disable-pip-version-check -e '.[test,bench]'
 .venv/bin/python -m twin.sim.compiled  # compile the simulator's kernels once, ahead of the first run
 echo "$want" > "$stamp"
 echo "setup: done ($(.venv/bin/python --version), omnitwin $(.venv/bin/omnitwin --version | cut -d' ' -f2))"
