@@ -33,9 +33,10 @@ carries weight and nothing else. The floor's ``condim`` is 1 so that each contac
 larger of its two geoms'. Contacts are as stiff as MuJoCo allows at the step (``solref``
 time constant twice the step, ``solimp`` impedance 0.9999): under the robot's weight the tyres
 sink by a few 1e-8 m, so they roll on their radius r_i, and the soft contacts enforce rolling
-and no side slip to about 1e-4 of the accelerations. :data:`TIMESTEP` (4 ms, ``implicitfast``) keeps an
-open-loop replay of the exact model's Table 3 run within 1 mm over 60 s (docs/performance.md
-has the figures for other steps).
+and no side slip to about 1e-4 of the accelerations. :data:`TIMESTEP` (5 ms, ``implicitfast``), the
+largest step that divides the twin's 20 ms period and keeps an open-loop replay of the exact
+model's Table 3 run within 1 mm over 60 s (0.77 mm; 10 ms gives 1.5 mm), is the one written and
+recommended (docs/performance.md has the figures for other steps).
 """
 
 from __future__ import annotations
@@ -51,9 +52,9 @@ __all__ = ["FILE_NAME", "JOINTS", "TIMESTEP", "WHEEL_SHARE", "caster_body", "mjc
 FILE_NAME = "omnitwin.xml"
 """What ``omnitwin assets --mjcf`` writes into its output folder."""
 
-TIMESTEP = 0.004
-"""The step the model is written with and the step recommended [s] (``<option timestep>``): it
-divides the twin's 20 ms period, see the module's docstring."""
+TIMESTEP = 0.005
+"""The step the model is written with and the step recommended [s] (``<option timestep>``): the
+largest that divides the twin's 20 ms period and stays within 1 mm, see the module's docstring."""
 
 WHEEL_SHARE = 0.05
 """Each wheel body's mass as a share of its caster assembly's mass m_i (at most)."""
