@@ -194,5 +194,38 @@ def test_one_compiled_variant_serves_every_simulation():
         s.set_gains(Gains(kp=np.full((4, 3), 2.0), kv=np.full((4, 3), 3.0)) if kwargs else Gains())
         s.step(3)
         s.advance((0.1, 0.2, 0.3, 0.4))
-    assert len(compiled.control.signatures) == 1
-    assert len(compiled.integrate.signatures) == 1
+    sim.build("table3", n_robots=simulation.PARALLEL_FROM).step(3)  # the parallel kernel
+    for kernel in (compiled.control, compiled.integrate, compiled.periods, compiled.periods_parallel):
+        assert len(kernel.signatures) == 1, kernel
+
+
+@pytest.mark.timeout(120)
+def test_serial_and_parallel_fleets_give_each_robot_the_same_bits():
+    """A mixed fleet of PARALLEL_FROM robots (per-robot plants, controllers, gains, trajectories):
+    the parallel kernel, the serial one and one period per call (the server's path) agree to
+    the last bit, robot by robot, in every recorded value and in the state."""
+    n = simulation.PARALLEL_FROM
+    kinds = [trajectory.make("circle"), trajectory.make("figure8"), trajectory.Table3()]
+
+    def fleet() -> sim.Simulation:
+        plant = make_model("exact", [RobotParams(m=22.0 + 0.5 * i, L1=0.39 + 0.001 * i) for i in range(n)])
+        controller = ResolvedAccelerationController(
+            make_model("paper", [RobotParams(m=22.0 - 0.1 * i) for i in range(n)]),
+            Gains(kp=np.linspace(1.0, 3.0, 3 * n).reshape(n, 3), kv=np.full((n, 3), 2.5)))
+        q0 = np.random.default_rng(5).normal(scale=0.1, size=(n, 5))
+        return sim.Simulation(plant, controller, [kinds[i % 3] for i in range(n)], q0, backend="compiled")
+
+    parallel, serial, stepped = fleet(), fleet(), fleet()
+    serial.parallel = False
+    assert parallel.parallel and compiled.periods_parallel.targetoptions.get("parallel")
+    a, b = sim.run(parallel, 12.0), sim.run(serial, 12.0)
+    for name in ("q", "xv", "theta", "w", "u", "e"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    for _ in range(round(12.0 / stepped.period)):
+        stepped.step()
+    assert np.array_equal(parallel.state, serial.state)
+    assert np.array_equal(parallel.state, stepped.state)
+    assert np.abs(a.q[-1, :, 0] - a.q[-1, 0, 0]).max() > 0.01  # the robots did differ
+    parallel.step(50)
+    serial.step(50)
+    assert np.array_equal(parallel.state, serial.state)
