@@ -5,8 +5,9 @@ in interleaved rounds (each round times every contender once, so a change in the
 load hits them alike); figures are medians over the rounds and ratios are of those medians.
 
 - The twin: the exact plant under the paper's controller, closed loop, 1 RK4 substep per
-  20 ms period, compiled backend: one robot stepped a whole run per call, a fleet a simulated
-  second per call, on every core (the parallel kernel) and on one (the serial one).
+  20 ms period, compiled backend: one robot stepped a whole run per call (``simulate``,
+  ``--rate 0``) and one period per call (the real-time server), a fleet a simulated second
+  per call, on every core (the parallel kernel) and on one (the serial one).
 - MuJoCo: the robot driven open loop by the twin's recorded torques (no controller at all,
   which only flatters MuJoCo), at the MJCF's step (:data:`twin.assets.mjcf.TIMESTEP`), in
   MuJoCo's own C loop (``mujoco.rollout``): one robot, and the fleet on one thread and on
@@ -88,22 +89,27 @@ def run(report: Report, quick: bool = False) -> None:
     fleet_out = np.empty((fleet, fleet_controls.shape[1], start.size))
 
     one = sim.build("table3", plant="exact")
+    stepped = sim.build("table3", plant="exact")
     many = sim.build("table3", plant="exact", n_robots=fleet)
     serial = sim.build("table3", plant="exact", n_robots=fleet)
     serial.parallel = False
+    q0 = np.asarray(sim.scenario("table3").q0)
 
     def one_twin() -> None:
-        one.restart(np.asarray(sim.scenario("table3").q0))
+        one.restart(q0)
         one.step(periods)
 
-    def fleet_twin(s: sim.Simulation) -> Callable[[], None]:
-        return lambda: s.step(second)
+    def one_twin_stepped() -> None:
+        stepped.restart(q0)
+        for _ in range(periods):
+            stepped.step()
 
     contenders = {
-        "twin, one robot": one_twin,
+        "twin, one robot, a run per call": one_twin,
+        "twin, one robot, a period per call": one_twin_stepped,
         "mujoco, one robot": lambda: robot.rollout(start[None], controls, state=one_out),
-        "twin, fleet, parallel": fleet_twin(many),
-        "twin, fleet, serial": fleet_twin(serial),
+        "twin, fleet, parallel": lambda: many.step(second),
+        "twin, fleet, serial": lambda: serial.step(second),
         "mujoco, fleet, 1 thread": lambda: robot.rollout(fleet_start, fleet_controls, state=fleet_out),
     }
     if cores > 1:
@@ -117,14 +123,23 @@ def run(report: Report, quick: bool = False) -> None:
            f"1 RK4 substep; {rounds} interleaved rounds, medians", float("nan"), "")
     for name, value in per_second.items():
         report(f"{name}: wall time per simulated second", value * 1e3, "ms")
-    report("  ratio, one robot: mujoco / twin", per_second["mujoco, one robot"] / per_second["twin, one robot"], "x")
+    mujoco_one = per_second["mujoco, one robot"]
+    report("  ratio, one robot: mujoco / twin, a run per call", mujoco_one / per_second[
+        "twin, one robot, a run per call"], "x")
+    report("  ratio, one robot: mujoco / twin, a period per call", mujoco_one / per_second[
+        "twin, one robot, a period per call"], "x")
     for name, value in per_robot.items():
         report(f"{name} of {fleet}: wall time per robot per simulated second", value * 1e6, "us")
-    twin_fleet = per_robot["twin, fleet, parallel"]
-    for name, value in per_robot.items():
-        if name.startswith("mujoco"):
-            report(f"  ratio, fleet of {fleet}: {name} / twin, fleet, parallel", value / twin_fleet, "x")
-    report(f"  twin's fleet: serial / parallel ({cores} cores)", per_robot["twin, fleet, serial"] / twin_fleet, "x")
+    twin_best = min(value for name, value in per_robot.items() if name.startswith("twin"))
+    mujoco_best = min(value for name, value in per_robot.items() if name.startswith("mujoco"))
+    report(f"  ratio, fleet of {fleet}: mujoco's fastest / the twin's fastest", mujoco_best / twin_best, "x")
+    report(f"  ratio, fleet of {fleet}, one thread each: mujoco / twin", per_robot["mujoco, fleet, 1 thread"]
+           / per_robot["twin, fleet, serial"], "x")
+    if cores > 1:
+        report(f"  ratio, fleet of {fleet}, {cores} threads each: mujoco / twin",
+               per_robot[f"mujoco, fleet, {cores} threads"] / per_robot["twin, fleet, parallel"], "x")
+    report(f"  twin's fleet: serial / parallel ({cores} cores)", per_robot["twin, fleet, serial"]
+           / per_robot["twin, fleet, parallel"], "x")
 
     closed = sim.run(sim.build("table3", plant="exact"), duration)
     report(f"accuracy over {duration:g} s against 16 substeps: twin, closed loop, 1 substep: max position error",

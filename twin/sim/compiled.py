@@ -184,7 +184,35 @@ def _integrate_one(plant, K, y, u, h, n, f0, first, limit, work):
             y[j] = y[j] + h / 6.0 * (k1[j] + 2.0 * (k2[j] + k3[j]) + k4[j])
 
 
-def _periods(plant, Kps, model, Kcs, Y, D, KP, KV, h, substeps, limit, same, out):
+@register_jitable
+def _robot_periods(i, plant, Kps, model, Kcs, Y, D, KP, KV, h, substeps, limit, same, out):
+    """Robot i's n = D.shape[0] periods of :func:`_periods_serial` (its column of Y, D, KP,
+    KV, out and its constants, or the shared ones when they have one)."""
+    n, record = D.shape[0], out.shape[0] > 0
+    Kp = Kps[0 if Kps.shape[0] == 1 else i]
+    Kc = Kcs[0 if Kcs.shape[0] == 1 else i]
+    kp = KP[:, 0 if KP.shape[1] == 1 else i]
+    kv = KV[:, 0 if KV.shape[1] == 1 else i]
+    di = 0 if D.shape[2] == 1 else i
+    work = np.empty((5, 12))
+    y, u, e = Y[:, i].copy(), np.empty(4), np.empty(3)
+    for k in range(n):
+        f = _control_one(model, Kc, y, D[k, :, di], kp, kv, limit, u, e)
+        if record:
+            fp = f if same else _frame(Kp, y)
+            w = _kinematics.wheel_rates_from_frame(Kp.geometry, fp[4], fp[5], fp[8], fp[9])
+            for j in range(12):
+                out[k, j, i] = y[j]
+            for j in range(4):
+                out[k, 12 + j, i] = w[j]
+                out[k, 16 + j, i] = u[j]
+            for j in range(3):
+                out[k, 20 + j, i] = e[j]
+        _integrate_one(plant, Kp, y, u, h, substeps, f, same, limit, work)
+    Y[:, i] = y
+
+
+def _periods_serial(plant, Kps, model, Kcs, Y, D, KP, KV, h, substeps, limit, same, out):
     """n = D.shape[0] sampling periods of control (Eqs 33-35) and plant (RK4) for every robot,
     in place: the same arithmetic, in the same order, as :func:`control` then
     :func:`integrate` once per period.
@@ -195,32 +223,17 @@ def _periods(plant, Kps, model, Kcs, Y, D, KP, KV, h, substeps, limit, same, out
     the controller's steering axes are the plant's (its caster frames serve the first RK4
     stage). out: (n, 23, N) receives at each instant, before its period is
     stepped, y (12), wheel rates w (4) [rad/s], torques u (4) [N m] and error e (3) (its first
-    dimension 0: nothing is recorded). Robots are independent: a parallel loop over them gives
-    each the same bits as a serial one.
+    dimension 0: nothing is recorded).
     """
-    n, N, record = D.shape[0], Y.shape[1], out.shape[0] > 0
-    for i in numba.prange(N):
-        Kp = Kps[0 if Kps.shape[0] == 1 else i]
-        Kc = Kcs[0 if Kcs.shape[0] == 1 else i]
-        kp = KP[:, 0 if KP.shape[1] == 1 else i]
-        kv = KV[:, 0 if KV.shape[1] == 1 else i]
-        di = 0 if D.shape[2] == 1 else i
-        work = np.empty((5, 12))
-        y, u, e = Y[:, i].copy(), np.empty(4), np.empty(3)
-        for k in range(n):
-            f = _control_one(model, Kc, y, D[k, :, di], kp, kv, limit, u, e)
-            if record:
-                fp = f if same else _frame(Kp, y)
-                w = _kinematics.wheel_rates_from_frame(Kp.geometry, fp[4], fp[5], fp[8], fp[9])
-                for j in range(12):
-                    out[k, j, i] = y[j]
-                for j in range(4):
-                    out[k, 12 + j, i] = w[j]
-                    out[k, 16 + j, i] = u[j]
-                for j in range(3):
-                    out[k, 20 + j, i] = e[j]
-            _integrate_one(plant, Kp, y, u, h, substeps, f, same, limit, work)
-        Y[:, i] = y
+    for i in range(Y.shape[1]):
+        _robot_periods(i, plant, Kps, model, Kcs, Y, D, KP, KV, h, substeps, limit, same, out)
+
+
+def _periods_parallel(plant, Kps, model, Kcs, Y, D, KP, KV, h, substeps, limit, same, out):
+    """:func:`_periods_serial` with the loop over robots spread over Numba's threads. Robots are
+    independent and each runs the same code on its own column, so each gets the same bits."""
+    for i in numba.prange(Y.shape[1]):
+        _robot_periods(np.int64(i), plant, Kps, model, Kcs, Y, D, KP, KV, h, substeps, limit, same, out)
 
 
 RECORD = 23
@@ -278,8 +291,8 @@ try:
             for j in range(3):
                 E[j, i] = e[j]
 
-    periods = _jit(_periods)
-    periods_parallel = _jit(_periods, parallel=True)
+    periods = _jit(_periods_serial)
+    periods_parallel = _jit(_periods_parallel, parallel=True)
 finally:
     numba.config.CACHE_DIR = _saved_cache_dir
 
