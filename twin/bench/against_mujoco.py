@@ -29,7 +29,12 @@ import numpy as np
 from twin import sim
 from twin.bench.mujoco_robot import MujocoRobot
 
-__all__ = ["run"]
+__all__ = ["FLEET", "QUICK_FLEET", "run"]
+
+FLEET = 1000
+"""Robots in the fleet both simulators step (a simulated second per call)."""
+QUICK_FLEET = 100
+"""The same, with ``--quick``."""
 
 Report = Callable[[str, float, str], None]
 
@@ -69,7 +74,7 @@ def _replay_twin(reference: sim.Run) -> np.ndarray:
 def run(report: Report, quick: bool = False) -> None:
     """Measure, then report each figure and the ratios."""
     duration = 4.0 if quick else 60.0  # the one-robot run and the accuracy run [s]
-    fleet = 100 if quick else 1000
+    fleet = QUICK_FLEET if quick else FLEET
     rounds = 3 if quick else 7
     cores = os.cpu_count() or 1
     reference = sim.run(sim.build("table3", plant="exact", substeps=16), duration)
