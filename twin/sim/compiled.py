@@ -1,9 +1,14 @@
 """Compiled kernels for the simulator's hot loop: the same equations, compiled with Numba.
 
-:mod:`twin.sim.simulation` steps a robot, or a fleet, through two kernels per sampling period:
+:mod:`twin.sim.simulation` steps a robot, or a fleet, through these kernels:
 
 - :func:`control`: the resolved acceleration controller (Eqs 33-35) on its model, and
-- :func:`integrate`: the plant's equations of motion over one period by RK4.
+- :func:`integrate`: the plant's equations of motion over one period by RK4, one call of
+  each per period when something outside needs the state between periods (the server);
+- :func:`periods`: both, for n periods in one call (``simulate``, :func:`twin.sim.run`,
+  ``Simulation.step(n)``), the Python around the kernels paid once per call instead of once
+  per period; :func:`periods_parallel` is the same loop over robots spread over Numba's
+  threads (fleets), each robot getting the same bits.
 
 They add no equation of their own. Numba compiles the very functions that the Python and
 NumPy paths run (:func:`twin.model.kinematics.frame_from_trig`, :func:`twin.model.control.reference_acceleration`,
@@ -14,8 +19,8 @@ Model constants travel as a NumPy record array (:func:`constants`), one record w
 robot shares its parameters or one per robot. Compiled code is cached on disk, in a
 directory named after the hash of the sources it is built from (``OMNITWIN_CACHE_DIR``, else
 ``$XDG_CACHE_HOME/omnitwin`` or ``~/.cache/omnitwin``), so an edited model is never served
-from a stale cache; the first use on a new machine compiles for some seconds (7 s here), later processes
-load in well under a second. ``python -m twin.sim.compiled`` (run by scripts/setup.sh) compiles
+from a stale cache; the first use on a new machine compiles for some tens of seconds (30 s of CPU time here),
+later processes load in well under a second. ``python -m twin.sim.compiled`` (run by scripts/setup.sh) compiles
 ahead of time.
 """
 
@@ -144,7 +149,7 @@ def _rates(plant, K, f, y, u, out):
     out[8], out[9], out[10], out[11] = w
 
 
-@register_jitable
+@register_jitable(inline="always")
 def _control_one(model, K, y, d, kp, kv, limit, u, e):
     """Eqs 33-35 for one robot at state y: torques into u (clamped to +-limit), error into e;
     returns the caster frames at y for K's steering axes."""
@@ -161,11 +166,10 @@ def _control_one(model, K, y, d, kp, kv, limit, u, e):
 
 
 @register_jitable
-def _integrate_one(plant, K, y, u, h, n, f0, first, limit, work):
+def _integrate_one(plant, K, y, u, h, n, f0, first, limit, k1, k2, k3, k4, stage):
     """n RK4 steps of h [s] of one robot's state y, in place, torques u held (clamped to
     +-limit in place); f0: the plant's caster frames at y, used for the first stage if
-    ``first``; work: (5, 12) scratch (the four stages and the stage state)."""
-    k1, k2, k3, k4, stage = work[0], work[1], work[2], work[3], work[4]
+    ``first``; k1 .. k4, stage: (12,) scratch (the four stages and the stage state)."""
     for j in range(4):
         u[j] = min(max(u[j], -limit), limit)
     for step in range(n):  # twin.sim._rk4, term by term
@@ -194,7 +198,7 @@ def _robot_periods(i, plant, Kps, model, Kcs, Y, D, KP, KV, h, substeps, limit, 
     kp = KP[:, 0 if KP.shape[1] == 1 else i]
     kv = KV[:, 0 if KV.shape[1] == 1 else i]
     di = 0 if D.shape[2] == 1 else i
-    work = np.empty((5, 12))
+    k1, k2, k3, k4, stage = np.empty(12), np.empty(12), np.empty(12), np.empty(12), np.empty(12)
     y, u, e = Y[:, i].copy(), np.empty(4), np.empty(3)
     for k in range(n):
         f = _control_one(model, Kc, y, D[k, :, di], kp, kv, limit, u, e)
@@ -208,7 +212,7 @@ def _robot_periods(i, plant, Kps, model, Kcs, Y, D, KP, KV, h, substeps, limit, 
                 out[k, 16 + j, i] = u[j]
             for j in range(3):
                 out[k, 20 + j, i] = e[j]
-        _integrate_one(plant, Kp, y, u, h, substeps, f, same, limit, work)
+        _integrate_one(plant, Kp, y, u, h, substeps, f, same, limit, k1, k2, k3, k4, stage)
     Y[:, i] = y
 
 
@@ -256,15 +260,15 @@ try:
         +-``limit`` (the drives' limit); F (10, N): the plant's caster frames at Y (from
         :func:`control`), used for the first stage if ``first``.
         """
-        work = np.empty((5, 12))
-        y, u = np.empty(12), np.empty(4)
+        y, k1, k2, k3, k4, stage = np.empty(12), np.empty(12), np.empty(12), np.empty(12), np.empty(12), np.empty(12)
+        u = np.empty(4)
         for i in range(Y.shape[1]):
             K = Ks[0 if Ks.shape[0] == 1 else i]
             y[:] = Y[:, i]
             u[:] = U[:, 0 if U.shape[1] == 1 else i]
             c = i if first else 0  # without ``first``, F may be a placeholder of one column
             f = (F[0, c], F[1, c], F[2, c], F[3, c], F[4, c], F[5, c], F[6, c], F[7, c], F[8, c], F[9, c])
-            _integrate_one(plant, K, y, u, h, n, f, first, limit, work)
+            _integrate_one(plant, K, y, u, h, n, f, first, limit, k1, k2, k3, k4, stage)
             Y[:, i] = y
 
     @_jit
