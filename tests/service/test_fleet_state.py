@@ -90,13 +90,17 @@ def test_keys_and_names():
         fleet.state("zz")
     with pytest.raises(ValueError, match="state_topics"):
         TwinServer(ServerConfig(state_topics="some", zenoh=False))
+    with pytest.raises(ValueError, match="fleet_encoding must be one of json, binary"):
+        TwinServer(ServerConfig(fleet_encoding="xml", zenoh=False))
     with pytest.raises(ValueError, match="invalid server name"):
         TwinServer(ServerConfig(name="no/slash", zenoh=False))
 
 
-def test_both_topics_carry_the_same_states():
+@pytest.mark.parametrize("encoding", protocol.FLEET_ENCODINGS)
+def test_both_topics_carry_the_same_states(encoding):
     ids = ["r0", "r1", "r2"]
-    with running_server(robot_ids=ids, spacing=2.0, rate=0.0, state_topics="both", name="lab") as server:
+    with running_server(robot_ids=ids, spacing=2.0, rate=0.0, state_topics="both", name="lab",
+                        fleet_encoding=encoding) as server:
         with TwinClient(connect=server.config.listen[0], robot="r1") as client:
             fleets = client.subscribe_fleet()
             robots = client.subscribe(robot="*")

@@ -54,6 +54,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     z.add_argument("--state", default="robot", choices=protocol.STATE_TOPICS,
                    help="state out: robot (omnitwin/<id>/state, one message per robot per period; the default), "
                         "fleet (omnitwin/@fleet/<name>/state, every robot in one message: for large fleets) or both")
+    z.add_argument("--fleet-encoding", default="json", choices=protocol.FLEET_ENCODINGS,
+                   help="the fleet message's encoding: json (the default) or binary (compact: the arrays as "
+                        "float64, docs/protocol.md); both decode with TwinClient.subscribe_fleet")
     z.add_argument("--name", default="twin", type=robot_id,
                    help="this server's name in omnitwin/@fleet/<name>/state (default: twin)")
     t = p.add_argument_group("twin")
@@ -114,7 +117,8 @@ def _config(args: argparse.Namespace) -> ServerConfig:
             controller_params=load_params(args.controller_params), kp=gains(args.kp, "kp"), kv=gains(args.kv, "kv"),
             period=args.period, substeps=args.substeps, rate=rate, paused=args.paused, duration=args.duration,
             listen=listen, connect=args.connect, zenoh_config=args.zenoh_config, state_topics=args.state,
-            name=args.name, mode=args.mode, lockstep=args.lockstep, hardware=hardware,
+            fleet_encoding=args.fleet_encoding, name=args.name, mode=args.mode, lockstep=args.lockstep,
+            hardware=hardware,
         )
     except (OSError, ValueError) as exc:
         raise CommandError(str(exc)) from None

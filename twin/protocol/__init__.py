@@ -9,6 +9,8 @@ client library, the viewer, the recorder and the bridge agree on it:
 - :mod:`twin.protocol.commands`: the command verbs and their payloads;
 - :mod:`twin.protocol.replies`: the replies to commands;
 - :mod:`twin.protocol.state`: state messages, one robot or a whole fleet;
+- :mod:`twin.protocol.fleet_binary`: the fleet message in a compact binary encoding, and the
+  decoder of either encoding;
 - :mod:`twin.protocol.info`: the info message;
 - :mod:`twin.protocol.hardware`: hardware-mode messages (D/A, counts, torques);
 - :mod:`twin.protocol.records`: what recordings hold beside the messages (a command and its reply);
@@ -37,6 +39,7 @@ from twin.protocol.commands import (
     Step,
     decode_command,
 )
+from twin.protocol.fleet_binary import FLEET_ENCODINGS, FleetHeader, decode_fleet_state, encode_fleet_state_binary
 from twin.protocol.hardware import HW_STATUSES, MAX_HW_PAYLOAD, CountsMessage, DacMessage, TorqueMessage
 from twin.protocol.info import Info, decode_info
 from twin.protocol.keys import (
@@ -100,6 +103,7 @@ __all__ = [
     "DEFAULT_FRAME",
     "ENCODING",
     "FLEET",
+    "FLEET_ENCODINGS",
     "FLEET_PER_ROBOT",
     "FLEET_STATE",
     "FLEET_STATE_ALL",
@@ -129,6 +133,7 @@ __all__ = [
     "CommandRecord",
     "CountsMessage",
     "DacMessage",
+    "FleetHeader",
     "FleetState",
     "FleetStateMessage",
     "Info",
@@ -156,10 +161,12 @@ __all__ = [
     "dac_key",
     "decode",
     "decode_command",
+    "decode_fleet_state",
     "decode_info",
     "decode_reply",
     "encode",
     "encode_fleet_state",
+    "encode_fleet_state_binary",
     "encode_reply",
     "encode_states",
     "error_reply",

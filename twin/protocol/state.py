@@ -38,6 +38,7 @@ __all__ = [
     "State",
     "encode_fleet_state",
     "encode_states",
+    "fleet_state_fields",
 ]
 
 MAX_STATE = 64 * 1024
@@ -172,7 +173,8 @@ class FleetState:
     The tick's scalars as in :class:`State`; ``robots`` the ids, in the order of every array:
     ``q`` (N, 5), ``xv`` (N, 3), ``theta`` ``w`` ``u`` (N, 4), ``xd`` ``xvd`` ``xad`` ``e``
     (N, 3), and per robot ``resets``, ``bridge``, ``fault``, ``fault_reason``, ``missed`` (N,).
-    ``message`` is the decoded wire message (:class:`FleetStateMessage`).
+    ``message`` is the decoded wire message (:class:`FleetStateMessage`, or the binary
+    encoding's :class:`twin.protocol.fleet_binary.FleetHeader`, which has no arrays).
     """
 
     message: Any
@@ -206,8 +208,8 @@ class FleetState:
             raise ProtocolError(f"robot {robot!r} is not in this fleet (server {self.message.server!r})") from None
         msg = self.message
         common = {name: getattr(msg, name) for name in SCALARS if name not in FLEET_PER_ROBOT}
-        return State(**common, robot=robot, **{name: getattr(msg, name)[i] for name in (*FLEET_PER_ROBOT,
-                                                                                       *STATE_ARRAYS)})
+        return State(**common, robot=robot, **{name: getattr(msg, name)[i] for name in FLEET_PER_ROBOT},
+                     **{name: tuple(self.arrays[name][i].tolist()) for name in STATE_ARRAYS})
 
 
 # -- encoding: plain lists, fast (5-10 us per robot with msgspec) ------------------------------------
@@ -233,10 +235,17 @@ def encode_states(robot_ids: Sequence[str], arrays: Mapping[str, np.ndarray],
 def _state_fields(n: int, arrays: Mapping[str, np.ndarray], per_robot: Mapping[str, Sequence[Any]] | None,
                   scalars: dict[str, Any]) -> tuple[dict[str, Any], dict[str, list], dict[str, list]]:
     """(head, per_robot, arrays) of :func:`encode_states`' arguments, checked, as JSON-ready lists."""
-    replay = bool(scalars.pop("replay", False))
+    head, per_robot_lists = _head(n, per_robot, scalars)
     lists = {}
     for name, (size, _) in STATE_ARRAYS.items():
         lists[name] = np.broadcast_to(np.asarray(arrays[name], dtype=float), (n, size)).tolist()
+    return head, per_robot_lists, lists
+
+
+def _head(n: int, per_robot: Mapping[str, Sequence[Any]] | None,
+          scalars: dict[str, Any]) -> tuple[dict[str, Any], dict[str, list]]:
+    """(head, per_robot) of :func:`encode_states`' arguments, checked, as JSON-ready values."""
+    replay = bool(scalars.pop("replay", False))
     per_robot = {name: np.asarray(values).tolist() for name, values in (per_robot or {}).items()}
     scalars = {**{k: v for k, v in _DEFAULTS.items() if k not in per_robot}, **scalars}
     expected = set(SCALARS) - {"schema"}
@@ -246,15 +255,26 @@ def _state_fields(n: int, arrays: Mapping[str, np.ndarray], per_robot: Mapping[s
     for name, values in per_robot.items():
         if len(values) != n:
             raise ValueError(f"encode_states: per_robot[{name!r}] needs {n} values, got {len(values)}")
-    return {"schema": SCHEMA_VERSION, **scalars, **({"replay": True} if replay else {})}, per_robot, lists
+    return {"schema": SCHEMA_VERSION, **scalars, **({"replay": True} if replay else {})}, per_robot
+
+
+def fleet_state_fields(server: str, robot_ids: Sequence[str], per_robot: Mapping[str, Sequence[Any]] | None,
+                       scalars: dict[str, Any]) -> dict[str, Any]:
+    """The fleet message's fields but its arrays, checked, JSON-ready: the tick's scalars,
+    ``server``, ``robots`` and every per-robot scalar as a list (one shared value repeated)."""
+    n = len(robot_ids)
+    head, per_robot_lists = _head(n, per_robot, dict(scalars))
+    for name in FLEET_PER_ROBOT:  # always one value per robot here
+        if name in head:
+            per_robot_lists[name] = [head.pop(name)] * n
+    return {**head, "server": server, "robots": list(robot_ids), **per_robot_lists}
 
 
 def encode_fleet_state(server: str, robot_ids: Sequence[str], arrays: Mapping[str, np.ndarray],
                        per_robot: Mapping[str, Sequence[Any]] | None = None, **scalars: Any) -> bytes:
     """The fleet message of one tick (``omnitwin/@fleet/<server>/state``): the arguments of
     :func:`encode_states`, every robot in one JSON document, arrays of shape (N, length)."""
-    head, per_robot, lists = _state_fields(len(robot_ids), arrays, per_robot, scalars)
-    for name in FLEET_PER_ROBOT:  # always one value per robot here
-        if name in head:
-            per_robot[name] = [head.pop(name)] * len(robot_ids)
-    return encode({**head, "server": server, "robots": list(robot_ids), **per_robot, **lists})
+    n = len(robot_ids)
+    lists = {name: np.broadcast_to(np.asarray(arrays[name], dtype=float), (n, size)).tolist()
+             for name, (size, _) in STATE_ARRAYS.items()}
+    return encode({**fleet_state_fields(server, robot_ids, per_robot, scalars), **lists})

@@ -220,9 +220,10 @@ class TwinClient:
                         maxlen: int = 1000) -> Subscription | StateStream:
         """Subscribe to ``omnitwin/@fleet/<server>/state`` (``server`` ``"*"`` for every server
         publishing one): every robot of a server in one :class:`~twin.protocol.FleetState` per
-        tick, from a server run with ``--state fleet`` or ``both``. Otherwise as :meth:`subscribe`."""
+        tick, from a server run with ``--state fleet`` or ``both``, in either encoding
+        (``--fleet-encoding``: :func:`twin.protocol.decode_fleet_state`). Otherwise as :meth:`subscribe`."""
         key = protocol.FLEET_STATE_ALL if server == "*" else protocol.fleet_state_key(server)
-        return self._subscribe(key, FleetState.from_json, callback, maxlen, lambda f: f.server)
+        return self._subscribe(key, protocol.decode_fleet_state, callback, maxlen, lambda f: f.server)
 
     def _subscribe(self, key: str, decode: Callable[[bytes], Any], callback: Callable[[Any], None] | None,
                    maxlen: int, stream_of: Callable[[Any], str]) -> Subscription | StateStream:

@@ -74,7 +74,8 @@ class ServerConfig:
     4096 ticks). State out: ``state_topics`` "robot" (``omnitwin/<id>/state``, one message
     per robot per tick), "fleet" (``omnitwin/@fleet/<name>/state``, one message per tick for
     every robot: for fleets too large to publish robot by robot) or "both"; ``name`` names the
-    server there.
+    server there; ``fleet_encoding`` is that message's encoding, "json" or "binary"
+    (:mod:`twin.protocol.fleet_binary`).
     """
 
     scenario: str = "table3"
@@ -107,6 +108,7 @@ class ServerConfig:
     publish_backlog: int = 65536
     state_topics: str = "robot"
     name: str = "twin"
+    fleet_encoding: str = "json"
 
     def __post_init__(self) -> None:
         def put(name: str, value: Any) -> None:
@@ -156,6 +158,9 @@ class ServerConfig:
         if self.state_topics not in protocol.STATE_TOPICS:
             raise ValueError(f"state_topics must be one of {', '.join(protocol.STATE_TOPICS)}, "
                              f"got {self.state_topics!r}")
+        if self.fleet_encoding not in protocol.FLEET_ENCODINGS:
+            raise ValueError(f"fleet_encoding must be one of {', '.join(protocol.FLEET_ENCODINGS)}, "
+                             f"got {self.fleet_encoding!r}")
         protocol.fleet_state_key(self.name)  # a valid name, or ProtocolError (a ValueError)
         for name in ("listen", "connect"):
             value = getattr(self, name)

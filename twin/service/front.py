@@ -64,13 +64,19 @@ class ZenohFront:
     """``twin`` on ``session`` (see the module docstring). :meth:`open`, then :meth:`close`.
 
     ``backlog`` is the number of robot states the publisher may hold (divided by the fleet's
-    size into ticks, between 2 and :data:`MAX_BACKLOG_TICKS`).
+    size into ticks, between 2 and :data:`MAX_BACKLOG_TICKS`); ``fleet_encoding`` the fleet
+    message's (JSON, or the binary one of :mod:`twin.protocol.fleet_binary`).
     """
 
     def __init__(self, twin: Twin, session: zenoh.Session, *, state_topics: str = "robot", name: str = "twin",
-                 backlog: int = 65536, command_timeout: float = 5.0, lossless: bool = False) -> None:
+                 backlog: int = 65536, command_timeout: float = 5.0, lossless: bool = False,
+                 fleet_encoding: str = "json") -> None:
         if state_topics not in protocol.STATE_TOPICS:
             raise ValueError(f"state_topics must be one of {', '.join(protocol.STATE_TOPICS)}, got {state_topics!r}")
+        if fleet_encoding not in protocol.FLEET_ENCODINGS:
+            raise ValueError(f"fleet_encoding must be one of {', '.join(protocol.FLEET_ENCODINGS)}, "
+                             f"got {fleet_encoding!r}")
+        self.fleet_encoding = fleet_encoding
         self.twin = twin
         self.session = session
         self.state_topics = state_topics
@@ -156,7 +162,7 @@ class ZenohFront:
 
     def _publish(self, snap: Snapshot) -> None:
         if self._fleet_publisher is not None:
-            self._fleet_publisher.put(encode_fleet_snapshot(snap, self.name, self.dropped))
+            self._fleet_publisher.put(encode_fleet_snapshot(snap, self.name, self.dropped, self.fleet_encoding))
         if self._publishers:
             for publisher, payload in zip(self._publishers, encode_snapshot(snap, self.dropped)):
                 publisher.put(payload)

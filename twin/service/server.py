@@ -175,6 +175,7 @@ class TwinServer:
                 raise ServerError(str(exc)) from None
             try:
                 self._front = ZenohFront(self, self._session, state_topics=cfg.state_topics, name=cfg.name,
+                                         fleet_encoding=cfg.fleet_encoding,
                                          backlog=cfg.publish_backlog, command_timeout=cfg.command_timeout).open()
                 if self.mode == "hardware":
                     self._hardware = HardwareMode(self._session, self.robot_ids, self._fleet.sim,

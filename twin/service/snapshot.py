@@ -66,9 +66,11 @@ def encode_snapshot(snap: Snapshot, dropped: int = 0) -> list[bytes]:
     return protocol.encode_states(snap.robot_ids, **_state_fields(snap, dropped), replay=snap.replay)
 
 
-def encode_fleet_snapshot(snap: Snapshot, server: str, dropped: int = 0) -> bytes:
-    """The fleet message at ``snap``, as published on ``omnitwin/@fleet/<server>/state``."""
-    return protocol.encode_fleet_state(server, snap.robot_ids, **_state_fields(snap, dropped))
+def encode_fleet_snapshot(snap: Snapshot, server: str, dropped: int = 0, encoding: str = "json") -> bytes:
+    """The fleet message at ``snap``, as published on ``omnitwin/@fleet/<server>/state``, in
+    ``encoding`` (one of :data:`twin.protocol.FLEET_ENCODINGS`)."""
+    encode = protocol.encode_fleet_state_binary if encoding == "binary" else protocol.encode_fleet_state
+    return encode(server, snap.robot_ids, **_state_fields(snap, dropped))
 
 
 def _state_fields(snap: Snapshot, dropped: int) -> dict[str, Any]:
