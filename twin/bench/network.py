@@ -18,7 +18,8 @@ in this process (two processes, as a user runs them):
   1 % of ticks overran, the server dropped no tick, and the first and last robot's states
   each arrived for at least 99 % of the ticks;
 - the same with ``--state fleet``: one message per tick for the whole fleet
-  (``omnitwin/@fleet/<name>/state``), every one of them decoded in Python by the subscriber.
+  (``omnitwin/@fleet/<name>/state``), every one of them decoded in Python by the subscriber,
+  in JSON and in the binary encoding (``--fleet-encoding binary``).
 
 ``run(report)`` calls ``report(name, value, unit)`` once per figure.
 """
@@ -46,7 +47,7 @@ __all__ = ["FLEETS", "run"]
 
 Report = Callable[[str, float, str], None]
 
-FLEETS = (1, 10, 100, 200, 300, 400, 600, 800, 1200, 1600, 2400, 3200)
+FLEETS = (1, 10, 100, 200, 300, 400, 600, 800, 1200, 1600, 2400, 3200, 4800, 6400, 9600, 12800)
 """Fleet sizes tried, in order, until one is not served in real time."""
 
 
@@ -117,7 +118,7 @@ class _Watcher:
         received = time.time()
         self.first.set()
         if self.recording:
-            fleet = protocol.FleetState.from_json(sample.payload.to_bytes())
+            fleet = protocol.decode_fleet_state(sample.payload.to_bytes())  # either encoding
             for robot, states in self.states.items():
                 states.append((received, fleet.state(robot)))
 
@@ -160,10 +161,12 @@ def _latency_and_jitter(report: Report, seconds: float) -> None:
     report("zenoh: step jitter p99, 1 robot", _pct(late, 99) * 1e3, "ms")
 
 
-def _fleet_trial(n: int, seconds: float, state: str = "robot") -> dict[str, Any]:
-    """Serve n robots at rate 1 for ``seconds``, publishing ``state`` topics; what happened."""
+def _fleet_trial(n: int, seconds: float, state: str = "robot", encoding: str = "json") -> dict[str, Any]:
+    """Serve n robots at rate 1 for ``seconds``, publishing ``state`` topics (the fleet's in
+    ``encoding``); what happened."""
     edges = ("robot0", f"robot{n - 1}")
-    with _Served(["--rate", "1", "--scenario", "table3", "--robots", str(n), "--state", state]) as served:
+    with _Served(["--rate", "1", "--scenario", "table3", "--robots", str(n), "--state", state,
+                  "--fleet-encoding", encoding]) as served:
         served.wait_ready(60)
         with open_session(connect=served.endpoint) as z:
             watcher = _Watcher(z, sorted(set(edges)), fleet=state == "fleet")
@@ -194,12 +197,13 @@ def _fleet_trial(n: int, seconds: float, state: str = "robot") -> dict[str, Any]
             "late_p99": _pct([s.late for s in states], 99)}
 
 
-def _largest_fleet(report: Report, seconds: float, fleets: Sequence[int], state: str = "robot") -> None:
+def _largest_fleet(report: Report, seconds: float, fleets: Sequence[int], state: str = "robot",
+                   encoding: str = "json") -> None:
     best: tuple[int, dict[str, Any]] | None = None
-    topics = "robot topics" if state == "robot" else "--state fleet"
+    topics = "robot topics" if state == "robot" else f"--state fleet, {encoding}"
     for n in fleets:
         for attempt in (1, 2):  # a failure is tried once more: other processes share the cores
-            trial = _fleet_trial(n, seconds, state)
+            trial = _fleet_trial(n, seconds, state, encoding)
             verdict = "in real time" if trial["ok"] else f"NOT in real time ({trial['why']})"
             report(f"zenoh: fleet of {n} at T = 20 ms, {topics}, {verdict} (try {attempt}): overruns "
                    f"{trial.get('overruns', math.nan):g} of {trial['ticks']:g} ticks, pace "
@@ -224,3 +228,4 @@ def run(report: Report, seconds: float = 3.0, fleets: Sequence[int] = FLEETS) ->
     _latency_and_jitter(report, seconds)
     _largest_fleet(report, seconds, fleets)
     _largest_fleet(report, seconds, fleets, state="fleet")
+    _largest_fleet(report, seconds, fleets, state="fleet", encoding="binary")
