@@ -17,6 +17,8 @@ in this process (two processes, as a user runs them):
   served in real time when simulated time kept pace with the wall clock (within 1 %), at most
   1 % of ticks overran, the server dropped no tick, and the first and last robot's states
   each arrived for at least 99 % of the ticks;
+- the fleet message of 1000 robots in each encoding: its size, the time to encode and to
+  decode it (what the server's publisher and a Python subscriber pay per tick);
 - the same with ``--state fleet``: one message per tick for the whole fleet
   (``omnitwin/@fleet/<name>/state``), every one of them decoded in Python by the subscriber,
   in JSON and in the binary encoding (``--fleet-encoding binary``).
@@ -197,6 +199,35 @@ def _fleet_trial(n: int, seconds: float, state: str = "robot", encoding: str = "
             "late_p99": _pct([s.late for s in states], 99)}
 
 
+def _fleet_encodings(report: Report, n: int = 1000, rounds: int = 7) -> None:
+    """The fleet message of n robots (a simulated fleet after 1 s of Table 3) in each encoding:
+    its size, and the median time to encode it and to decode it in Python, interleaved."""
+    from twin import sim
+
+    run = sim.run(sim.build("table3", n_robots=n), 1.0)
+    arrays = {name: getattr(run, name)[-1] for name in protocol.STATE_ARRAYS}
+    ids = [f"robot{i}" for i in range(n)]
+    scalars = dict(seq=50, k=50, t=1.0, wall=time.time(), period=0.02, running=True, clock="running", mode="ideal",
+                   rate=1.0, overruns=0, late=0.0, dropped=0)
+    encoders = {"json": protocol.encode_fleet_state, "binary": protocol.encode_fleet_state_binary}
+    times: dict[str, list[float]] = {f"{name} {what}": [] for name in encoders for what in ("encode", "decode")}
+    sizes = {}
+    for _ in range(rounds):
+        for name, encode in encoders.items():
+            start = time.perf_counter()
+            raw = encode("twin", ids, arrays, **scalars)
+            middle = time.perf_counter()
+            protocol.decode_fleet_state(raw)
+            times[f"{name} encode"].append(middle - start)
+            times[f"{name} decode"].append(time.perf_counter() - middle)
+            sizes[name] = len(raw)
+    for name in encoders:
+        report(f"zenoh: fleet message of {n} robots, {name}: size", sizes[name] / 1e3, "kB")
+        for what in ("encode", "decode"):
+            report(f"zenoh: fleet message of {n} robots, {name}: {what} (median of {rounds})",
+                   float(np.median(times[f"{name} {what}"])) * 1e3, "ms")
+
+
 def _largest_fleet(report: Report, seconds: float, fleets: Sequence[int], state: str = "robot",
                    encoding: str = "json") -> None:
     best: tuple[int, dict[str, Any]] | None = None
@@ -226,6 +257,7 @@ def run(report: Report, seconds: float = 3.0, fleets: Sequence[int] = FLEETS) ->
     """
     report("zenoh: load average over the last minute before these runs", os.getloadavg()[0], "")
     _latency_and_jitter(report, seconds)
+    _fleet_encodings(report)
     _largest_fleet(report, seconds, fleets)
     _largest_fleet(report, seconds, fleets, state="fleet")
     _largest_fleet(report, seconds, fleets, state="fleet", encoding="binary")
