@@ -81,7 +81,8 @@ def main() -> None:
     y = np.array([Counted(v) for v in s._state_array()[:, 0]], dtype=object)
     d = np.array([Counted(v) for v in s._desired_span(s.k, 1)[0, :, 0]], dtype=object)
     kp, kv = (g[:, 0].copy() for g in s._gain_columns)
-    u, e, work = np.empty(4, dtype=object), np.empty(3, dtype=object), np.empty((5, 12), dtype=object)
+    u, e = np.empty(4, dtype=object), np.empty(3, dtype=object)
+    work = np.empty((5, 12), dtype=object)  # RK4's scratch: k1 .. k4 and the stage state
     saved = compiled.math
     compiled.math = types.SimpleNamespace(cos=_trig("cos"), sin=_trig("sin"))  # this script's process only
     try:
@@ -92,7 +93,7 @@ def main() -> None:
         totals += COUNT
         COUNT.clear()
         compiled._integrate_one(k.plant, _plain(k.plant_constants[0]), y, u, 0.02, 1, frames, s._same_geometry, 0.5,
-                                work)
+                                *work)
         print(f"plant, 1 RK4 substep (4 stages): {_line(COUNT)}")
         totals += COUNT
         assert all(isinstance(v, Counted) for v in y), "a value escaped the count"
