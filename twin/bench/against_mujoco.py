@@ -6,7 +6,7 @@ load hits them alike); figures are medians over the rounds and ratios are of tho
 
 - The twin: the exact plant under the paper's controller, closed loop, 1 RK4 substep per
   20 ms period, compiled backend: one robot stepped a whole run per call (``simulate``,
-  ``--rate 0``) and one period per call (the real-time server), a fleet a simulated second
+  :func:`twin.sim.run`) and one period per call (the real-time server), a fleet a simulated second
   per call, on every core (the parallel kernel) and on one (the serial one).
 - MuJoCo: the robot driven open loop by the twin's recorded torques (no controller at all,
   which only flatters MuJoCo), at the MJCF's step (:data:`twin.assets.mjcf.TIMESTEP`), in

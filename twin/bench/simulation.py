@@ -56,7 +56,7 @@ def median_time(fn: Callable[[], object], number: int, repeat: int = 7) -> float
 
 def bench_model(report: Report, quick: bool = False) -> None:
     """One robot: forward and inverse model calls, a control step one call at a time (as the
-    server steps), and many periods per call (as ``simulate`` and ``--rate 0`` step)."""
+    server steps), and many periods per call (as ``simulate`` and :func:`twin.sim.run` step)."""
     model = PaperModel()
     rng = np.random.default_rng(0)
     q, xv, u, a = rng.normal(size=5), rng.normal(size=3), rng.normal(size=4) * 0.1, rng.normal(size=3)
@@ -84,7 +84,7 @@ def bench_model(report: Report, quick: bool = False) -> None:
 
 def bench_fleet(report: Report, quick: bool = False, substeps: int = 1) -> None:
     """Fleets stepped as one batch, one period per call (the server) and 50 per call (a
-    simulated second: ``simulate``, ``--rate 0``): time per robot-step and the real-time factor."""
+    simulated second, as ``simulate`` steps): time per robot-step and the real-time factor."""
     sizes = FLEET_SIZES[:-1] if quick else FLEET_SIZES
     runs = [(n_robots, "auto", 1) for n_robots in sizes] + [(n_robots, "auto", 50) for n_robots in sizes]
     runs.append((1000, "python", 1))
