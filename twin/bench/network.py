@@ -24,8 +24,11 @@ in this process (two processes, as a user runs them):
   served in real time when simulated time kept pace with the wall clock (within 1 %), at most
   1 % of ticks overran, the server dropped no tick, and the first and last robot's states
   each arrived for at least 99 % of the ticks;
+- the fleet message of 1000 robots in each encoding: its size, the time to encode and to
+  decode it (what the server's publisher and a Python subscriber pay per tick);
 - the same with ``--state fleet``: one message per tick for the whole fleet
-  (``omnitwin/@fleet/<name>/state``), every one of them decoded in Python by the subscriber.
+  (``omnitwin/@fleet/<name>/state``), every one of them decoded in Python by the subscriber,
+  in JSON and in the binary encoding (``--fleet-encoding binary``).
 
 ``run(report)`` calls ``report(name, value, unit)`` once per figure.
 """
@@ -54,7 +57,7 @@ __all__ = ["FLEETS", "run"]
 
 Report = Callable[[str, float, str], None]
 
-FLEETS = (1, 10, 100, 200, 300, 400, 600, 800, 1200, 1600, 2400, 3200)
+FLEETS = (1, 10, 100, 200, 300, 400, 600, 800, 1200, 1600, 2400, 3200, 4800, 6400, 9600, 12800)
 """Fleet sizes tried, in order, until one is not served in real time."""
 
 
@@ -127,7 +130,7 @@ class _Watcher:
         received = time.time()
         self.first.set()
         if self.recording:
-            fleet = protocol.FleetState.from_json(sample.payload.to_bytes())
+            fleet = protocol.decode_fleet_state(sample.payload.to_bytes())  # either encoding
             for robot, states in self.states.items():
                 states.append((received, fleet.state(robot)))
 
@@ -209,10 +212,12 @@ def _secure_against_open(report: Report, seconds: float, rounds: int = 3) -> Non
                        _pct(samples[what], q) * 1e3, "ms")
 
 
-def _fleet_trial(n: int, seconds: float, state: str = "robot") -> dict[str, Any]:
-    """Serve n robots at rate 1 for ``seconds``, publishing ``state`` topics; what happened."""
+def _fleet_trial(n: int, seconds: float, state: str = "robot", encoding: str = "json") -> dict[str, Any]:
+    """Serve n robots at rate 1 for ``seconds``, publishing ``state`` topics (the fleet's in
+    ``encoding``); what happened."""
     edges = ("robot0", f"robot{n - 1}")
-    with _Served(["--rate", "1", "--scenario", "table3", "--robots", str(n), "--state", state]) as served:
+    with _Served(["--rate", "1", "--scenario", "table3", "--robots", str(n), "--state", state,
+                  "--fleet-encoding", encoding]) as served:
         served.wait_ready(60)
         with open_session(connect=served.endpoint) as z:
             watcher = _Watcher(z, sorted(set(edges)), fleet=state == "fleet")
@@ -243,12 +248,42 @@ def _fleet_trial(n: int, seconds: float, state: str = "robot") -> dict[str, Any]
             "late_p99": _pct([s.late for s in states], 99)}
 
 
-def _largest_fleet(report: Report, seconds: float, fleets: Sequence[int], state: str = "robot") -> None:
+def _fleet_encodings(report: Report, n: int = 1000, rounds: int = 7) -> None:
+    """The fleet message of n robots (a simulated fleet after 1 s of Table 3) in each encoding:
+    its size, and the median time to encode it and to decode it in Python, interleaved."""
+    from twin import sim
+
+    run = sim.run(sim.build("table3", n_robots=n), 1.0)
+    arrays = {name: getattr(run, name)[-1] for name in protocol.STATE_ARRAYS}
+    ids = [f"robot{i}" for i in range(n)]
+    scalars = dict(seq=50, k=50, t=1.0, wall=time.time(), period=0.02, running=True, clock="running", mode="ideal",
+                   rate=1.0, overruns=0, late=0.0, dropped=0)
+    encoders = {"json": protocol.encode_fleet_state, "binary": protocol.encode_fleet_state_binary}
+    times: dict[str, list[float]] = {f"{name} {what}": [] for name in encoders for what in ("encode", "decode")}
+    sizes = {}
+    for _ in range(rounds):
+        for name, encode in encoders.items():
+            start = time.perf_counter()
+            raw = encode("twin", ids, arrays, **scalars)
+            middle = time.perf_counter()
+            protocol.decode_fleet_state(raw)
+            times[f"{name} encode"].append(middle - start)
+            times[f"{name} decode"].append(time.perf_counter() - middle)
+            sizes[name] = len(raw)
+    for name in encoders:
+        report(f"zenoh: fleet message of {n} robots, {name}: size", sizes[name] / 1e3, "kB")
+        for what in ("encode", "decode"):
+            report(f"zenoh: fleet message of {n} robots, {name}: {what} (median of {rounds})",
+                   float(np.median(times[f"{name} {what}"])) * 1e3, "ms")
+
+
+def _largest_fleet(report: Report, seconds: float, fleets: Sequence[int], state: str = "robot",
+                   encoding: str = "json") -> None:
     best: tuple[int, dict[str, Any]] | None = None
-    topics = "robot topics" if state == "robot" else "--state fleet"
+    topics = "robot topics" if state == "robot" else f"--state fleet, {encoding}"
     for n in fleets:
         for attempt in (1, 2):  # a failure is tried once more: other processes share the cores
-            trial = _fleet_trial(n, seconds, state)
+            trial = _fleet_trial(n, seconds, state, encoding)
             verdict = "in real time" if trial["ok"] else f"NOT in real time ({trial['why']})"
             report(f"zenoh: fleet of {n} at T = 20 ms, {topics}, {verdict} (try {attempt}): overruns "
                    f"{trial.get('overruns', math.nan):g} of {trial['ticks']:g} ticks, pace "
@@ -272,5 +307,7 @@ def run(report: Report, seconds: float = 3.0, fleets: Sequence[int] = FLEETS) ->
     report("zenoh: load average over the last minute before these runs", os.getloadavg()[0], "")
     _latency_and_jitter(report, seconds)
     _secure_against_open(report, seconds)
+    _fleet_encodings(report)
     _largest_fleet(report, seconds, fleets)
     _largest_fleet(report, seconds, fleets, state="fleet")
+    _largest_fleet(report, seconds, fleets, state="fleet", encoding="binary")

@@ -1,9 +1,14 @@
 """Compiled kernels for the simulator's hot loop: the same equations, compiled with Numba.
 
-:mod:`twin.sim.simulation` steps a robot, or a fleet, through two kernels per sampling period:
+:mod:`twin.sim.simulation` steps a robot, or a fleet, through these kernels:
 
 - :func:`control`: the resolved acceleration controller (Eqs 33-35) on its model, and
-- :func:`integrate`: the plant's equations of motion over one period by RK4.
+- :func:`integrate`: the plant's equations of motion over one period by RK4, one call of
+  each per period when something outside needs the state between periods (the server);
+- :func:`periods`: both, for n periods in one call (``simulate``, :func:`twin.sim.run`,
+  ``Simulation.step(n)``), the Python around the kernels paid once per call instead of once
+  per period; :func:`periods_parallel` is the same loop over robots spread over Numba's
+  threads (fleets), each robot getting the same bits.
 
 They add no equation of their own. Numba compiles the very functions that the Python and
 NumPy paths run (:func:`twin.model.kinematics.frame_from_trig`, :func:`twin.model.control.reference_acceleration`,
@@ -14,8 +19,8 @@ Model constants travel as a NumPy record array (:func:`constants`), one record w
 robot shares its parameters or one per robot. Compiled code is cached on disk, in a
 directory named after the hash of the sources it is built from (``OMNITWIN_CACHE_DIR``, else
 ``$XDG_CACHE_HOME/omnitwin`` or ``~/.cache/omnitwin``), so an edited model is never served
-from a stale cache; the first use on a new machine compiles for some seconds (7 s here), later processes
-load in well under a second. ``python -m twin.sim.compiled`` (run by scripts/setup.sh) compiles
+from a stale cache; the first use on a new machine compiles for some tens of seconds (30 s of CPU time here),
+later processes load in well under a second. ``python -m twin.sim.compiled`` (run by scripts/setup.sh) compiles
 ahead of time.
 """
 
@@ -44,7 +49,8 @@ from twin.model.exact import ExactModel
 from twin.model.paper import PaperModel
 from twin.model.params import RobotParams
 
-__all__ = ["CONSTANTS", "KINDS", "cache_dir", "constants", "control", "ensure_ready", "integrate", "kind", "warm_up"]
+__all__ = ["CONSTANTS", "KINDS", "RECORD", "cache_dir", "constants", "control", "ensure_ready", "integrate", "kind",
+           "periods", "periods_parallel", "warm_up"]
 
 # Model classes the kernels know, by the integer that selects them inside compiled code.
 # Subclasses are not compiled: they may override any method.
@@ -143,8 +149,103 @@ def _rates(plant, K, f, y, u, out):
     out[8], out[9], out[10], out[11] = w
 
 
-def _jit(fn):
-    return numba.njit(cache=True, error_model="numpy", nogil=True)(fn)
+@register_jitable(inline="always")
+def _control_one(model, K, y, d, kp, kv, limit, u, e):
+    """Eqs 33-35 for one robot at state y: torques into u (clamped to +-limit), error into e;
+    returns the caster frames at y for K's steering axes."""
+    err, a = _control.reference_acceleration(y, d[0:3], d[3:6], d[6:9], kp, kv)
+    f = _frame(K, y)
+    if model == _PAPER:
+        torques = _paper.paper_torques(K.platform, K.paper1, K.paper2, f, y[7], a[0], a[1], a[2])
+    else:
+        torques = _exact.exact_torques(K.platform, K.exact1, K.exact2, f, y[7], a[0], a[1], a[2])
+    for j in range(4):
+        u[j] = min(max(torques[j], -limit), limit)
+    e[0], e[1], e[2] = err
+    return f
+
+
+@register_jitable
+def _integrate_one(plant, K, y, u, h, n, f0, first, limit, k1, k2, k3, k4, stage):
+    """n RK4 steps of h [s] of one robot's state y, in place, torques u held (clamped to
+    +-limit in place); f0: the plant's caster frames at y, used for the first stage if
+    ``first``; k1 .. k4, stage: (12,) scratch (the four stages and the stage state)."""
+    for j in range(4):
+        u[j] = min(max(u[j], -limit), limit)
+    for step in range(n):  # twin.sim._rk4, term by term
+        f = f0 if first and step == 0 else _frame(K, y)
+        _rates(plant, K, f, y, u, k1)
+        for j in range(12):
+            stage[j] = y[j] + 0.5 * h * k1[j]
+        _rates(plant, K, _frame(K, stage), stage, u, k2)
+        for j in range(12):
+            stage[j] = y[j] + 0.5 * h * k2[j]
+        _rates(plant, K, _frame(K, stage), stage, u, k3)
+        for j in range(12):
+            stage[j] = y[j] + h * k3[j]
+        _rates(plant, K, _frame(K, stage), stage, u, k4)
+        for j in range(12):
+            y[j] = y[j] + h / 6.0 * (k1[j] + 2.0 * (k2[j] + k3[j]) + k4[j])
+
+
+@register_jitable
+def _robot_periods(i, plant, Kps, model, Kcs, Y, D, KP, KV, h, substeps, limit, same, out):
+    """Robot i's n = D.shape[0] periods of :func:`_periods_serial` (its column of Y, D, KP,
+    KV, out and its constants, or the shared ones when they have one)."""
+    n, record = D.shape[0], out.shape[0] > 0
+    Kp = Kps[0 if Kps.shape[0] == 1 else i]
+    Kc = Kcs[0 if Kcs.shape[0] == 1 else i]
+    kp = KP[:, 0 if KP.shape[1] == 1 else i]
+    kv = KV[:, 0 if KV.shape[1] == 1 else i]
+    di = 0 if D.shape[2] == 1 else i
+    k1, k2, k3, k4, stage = np.empty(12), np.empty(12), np.empty(12), np.empty(12), np.empty(12)
+    y, u, e = Y[:, i].copy(), np.empty(4), np.empty(3)
+    for k in range(n):
+        f = _control_one(model, Kc, y, D[k, :, di], kp, kv, limit, u, e)
+        if record:
+            fp = f if same else _frame(Kp, y)
+            w = _kinematics.wheel_rates_from_frame(Kp.geometry, fp[4], fp[5], fp[8], fp[9])
+            for j in range(12):
+                out[k, j, i] = y[j]
+            for j in range(4):
+                out[k, 12 + j, i] = w[j]
+                out[k, 16 + j, i] = u[j]
+            for j in range(3):
+                out[k, 20 + j, i] = e[j]
+        _integrate_one(plant, Kp, y, u, h, substeps, f, same, limit, k1, k2, k3, k4, stage)
+    Y[:, i] = y
+
+
+def _periods_serial(plant, Kps, model, Kcs, Y, D, KP, KV, h, substeps, limit, same, out):
+    """n = D.shape[0] sampling periods of control (Eqs 33-35) and plant (RK4) for every robot,
+    in place: the same arithmetic, in the same order, as :func:`control` then
+    :func:`integrate` once per period.
+
+    plant, model: :data:`KINDS` codes; Kps, Kcs: their :func:`constants`, (1,) or (N,); Y: state
+    (12, N); D: desired values (n, 9, 1) or (n, 9, N) [pose; velocity; acceleration] at each
+    instant; KP, KV: gains (3, 1) or (3, N); h: RK4 step [s], ``substeps`` per period; ``same``:
+    the controller's steering axes are the plant's (its caster frames serve the first RK4
+    stage). out: (n, 23, N) receives at each instant, before its period is
+    stepped, y (12), wheel rates w (4) [rad/s], torques u (4) [N m] and error e (3) (its first
+    dimension 0: nothing is recorded).
+    """
+    for i in range(Y.shape[1]):
+        _robot_periods(i, plant, Kps, model, Kcs, Y, D, KP, KV, h, substeps, limit, same, out)
+
+
+def _periods_parallel(plant, Kps, model, Kcs, Y, D, KP, KV, h, substeps, limit, same, out):
+    """:func:`_periods_serial` with the loop over robots spread over Numba's threads. Robots are
+    independent and each runs the same code on its own column, so each gets the same bits."""
+    for i in numba.prange(Y.shape[1]):
+        _robot_periods(np.int64(i), plant, Kps, model, Kcs, Y, D, KP, KV, h, substeps, limit, same, out)
+
+
+RECORD = 23
+"""Values :func:`periods` records per robot and instant: y (12), w (4), u (4), e (3)."""
+
+
+def _jit(fn, parallel=False):
+    return numba.njit(cache=True, error_model="numpy", nogil=True, parallel=parallel)(fn)
 
 
 _saved_cache_dir = numba.config.CACHE_DIR
@@ -165,25 +266,9 @@ try:
             K = Ks[0 if Ks.shape[0] == 1 else i]
             y[:] = Y[:, i]
             u[:] = U[:, 0 if U.shape[1] == 1 else i]
-            for j in range(4):
-                u[j] = min(max(u[j], -limit), limit)
-            for step in range(n):  # twin.sim._rk4, term by term
-                if first and step == 0:
-                    f = (F[0, i], F[1, i], F[2, i], F[3, i], F[4, i], F[5, i], F[6, i], F[7, i], F[8, i], F[9, i])
-                else:
-                    f = _frame(K, y)
-                _rates(plant, K, f, y, u, k1)
-                for j in range(12):
-                    stage[j] = y[j] + 0.5 * h * k1[j]
-                _rates(plant, K, _frame(K, stage), stage, u, k2)
-                for j in range(12):
-                    stage[j] = y[j] + 0.5 * h * k2[j]
-                _rates(plant, K, _frame(K, stage), stage, u, k3)
-                for j in range(12):
-                    stage[j] = y[j] + h * k3[j]
-                _rates(plant, K, _frame(K, stage), stage, u, k4)
-                for j in range(12):
-                    y[j] = y[j] + h / 6.0 * (k1[j] + 2.0 * (k2[j] + k3[j]) + k4[j])
+            c = i if first else 0  # without ``first``, F may be a placeholder of one column
+            f = (F[0, c], F[1, c], F[2, c], F[3, c], F[4, c], F[5, c], F[6, c], F[7, c], F[8, c], F[9, c])
+            _integrate_one(plant, K, y, u, h, n, f, first, limit, k1, k2, k3, k4, stage)
             Y[:, i] = y
 
     @_jit
@@ -196,23 +281,22 @@ try:
         or (3, N). F (10, N) receives the caster frames at Y for the model's steering axes
         (the plant's too, when it has the same L1 and L2: :func:`integrate` then reuses them).
         """
+        u, e = np.empty(4), np.empty(3)
         for i in range(Y.shape[1]):
             K = Ks[0 if Ks.shape[0] == 1 else i]
-            y = Y[:, i]
             d = D[:, 0 if D.shape[1] == 1 else i]
             kp = KP[:, 0 if KP.shape[1] == 1 else i]
             kv = KV[:, 0 if KV.shape[1] == 1 else i]
-            e, a = _control.reference_acceleration(y, d[0:3], d[3:6], d[6:9], kp, kv)
-            f = _frame(K, y)
+            f = _control_one(model, K, Y[:, i], d, kp, kv, limit, u, e)
             for j in range(10):
                 F[j, i] = f[j]
-            if model == _PAPER:
-                u = _paper.paper_torques(K.platform, K.paper1, K.paper2, f, y[7], a[0], a[1], a[2])
-            else:
-                u = _exact.exact_torques(K.platform, K.exact1, K.exact2, f, y[7], a[0], a[1], a[2])
             for j in range(4):
-                U[j, i] = min(max(u[j], -limit), limit)
-            E[0, i], E[1, i], E[2, i] = e
+                U[j, i] = u[j]
+            for j in range(3):
+                E[j, i] = e[j]
+
+    periods = _jit(_periods_serial)
+    periods_parallel = _jit(_periods_parallel, parallel=True)
 finally:
     numba.config.CACHE_DIR = _saved_cache_dir
 
@@ -242,6 +326,10 @@ def warm_up() -> float:
     for code in KINDS.values():
         control(code, Ks, Y, np.zeros((9, 1)), one, one, np.empty((4, 1)), np.empty((3, 1)), F, 0.5)
         integrate(code, Ks, Y, np.zeros((4, 1)), 0.02, 1, F, True, 0.5)
+        for kernel in (periods, periods_parallel):
+            for same in (True, False):
+                kernel(code, Ks, code, Ks, Y, np.zeros((1, 9, 1)), one, one, 0.02, 1, 0.5, same,
+                       np.empty((1, RECORD, 1)))
     return time.perf_counter() - start
 
 
