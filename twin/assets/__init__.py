@@ -1,6 +1,8 @@
-"""The robot as files: meshes of the platform, casters and wheels (GLB), built from its parameters.
+"""The robot as files: meshes of the platform, casters and wheels (GLB) and a URDF, built from
+its parameters.
 
-:mod:`twin.assets.meshes` builds them; ``omnitwin assets`` writes them into ``assets/``.
+:mod:`twin.assets.meshes` builds the meshes, :mod:`twin.assets.urdf` the URDF; ``omnitwin
+assets`` writes them into ``assets/``.
 """
 
 from twin.assets.meshes import (
@@ -21,6 +23,7 @@ from twin.assets.meshes import (
     wheel_centres,
     write,
 )
+from twin.assets.urdf import urdf, write_urdf
 
 __all__ = [
     "AUX_WHEEL_RADIUS",
@@ -36,7 +39,9 @@ __all__ = [
     "platform_underside",
     "reach",
     "steering_axis",
+    "urdf",
     "wheel",
     "wheel_centres",
     "write",
+    "write_urdf",
 ]
