@@ -26,6 +26,7 @@ from twin.cli._common import (
     input_file,
     load_params,
     non_negative,
+    number,
     origin,
     output_file,
     port,
@@ -37,6 +38,7 @@ from twin.cli._common import (
 )
 from twin.hardware.board import BoardParams
 from twin.infra import DEFAULT_ENDPOINT, SECURE_ENDPOINT, SecurityError
+from twin.ros import RosConfig
 from twin.service import HardwareConfig, ServerConfig
 
 log = logging.getLogger(__name__)
@@ -62,6 +64,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     z.add_argument("--name", default="twin", type=robot_id,
                    help="this server's name in omnitwin/@fleet/<name>/state (default: twin)")
     add_secure_options(z, None)
+    r = p.add_argument_group("ROS 2 (docs/ros2.md)")
+    r.add_argument("--ros", action="store_true",
+                   help="serve each robot as ROS 2 node /<id>/omnitwin on rmw_zenoh's wire format: odom, joint_states, "
+                        "robot_description, /tf; cmd_vel drives it")
+    r.add_argument("--ros-domain", type=number(0, 232, integer=True), default=0, metavar="N",
+                   help="the ROS domain id (ROS_DOMAIN_ID; default: 0)")
+    r.add_argument("--ros-clock", action="store_true",
+                   help="publish /clock (the simulated time) and stamp every ROS message with it (for use_sim_time)")
     t = p.add_argument_group("twin")
     t.add_argument("--robots", type=count, default=1, metavar="N", help="robots served, ids robot0... (default: 1)")
     t.add_argument("--robot-ids", type=robot_ids, metavar="A,B,...",
@@ -130,6 +140,7 @@ def _config(args: argparse.Namespace) -> ServerConfig:
             period=args.period, substeps=args.substeps, rate=rate, paused=args.paused, duration=args.duration,
             listen=listen, connect=args.connect, zenoh_config=args.zenoh_config, state_topics=args.state,
             name=args.name, mode=args.mode, lockstep=args.lockstep, hardware=hardware, secure=args.secure,
+            ros=RosConfig(args.ros_domain, args.ros_clock) if args.ros else None,
         )
     except (OSError, ValueError, SecurityError) as exc:
         raise CommandError(str(exc)) from None

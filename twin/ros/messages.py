@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -37,6 +38,7 @@ __all__ = [
     "JOINTS",
     "TYPES",
     "TYPESTORE",
+    "Tick",
     "base_frame",
     "clock",
     "dds_type_name",
@@ -74,6 +76,22 @@ wheels in the state's order [r1, l1, r2, l2]."""
 _T = TYPESTORE.types
 
 
+@dataclass(frozen=True)
+class Tick:
+    """One robot's numbers at one tick, as the messages read them: a :class:`twin.protocol.State`
+    or this (from a snapshot's arrays, or a recording's rows), the same fields and units."""
+
+    robot: str
+    q: Sequence[float]
+    xv: Sequence[float]
+    theta: Sequence[float]
+    w: Sequence[float]
+    u: Sequence[float]
+
+
+Robot = State | Tick
+
+
 def odom_frame(robot: str) -> str:
     return f"{robot}/odom"
 
@@ -101,7 +119,7 @@ def _vector(x: float, y: float, z: float) -> Any:
     return _T["geometry_msgs/msg/Vector3"](x=float(x), y=float(y), z=float(z))
 
 
-def body_twist(state: State) -> tuple[float, float, float]:
+def body_twist(state: Robot) -> tuple[float, float, float]:
     """The platform's velocity in its own frame: (vx [m/s], vy [m/s], wz [rad/s])."""
     phi = state.q[2]
     xd, yd, phid = state.xv
@@ -109,7 +127,7 @@ def body_twist(state: State) -> tuple[float, float, float]:
     return c * xd + s * yd, -s * xd + c * yd, phid
 
 
-def odometry(state: State, seconds: float) -> Any:
+def odometry(state: Robot, seconds: float) -> Any:
     """``nav_msgs/msg/Odometry`` of ``state``: pose in ``<id>/odom``, twist in ``<id>/base_link``,
     stamped ``seconds``. The covariances are zero: the twin knows its state exactly."""
     x, y, phi = state.q[:3]
@@ -124,13 +142,13 @@ def odometry(state: State, seconds: float) -> Any:
         twist=_T["geometry_msgs/msg/TwistWithCovariance"](twist=twist, covariance=zeros.copy()))
 
 
-def steering_rates(state: State, params: RobotParams) -> tuple[float, float]:
+def steering_rates(state: Robot, params: RobotParams) -> tuple[float, float]:
     """The casters' absolute turning rates phi_i' [rad/s] from the wheel rates (rolling without slip)."""
     wr1, wl1, wr2, wl2 = state.w
     return (params.r1 * (wr1 - wl1) / (2 * params.d1), params.r2 * (wr2 - wl2) / (2 * params.d2))
 
 
-def joint_state(state: State, params: RobotParams, seconds: float) -> Any:
+def joint_state(state: Robot, params: RobotParams, seconds: float) -> Any:
     """``sensor_msgs/msg/JointState`` of the :data:`JOINTS` (names prefixed ``<id>/`` like the frames)."""
     phi, phi1, phi2 = state.q[2:5]
     rate1, rate2 = steering_rates(state, params)
@@ -146,7 +164,7 @@ def _wrap(angle: float) -> float:
     return (angle + math.pi) % (2 * math.pi) - math.pi
 
 
-def tf_message(states: Sequence[State], seconds: float) -> Any:
+def tf_message(states: Sequence[Robot], seconds: float) -> Any:
     """``tf2_msgs/msg/TFMessage``: ``<id>/odom`` to ``<id>/base_link`` for every state."""
     transforms = []
     for state in states:

@@ -12,8 +12,8 @@ Followed from the sources of ros2/rmw_zenoh (docs/ros2.md names the commits):
   *mangled*: every ``/`` becomes ``%`` (so ``/robot0`` is ``%robot0`` and the root ``%``);
 - the QoS part: reliability, durability, history kind ``,`` depth, deadline s ``,`` ns,
   lifespan s ``,`` ns, liveliness kind ``,`` lease s ``,`` ns, the groups joined by ``:``, each
-  value written only where it differs from rmw_zenoh's default (reliable, transient local,
-  keep last 42, durations unset, automatic liveliness), e.g. ``::,:,:,:,,`` for the default;
+  value written only where it differs from rmw_zenoh's default (reliable, volatile, keep last
+  42, durations unset, automatic liveliness), e.g. ``::,10:,:,:,,`` for keep last 10;
 - the session id as rmw_zenoh prints it: the id's bytes from the most significant, each in hex
   without a leading zero;
 - the publisher's GID: XXH3-128 of its liveliness key, the low 64 bits then the high 64 bits,
@@ -86,7 +86,7 @@ class QoS:
     """A ROS 2 QoS profile, as rmw_zenoh writes it into a liveliness token (durations as (s, ns))."""
 
     reliability: int = RELIABLE
-    durability: int = TRANSIENT_LOCAL
+    durability: int = VOLATILE
     history: int = KEEP_LAST
     depth: int = 42
     deadline: tuple[int, int] = (0, 0)
@@ -135,7 +135,9 @@ class QoS:
 
 
 DEFAULT_QOS = QoS()
-"""rmw_zenoh's default profile (rmw_zenoh_cpp/src/detail/qos.cpp)."""
+"""rmw_zenoh's default profile (rmw_zenoh_cpp/src/detail/qos.cpp; volatile since its releases of
+2025, where the commit of 2024 had transient local: tokens captured from ROS 2 Jazzy write
+``::,10:,:,:,,`` for a volatile keep-last-10 topic and ``:1:,1:,:,:,,`` for ``/tf_static``)."""
 
 
 @dataclass(frozen=True)

@@ -14,6 +14,7 @@ from twin.model.control import Gains
 from twin.model.limits import Envelope, check_period
 from twin.model.models import MODELS
 from twin.model.params import RobotParams
+from twin.ros.config import RosConfig
 from twin.service.hardware_mode import HardwareConfig
 from twin.sim import scenario as find_scenario
 
@@ -77,7 +78,8 @@ class ServerConfig:
     4096 ticks). State out: ``state_topics`` "robot" (``omnitwin/<id>/state``, one message
     per robot per tick), "fleet" (``omnitwin/@fleet/<name>/state``, one message per tick for
     every robot: for fleets too large to publish robot by robot) or "both"; ``name`` names the
-    server there.
+    server there. ``ros``: also serve every robot as a ROS 2 node on rmw_zenoh's wire format
+    (:class:`twin.ros.RosConfig`; not with ``secure``, whose rules cover the twin's own keys only).
     """
 
     scenario: str = "table3"
@@ -111,6 +113,7 @@ class ServerConfig:
     publish_backlog: int = 65536
     state_topics: str = "robot"
     name: str = "twin"
+    ros: RosConfig | None = None
 
     def __post_init__(self) -> None:
         def put(name: str, value: Any) -> None:
@@ -161,6 +164,11 @@ class ServerConfig:
             raise ValueError(f"state_topics must be one of {', '.join(protocol.STATE_TOPICS)}, "
                              f"got {self.state_topics!r}")
         protocol.fleet_state_key(self.name)  # a valid name, or ProtocolError (a ValueError)
+        if self.ros is not None and not isinstance(self.ros, RosConfig):
+            raise ValueError(f"ros: a twin.ros.RosConfig or None, got {self.ros!r}")
+        if self.ros is not None and self.secure is not None:
+            raise ValueError("ros: the secure profile's access rules cover the twin's own keys only, not ROS 2's; "
+                             "serve ROS 2 without --secure")
         if self.secure is not None and not isinstance(self.secure, Identity):
             put("secure", load_identity(self.secure, "server"))  # SecurityError (a RuntimeError) naming the file
         if self.secure is not None and self.secure.role != "server":

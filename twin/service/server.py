@@ -155,6 +155,7 @@ class TwinServer:
         self._thread: threading.Thread | None = None
         self._session: zenoh.Session | None = None
         self._front: ZenohFront | None = None
+        self._ros: Any = None  # a twin.ros.node.RosNode with config.ros
         self._dropped = 0
         self.error: BaseException | None = None
 
@@ -180,6 +181,10 @@ class TwinServer:
                 if self.mode == "hardware":
                     self._hardware = HardwareMode(self._session, self.robot_ids, self._fleet.sim,
                                                   cfg.hardware or HardwareConfig(), cfg.lockstep)
+                if cfg.ros is not None:
+                    from twin.ros.node import RosNode  # rosbags and the URDF: only when asked
+
+                    self._ros = RosNode(self, self._session, cfg.ros).open()
             except BaseException:
                 self._close_zenoh()
                 self._done.set()
@@ -202,6 +207,9 @@ class TwinServer:
         self._done.set()
 
     def _close_zenoh(self) -> None:
+        if self._ros is not None:
+            self._ros.close()
+            self._ros = None
         if self._hardware is not None:
             self._hardware.close()
             self._hardware = None
@@ -228,6 +236,11 @@ class TwinServer:
         """The server's open Zenoh session (None before :meth:`start`, after :meth:`stop`, or
         without Zenoh), e.g. to record the bridge's traffic beside the states."""
         return self._session
+
+    @property
+    def ros(self) -> Any:
+        """The :class:`twin.ros.node.RosNode` serving ROS 2 (``config.ros``), else None."""
+        return self._ros
 
     @property
     def running(self) -> bool:

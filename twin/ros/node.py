@@ -1,0 +1,220 @@
+"""Each robot of a twin as a ROS 2 node on rmw_zenoh's wire format (:mod:`twin.ros.rmw`), on the
+twin's own Zenoh session: no bridge process, no ROS installation.
+
+Robot ``<id>`` is node ``omnitwin`` in namespace ``/<id>`` of ROS domain ``domain``. It publishes
+``/<id>/odom``, ``/<id>/joint_states`` and ``/<id>/robot_description`` (the URDF, transient
+local: an advanced publisher's cache answers a late subscriber), all robots share ``/tf``, and with
+``clock`` the twin publishes ``/clock`` (its simulated time; every stamp is then simulated time,
+else the tick's wall time). It subscribes to ``/<id>/cmd_vel``: each Twist becomes a ``velocity``
+command on the twin's usual command path (``twin.submit``), so it is checked, bounded and
+refused exactly like one from Zenoh; a Twist that does not decode, or carries an attachment
+that is not rmw_zenoh's, is dropped and counted (``bad_messages``), and never reaches the twin.
+
+Publishing runs on a thread of its own with a bounded backlog (the oldest ticks dropped and
+counted in ``dropped``), so ROS never slows the twin's loop.
+"""
+
+from __future__ import annotations
+
+import collections
+import logging
+import math
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import zenoh
+import zenoh.ext
+
+from twin.assets import urdf
+from twin.infra import Declarations
+from twin.model import RobotParams
+from twin.ros import messages as msg
+from twin.ros.config import RosConfig
+from twin.ros.rmw import BEST_EFFORT, TRANSIENT_LOCAL, Attachment, Entity, QoS, topic_key, zid_string
+
+__all__ = ["NODE_NAME", "QOS", "RosNode"]
+
+log = logging.getLogger(__name__)
+
+NODE_NAME = "omnitwin"
+BACKLOG_TICKS = 64
+
+
+QOS = {  # what the usual ROS 2 publishers and subscribers of these topics declare
+    "odom": QoS(depth=10),
+    "joint_states": QoS(depth=10),
+    "tf": QoS(depth=100),
+    "clock": QoS(reliability=BEST_EFFORT, depth=1),
+    "robot_description": QoS(durability=TRANSIENT_LOCAL, depth=1),
+    "cmd_vel": QoS(depth=10),
+}
+
+
+class _Publisher:
+    """A Zenoh publisher with rmw_zenoh's liveliness token and attachments. A transient-local
+    topic is, as in rmw_zenoh, an advanced publisher whose cache (its last ``depth`` samples)
+    answers late subscribers' history queries."""
+
+    def __init__(self, declared: Declarations, entity: Entity, domain: int) -> None:
+        assert entity.topic is not None and entity.typename is not None
+        self.key = topic_key(domain, entity.topic, entity.typename)
+        if entity.qos.durability == TRANSIENT_LOCAL:
+            self.publisher = declared.add(zenoh.ext.declare_advanced_publisher(
+                declared.session, self.key, encoding=zenoh.Encoding.ZENOH_BYTES,
+                cache=zenoh.ext.CacheConfig(entity.qos.depth), sample_miss_detection=zenoh.ext.MissDetectionConfig(),
+                publisher_detection=True))
+        else:
+            self.publisher = declared.publisher(self.key, encoding=zenoh.Encoding.ZENOH_BYTES)
+        self.gid = entity.gid
+        self.sequence = 0
+        declared.token(entity.key)
+
+    def put(self, payload: bytes) -> None:
+        self.sequence += 1
+        attachment = Attachment(self.sequence, time.time_ns(), self.gid).to_bytes()
+        self.publisher.put(payload, attachment=attachment)
+
+
+class RosNode:
+    """The ROS 2 side of ``twin`` (a :class:`twin.service.interface.Twin`) on ``session``.
+    :meth:`open`, then :meth:`close` (before the session is closed)."""
+
+    def __init__(self, twin: Any, session: zenoh.Session, config: RosConfig | None = None,
+                 submit: Callable[[str, str, dict[str, float]], Any] | None = None) -> None:
+        self.twin, self.session, self.config = twin, session, config or RosConfig()
+        self.submit = submit or twin.submit
+        self.robot_ids = list(twin.robot_ids)
+        self.params = {rid: RobotParams.from_dict(twin.info(rid).get("plant", {}).get("params", {}))
+                       for rid in self.robot_ids}
+        self.bad_messages = 0
+        self.dropped = 0
+        self.commands = 0
+        self._declared = Declarations(session)
+        self._publishers: dict[tuple[str, str], _Publisher] = {}
+        self._descriptions: dict[str, bytes] = {}
+        self._backlog: collections.deque[Any] = collections.deque()
+        self._cond = threading.Condition()
+        self._closing = False
+        self._thread = threading.Thread(target=self._publish_loop, name="omnitwin-ros", daemon=True)
+        self._zid = zid_string(session.info.zid())
+
+    # -- lifecycle ---------------------------------------------------------------------------
+
+    def entities(self) -> list[Entity]:
+        """Every node, publisher and subscription this twin declares (what its tokens name)."""
+        found, d = [], self.config.domain
+        topics = ["odom", "joint_states", "robot_description", "tf", *(["clock"] if self.config.clock else []),
+                  "cmd_vel"]
+        ids = iter(range(2**31))  # one counter for the session, as rmw_zenoh's context keeps
+        for rid in self.robot_ids:
+            node = next(ids)
+            found.append(Entity(d, self._zid, node, node, "NN", f"/{rid}", NODE_NAME))
+            for name in topics:
+                topic = f"/{name}" if name in ("tf", "clock") else f"/{rid}/{name}"
+                kind = "MS" if name == "cmd_vel" else "MP"
+                found.append(Entity(d, self._zid, node, next(ids), kind, f"/{rid}", NODE_NAME, topic=topic,
+                                    typename=msg.TYPES[name], qos=QOS[name]))
+        return found
+
+    def open(self) -> RosNode:
+        d = self._declared
+        try:
+            for entity in self.entities():
+                if entity.kind == "NN":
+                    d.token(entity.key)
+                    continue
+                rid, name = entity.namespace.strip("/"), entity.topic.rsplit("/", 1)[-1]  # type: ignore[union-attr]
+                if entity.kind == "MS":
+                    d.token(entity.key)
+                    d.add(self.session.declare_subscriber(topic_key(self.config.domain, entity.topic, entity.typename),
+                                                          self._twist_handler(rid)))
+                elif name in ("tf", "clock") and rid != self.robot_ids[0]:
+                    d.token(entity.key)  # every node announces it; the first robot's publisher carries it
+                else:
+                    self._publishers[(rid, name)] = _Publisher(d, entity, self.config.domain)
+            for rid in self.robot_ids:
+                text = urdf(self.params[rid], name=rid)
+                self._descriptions[rid] = msg.serialize(msg.robot_description(text))
+                self._publishers[(rid, "robot_description")].put(self._descriptions[rid])
+        except BaseException:
+            d.close()
+            raise
+        self._thread.start()
+        self.twin.add_observer(self._on_snapshot)
+        return self
+
+    def close(self) -> None:
+        self.twin.remove_observer(self._on_snapshot)
+        with self._cond:
+            self._closing = True
+            self._cond.notify_all()
+        if self._thread.is_alive():
+            self._thread.join(2.0)
+        self._declared.close()
+
+    # -- in ----------------------------------------------------------------------------------
+
+    def _twist_handler(self, rid: str) -> Callable[[zenoh.Sample], None]:
+        def on_twist(sample: zenoh.Sample) -> None:
+            try:
+                if sample.attachment is not None:
+                    Attachment.parse(sample.attachment.to_bytes())
+                twist = msg.deserialize(sample.payload.to_bytes(), msg.TYPES["cmd_vel"])
+                vx, vy, wz = msg.twist_velocity(twist)
+            except Exception as exc:  # hostile bytes: rosbags raises many kinds; none may reach the twin
+                self.bad_messages += 1
+                log.warning("ros: /%s/cmd_vel: dropped a message that is not a Twist: %s", rid, exc)
+                return
+            self.commands += 1
+            self.submit(rid, "velocity", {"vx": vx, "vy": vy, "wz": wz}).add_done_callback(
+                lambda fut: self._refused(rid, fut))
+
+        return on_twist
+
+    def _refused(self, rid: str, fut: Any) -> None:
+        reply = fut.result()
+        if not reply.get("ok", False):
+            log.warning("ros: /%s/cmd_vel refused: %s", rid, reply.get("error"))
+
+    # -- out ---------------------------------------------------------------------------------
+
+    def _on_snapshot(self, snapshot: Any) -> None:
+        with self._cond:
+            if len(self._backlog) >= BACKLOG_TICKS:
+                self._backlog.popleft()
+                self.dropped += 1
+            self._backlog.append(snapshot)
+            self._cond.notify_all()
+
+    def _publish_loop(self) -> None:
+        while True:
+            with self._cond:
+                while not self._backlog and not self._closing:
+                    self._cond.wait()
+                if self._closing:
+                    return
+                snap = self._backlog.popleft()
+            try:
+                self.publish(snap)
+            except zenoh.ZError as exc:  # the session is closing under us
+                log.debug("ros: publish failed: %s", exc)
+                return
+
+    def publish(self, snap: Any) -> None:
+        """Put one tick's messages (the publisher thread calls this for every snapshot)."""
+        s = snap.sample
+        seconds = snap.t if self.config.clock else snap.wall
+        ticks = [msg.Tick(rid, s.q[i], s.xv[i], s.theta[i], s.w[i], s.u[i]) for i, rid in enumerate(snap.robot_ids)]
+        for tick in ticks:
+            if (tick.robot, "odom") not in self._publishers or not np.all(np.isfinite(tick.q)):
+                continue
+            self._publishers[(tick.robot, "odom")].put(msg.serialize(msg.odometry(tick, seconds)))
+            self._publishers[(tick.robot, "joint_states")].put(
+                msg.serialize(msg.joint_state(tick, self.params[tick.robot], seconds)))
+        first = self.robot_ids[0]
+        self._publishers[(first, "tf")].put(msg.serialize(msg.tf_message(ticks, seconds)))
+        if self.config.clock and math.isfinite(snap.t):
+            self._publishers[(first, "clock")].put(msg.serialize(msg.clock(snap.t)))
