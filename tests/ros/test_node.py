@@ -28,7 +28,8 @@ JAZZY_KEYS = {
                     "RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0",
     "/robot0/joint_states": "0/robot0/joint_states/sensor_msgs::msg::dds_::JointState_/"
                             "RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e",
-    "/tf": "0/tf/tf2_msgs::msg::dds_::TFMessage_/RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087",
+    "/tf": "0/tf/tf2_msgs::msg::dds_::TFMessage_/"
+           "RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087",
     "/robot0/robot_description": "0/robot0/robot_description/std_msgs::msg::dds_::String_/"
                                  "RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18",
     "/robot0/cmd_vel": "0/robot0/cmd_vel/geometry_msgs::msg::dds_::Twist_/"
@@ -96,7 +97,7 @@ def test_the_key_expressions_are_rmw_zenohs(ros_twin):
 
 
 def test_every_publication_is_the_twins_state_of_its_tick(ros_twin):
-    server, _, capture = ros_twin
+    _, _, capture = ros_twin
     p = RobotParams()
     for robot in ("robot0", "robot1"):
         odom_key = JAZZY_KEYS["/robot0/odom"].replace("robot0", robot)
@@ -146,7 +147,7 @@ def test_every_publication_is_the_twins_state_of_its_tick(ros_twin):
 
 
 def test_attachments_are_rmw_zenohs_and_name_their_publisher(ros_twin):
-    server, session, capture = ros_twin
+    _, session, capture = ros_twin
     entities = {e.topic: e for e in map(Entity.parse, tokens(session, "@ros2_lv/0/**")) if e.kind == "MP"}
     key = JAZZY_KEYS["/robot0/odom"]
     wait_for(lambda: len(capture.on(key)) >= 10, timeout=20, what="10 odometry messages")
@@ -159,7 +160,7 @@ def test_attachments_are_rmw_zenohs_and_name_their_publisher(ros_twin):
 
 
 def test_the_liveliness_tokens_name_nodes_topics_types_and_qos(ros_twin):
-    server, session, capture = ros_twin
+    _, session, _ = ros_twin
     zid = format(int(str(session.info.zid()), 16), "x")  # only to show the listener is another session
     found = [Entity.parse(k) for k in tokens(session, "@ros2_lv/0/**")]
     nodes = {(e.namespace, e.node) for e in found if e.kind == "NN"}
