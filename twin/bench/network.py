@@ -16,6 +16,9 @@ in this process (two processes, as a user runs them):
   ``operator`` client (``rate`` with the factor the server already has: the server applies
   commands as they arrive, between ticks, and replies once applied, so this is the wire both
   ways, the decoding and bounds checks, and the wake-up of the server's loop);
+- ROS 2 (``--ros``, docs/ros2.md) against without, for 1 and 100 robots, in alternating runs:
+  the server process's CPU time per tick (its loop and its publisher threads together) and
+  how late ticks start;
 - the largest fleet served in real time at T = 20 ms: fleets of growing size, each served for a
   few seconds to a subscriber of ``omnitwin/*/state`` (a Zenoh ring buffer: every state
   crosses the loopback link, but Python does not touch them, so the client's own speed does
@@ -209,6 +212,43 @@ def _secure_against_open(report: Report, seconds: float, rounds: int = 3) -> Non
                        _pct(samples[what], q) * 1e3, "ms")
 
 
+def _cpu_seconds(pid: int) -> float:
+    """User plus system CPU time of process ``pid`` so far [s] (Linux /proc)."""
+    fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _ros_cost(report: Report, seconds: float, fleets: Sequence[int] = (1, 100)) -> None:
+    """The server with ``--ros`` against without, side by side: CPU per tick and lateness."""
+    for n in fleets:
+        figures: dict[bool, dict[str, list[float]]] = {ros: {"cpu": [], "late": [], "overruns": []}
+                                                       for ros in (False, True)}
+        for ros in (False, True, False, True):  # alternate: both see the same machine load
+            args = ["--rate", "1", "--scenario", "table3", "--robots", str(n), *(["--ros"] if ros else [])]
+            with _Served(args) as served:
+                served.wait_ready(60)
+                with open_session(connect=served.endpoint) as z:
+                    watcher = _Watcher(z)
+                    if not watcher.first.wait(30):
+                        raise RuntimeError(f"no state received from a fleet of {n}")
+                    time.sleep(1.0)
+                    cpu0 = _cpu_seconds(served.proc.pid)
+                    watcher.window(seconds)
+                    cpu1 = _cpu_seconds(served.proc.pid)
+            states = [s for _, s in watcher.states["robot0"]]
+            if len(states) < 2:
+                raise RuntimeError(f"{len(states)} states received from a fleet of {n}")
+            ticks = states[-1].seq - states[0].seq + 1
+            figures[ros]["cpu"].append((cpu1 - cpu0) / ticks)
+            figures[ros]["late"] += [s.late for s in states]
+            figures[ros]["overruns"].append(float(states[-1].overruns - states[0].overruns))
+        for ros, f in figures.items():
+            label = f"{'with' if ros else 'without'} --ros"
+            report(f"ros: {n} robot(s) at T = 20 ms {label}: server CPU per tick (median of 2 windows), overruns "
+                   f"{sum(f['overruns']):g}", float(np.median(f["cpu"])) * 1e3, "ms")
+            report(f"ros: {n} robot(s) at T = 20 ms {label}: tick start late p99", _pct(f["late"], 99) * 1e3, "ms")
+
+
 def _fleet_trial(n: int, seconds: float, state: str = "robot") -> dict[str, Any]:
     """Serve n robots at rate 1 for ``seconds``, publishing ``state`` topics; what happened."""
     edges = ("robot0", f"robot{n - 1}")
@@ -272,5 +312,6 @@ def run(report: Report, seconds: float = 3.0, fleets: Sequence[int] = FLEETS) ->
     report("zenoh: load average over the last minute before these runs", os.getloadavg()[0], "")
     _latency_and_jitter(report, seconds)
     _secure_against_open(report, seconds)
+    _ros_cost(report, seconds)
     _largest_fleet(report, seconds, fleets)
     _largest_fleet(report, seconds, fleets, state="fleet")
