@@ -33,11 +33,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     i.add_argument("dir", type=folder, metavar="DIR", help="the folder to write (made if missing)")
     i.add_argument("--robots", type=robot_ids, default=["robot0"], metavar="A,B,...",
                    help="robots that get bridge-<id> and controller-<id> certificates (default: robot0)")
-    i.add_argument("--hosts", type=hosts, metavar="H,...",
-                   help="names and addresses the server and router are reached by (default: localhost, 127.0.0.1, "
-                        "::1; add e.g. twin,router for containers)")
-    i.add_argument("--days", type=number(1, 3650, integer=True), default=365,
-                   help="days each role's certificate is valid (default: 365; the CA: ten years)")
+    _certificate_options(i)
     i.add_argument("--force", action="store_true", help="replace an existing CA (every old certificate stops working)")
     i.add_argument("--keep", action="store_true",
                    help="leave a folder that already has a CA as it is, if it holds every role asked for (for "
@@ -51,11 +47,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.add_argument("dir", type=existing_folder, metavar="DIR", help="the certificate folder (omnitwin secure init)")
     r.add_argument("--role", type=role, action="append", required=True, dest="roles", metavar="ROLE",
                    help="a role to issue, repeatable")
-    r.add_argument("--hosts", type=hosts, metavar="H,...",
-                   help="for server and router: the names and addresses they are reached by (default: localhost, "
-                        "127.0.0.1, ::1)")
-    r.add_argument("--days", type=number(1, 3650, integer=True), default=365,
-                   help="days the certificates are valid (default: 365)")
+    _certificate_options(r)
     r.set_defaults(func=reissue)
 
     c = actions.add_parser("config", help="print the Zenoh JSON5 config a role joins with",
@@ -78,6 +70,14 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="write the certificate paths as another machine or a container sees DIR (e.g. /certs)")
     c.add_argument("--out", type=output_file(".json5", ".json"), metavar="FILE", help="write to FILE instead")
     c.set_defaults(func=config)
+
+
+def _certificate_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--hosts", type=hosts, metavar="H,...",
+                        help="names and addresses the server and router are reached by (default: localhost, "
+                             "127.0.0.1, ::1; add e.g. twin,router for containers)")
+    parser.add_argument("--days", type=number(1, 3650, integer=True), default=365,
+                        help="days each role's certificate is valid (default: 365; the CA: ten years)")
 
 
 def init(args: argparse.Namespace) -> int:

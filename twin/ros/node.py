@@ -16,10 +16,8 @@ counted in ``dropped``), so ROS never slows the twin's loop.
 
 from __future__ import annotations
 
-import collections
 import logging
 import math
-import threading
 import time
 from collections.abc import Callable
 from typing import Any
@@ -30,6 +28,7 @@ import zenoh.ext
 
 from twin.assets import urdf
 from twin.infra import Declarations
+from twin.infra.backlog import Backlog
 from twin.model import RobotParams
 from twin.ros import messages as msg
 from twin.ros.config import RosConfig
@@ -90,15 +89,11 @@ class RosNode:
         self.params = {rid: RobotParams.from_dict(twin.info(rid).get("plant", {}).get("params", {}))
                        for rid in self.robot_ids}
         self.bad_messages = 0
-        self.dropped = 0
         self.commands = 0
         self._declared = Declarations(session)
         self._publishers: dict[tuple[str, str], _Publisher] = {}
         self._descriptions: dict[str, bytes] = {}
-        self._backlog: collections.deque[Any] = collections.deque()
-        self._cond = threading.Condition()
-        self._closing = False
-        self._thread = threading.Thread(target=self._publish_loop, name="omnitwin-ros", daemon=True)
+        self._backlog: Backlog[Any] = Backlog(BACKLOG_TICKS, self.publish, "omnitwin-ros")
         self._zid = zid_string(session.info.zid())
 
     # -- lifecycle ---------------------------------------------------------------------------
@@ -142,18 +137,19 @@ class RosNode:
         except BaseException:
             d.close()
             raise
-        self._thread.start()
-        self.twin.add_observer(self._on_snapshot)
+        self._backlog.start()
+        self.twin.add_observer(self._backlog.push)
         return self
 
     def close(self) -> None:
-        self.twin.remove_observer(self._on_snapshot)
-        with self._cond:
-            self._closing = True
-            self._cond.notify_all()
-        if self._thread.is_alive():
-            self._thread.join(2.0)
+        self.twin.remove_observer(self._backlog.push)
+        self._backlog.close()
         self._declared.close()
+
+    @property
+    def dropped(self) -> int:
+        """Ticks dropped because ROS publishing fell behind, since the node opened."""
+        return self._backlog.dropped
 
     # -- in ----------------------------------------------------------------------------------
 
@@ -180,28 +176,6 @@ class RosNode:
             log.warning("ros: /%s/cmd_vel refused: %s", rid, reply.get("error"))
 
     # -- out ---------------------------------------------------------------------------------
-
-    def _on_snapshot(self, snapshot: Any) -> None:
-        with self._cond:
-            if len(self._backlog) >= BACKLOG_TICKS:
-                self._backlog.popleft()
-                self.dropped += 1
-            self._backlog.append(snapshot)
-            self._cond.notify_all()
-
-    def _publish_loop(self) -> None:
-        while True:
-            with self._cond:
-                while not self._backlog and not self._closing:
-                    self._cond.wait()
-                if self._closing:
-                    return
-                snap = self._backlog.popleft()
-            try:
-                self.publish(snap)
-            except zenoh.ZError as exc:  # the session is closing under us
-                log.debug("ros: publish failed: %s", exc)
-                return
 
     def publish(self, snap: Any) -> None:
         """Put one tick's messages (the publisher thread calls this for every snapshot)."""

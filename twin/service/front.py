@@ -31,9 +31,7 @@ The front does not own the session: whoever opened it closes it, after :meth:`Ze
 
 from __future__ import annotations
 
-import collections
 import logging
-import math
 import threading
 import time
 from collections.abc import Callable
@@ -42,6 +40,7 @@ import zenoh
 
 from twin import protocol
 from twin.infra import Declarations, ReplyPool, reply
+from twin.infra.backlog import Backlog
 from twin.service.interface import Twin
 from twin.service.snapshot import Snapshot, encode_fleet_snapshot, encode_snapshot
 
@@ -78,17 +77,13 @@ class ZenohFront:
         self.command_timeout = command_timeout
         self.lossless = lossless
         self.robot_ids = list(twin.robot_ids)
-        self._backlog: collections.deque[Snapshot] = collections.deque()
-        self._capacity = min(MAX_BACKLOG_TICKS, max(2, backlog // len(self.robot_ids)))
-        self._cond = threading.Condition()
-        self._closing = False
-        self.dropped = 0
+        self._backlog = Backlog(min(MAX_BACKLOG_TICKS, max(2, backlog // len(self.robot_ids))), self._publish,
+                                "omnitwin-publish", lossless)
         self._declared = Declarations(session)
         self._publishers: list[zenoh.Publisher] = []
         self._fleet_publisher: zenoh.Publisher | None = None
         self._replies = ReplyPool(protocol.encode_reply, name="omnitwin-reply")
         self._served = set(self.robot_ids)
-        self._thread = threading.Thread(target=self._publish_loop, name="omnitwin-publish", daemon=True)
         self._query_threads: list[threading.Thread] = []
 
     def open(self) -> ZenohFront:
@@ -110,18 +105,14 @@ class ZenohFront:
             raise
         for thread in self._query_threads:
             thread.start()
-        self._thread.start()
-        self.twin.add_observer(self._on_snapshot)
+        self._backlog.start()
+        self.twin.add_observer(self._backlog.push)
         return self
 
     def close(self) -> None:
         """Publish what is left (for at most a second), answer pending queries, undeclare it all."""
-        self.twin.remove_observer(self._on_snapshot)
-        with self._cond:
-            self._closing = True
-            self._cond.notify_all()
-        if self._thread.is_alive():
-            self._thread.join(2.0)
+        self.twin.remove_observer(self._backlog.push)
+        self._backlog.close(flush=1.0)
         self._declared.close()  # ends the query threads: their channels close
         for thread in self._query_threads:
             thread.join(2.0)
@@ -129,30 +120,10 @@ class ZenohFront:
 
     # -- state out ------------------------------------------------------------------------
 
-    def _on_snapshot(self, snapshot: Snapshot) -> None:
-        with self._cond:
-            if self.lossless:
-                while len(self._backlog) >= self._capacity and not self._closing:
-                    self._cond.wait()
-            elif len(self._backlog) >= self._capacity:
-                self._backlog.popleft()
-                self.dropped += 1
-            self._backlog.append(snapshot)
-            self._cond.notify_all()
-
-    def _publish_loop(self) -> None:
-        flush_until = math.inf
-        while True:
-            with self._cond:
-                while not self._backlog and not self._closing:
-                    self._cond.wait()
-                if self._closing:
-                    flush_until = min(flush_until, time.monotonic() + 1.0)
-                if not self._backlog or time.monotonic() >= flush_until:
-                    return
-                snap = self._backlog.popleft()
-                self._cond.notify_all()
-            self._publish(snap)
+    @property
+    def dropped(self) -> int:
+        """Ticks dropped because the publisher fell behind, since the front opened."""
+        return self._backlog.dropped
 
     def _publish(self, snap: Snapshot) -> None:
         if self._fleet_publisher is not None:
