@@ -7,9 +7,9 @@ numerically.
 
 - :class:`Table2` and :class:`Table3` are the paper's Section 6 trajectories, as its tables
   give them (desired velocities; positions are their integrals from the start pose).
-- :class:`Circle`, :class:`FigureEight`, :class:`Spin`, :class:`Line` and
-  :class:`Waypoints` are a small library; all start at rest or ramp their speed in smoothly,
-  with continuous acceleration.
+- :class:`Circle`, :class:`FigureEight`, :class:`Spin`, :class:`Line`, :class:`Waypoints`
+  and :class:`Move` (point to point) are a small library; all start at rest or ramp their
+  speed in smoothly, with continuous acceleration.
 
 :func:`make` builds any of them by name from keyword parameters, with validation; a
 trajectory's parameters are its dataclass fields (:func:`parameters` lists them).
@@ -40,6 +40,7 @@ __all__ = [
     "Desired",
     "FigureEight",
     "Line",
+    "Move",
     "Spin",
     "Table2",
     "Table3",
@@ -469,6 +470,59 @@ class Line(Waypoints):
         return d
 
 
+QUINTIC_SPEED = 1.875
+"""Peak of s'(u) for the quintic s(u) = 10 u^3 - 15 u^4 + 6 u^5 (at u = 1/2): a move of D in T
+peaks at 1.875 D / T."""
+QUINTIC_ACCELERATION = 10 / math.sqrt(3)
+"""Peak of |s''(u)| of the same quintic (at u = 1/2 -+ sqrt(3)/6): 5.774 D / T^2."""
+
+
+@dataclass(frozen=True)
+class Move(Trajectory):
+    """A point-to-point move from (``x0``, ``y0``, ``phi0``) to (``x1``, ``y1``, ``phi1``), from rest
+    to rest along the straight line, on the quintic s(u) = 10 u^3 - 15 u^4 + 6 u^5 (u = t / T):
+    position, velocity and acceleration are continuous, and zero velocity and acceleration at both
+    ends. T is the shortest time that keeps the peak speed within ``speed``, the peak turn rate
+    within ``yaw_rate`` and the peak acceleration within ``acceleration`` (at least 0.5 s); after
+    T the pose holds. The viewer's click-to-go sends one from the robot's pose to the point clicked.
+    """
+
+    name: ClassVar[str] = "move"
+    x0: float = _position(0.0, "start x")
+    y0: float = _position(0.0, "start y")
+    phi0: float = _angle(0.0, "start posture")
+    x1: float = _position(1.0, "target x")
+    y1: float = _position(0.0, "target y")
+    phi1: float = _angle(0.0, "target posture")
+    speed: float = _param(0.2, "peak speed", "m/s", 0.0, at_most=SPEED_MAX)
+    yaw_rate: float = _param(0.5, "peak turn rate", "rad/s", 0.0, at_most=TURN_RATE_MAX)
+    acceleration: float = _param(0.5, "peak acceleration", "m/s^2", 0.0, at_most=ACCELERATION_MAX)
+
+    MIN_DURATION: ClassVar[float] = 0.5
+
+    @property
+    def duration(self) -> float:
+        """T [s]: see the class docstring."""
+        distance = math.hypot(self.x1 - self.x0, self.y1 - self.y0)
+        return max(QUINTIC_SPEED * distance / self.speed, QUINTIC_SPEED * abs(self.phi1 - self.phi0) / self.yaw_rate,
+                   math.sqrt(QUINTIC_ACCELERATION * distance / self.acceleration), self.MIN_DURATION)
+
+    @property
+    def nominal_duration(self) -> float:  # type: ignore[override]
+        return self.duration
+
+    def _evaluate(self, t):
+        T = self.duration
+        u = np.clip(t / T, 0.0, 1.0)
+        moving = (t > 0.0) & (t < T)
+        s = u**3 * (10 - 15 * u + 6 * u * u)
+        ds = np.where(moving, 30 * u * u * (1 - u) ** 2 / T, 0.0)
+        dds = np.where(moving, 60 * u * (1 - u) * (1 - 2 * u) / (T * T), 0.0)
+        start = np.array([self.x0, self.y0, self.phi0])
+        delta = np.array([self.x1, self.y1, self.phi1]) - start
+        return start + s[..., None] * delta, ds[..., None] * delta, dds[..., None] * delta
+
+
 @dataclass(frozen=True)
 class Anchored(Trajectory):
     """Another trajectory started at time ``t0`` from pose ``origin`` [x, y, phi].
@@ -501,7 +555,7 @@ class Anchored(Trajectory):
 
 
 TRAJECTORIES: dict[str, type[Trajectory]] = {
-    cls.name: cls for cls in (Table2, Table3, Circle, FigureEight, Line, Spin, Waypoints)
+    cls.name: cls for cls in (Table2, Table3, Circle, FigureEight, Line, Spin, Waypoints, Move)
 }
 
 

@@ -34,6 +34,7 @@ from twin.protocol.commands import (
     SetParams,
     SetRate,
     SetTrajectory,
+    SetVelocity,
     Step,
     decode_command,
 )
@@ -143,6 +144,7 @@ __all__ = [
     "SetParams",
     "SetRate",
     "SetTrajectory",
+    "SetVelocity",
     "State",
     "Step",
     "TorqueMessage",

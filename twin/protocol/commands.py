@@ -27,6 +27,7 @@ from twin.model import trajectory as trajectories
 from twin.model.control import KP_MAX, KV_MAX
 from twin.model.limits import ANGLE_MAX, SPEED_MAX, TURN_RATE_MAX, WORKSPACE
 from twin.model.params import RANGES, RobotParams
+from twin.model.velocity import DEADMAN_MAX, DEADMAN_MIN
 from twin.protocol.wire import ProtocolError, bounded, decode, encode, integer
 
 __all__ = [
@@ -47,6 +48,7 @@ __all__ = [
     "SetParams",
     "SetRate",
     "SetTrajectory",
+    "SetVelocity",
     "Step",
     "decode_command",
 ]
@@ -186,6 +188,30 @@ class SetRate(Command, frozen=True):
                              f"got {self.factor!r}")
 
 
+class SetVelocity(Command, frozen=True):
+    """Drive one robot at a platform velocity in its own frame (docs/model.md section 1: X
+    forward, towards steering axis 1; Y to the left): ``vx``, ``vy`` [m/s], ``wz`` = phi'
+    [rad/s], the platform speed hypot(vx, vy) at most the speed limit. Puts the robot in
+    velocity mode from where it is; the velocity is reached smoothly (acceleration and jerk
+    limited per axis, :mod:`twin.model.velocity`). With no further velocity command for
+    ``deadman`` seconds of simulated time (default the server's, ``serve --deadman``) the robot
+    is brought smoothly to rest. A trajectory command puts it back in trajectory mode."""
+
+    verb: ClassVar[str] = "velocity"
+    vx: Speed = 0.0
+    vy: Speed = 0.0
+    wz: TurnRate = 0.0
+    deadman: Annotated[float, Meta(ge=DEADMAN_MIN, le=DEADMAN_MAX,
+                                   description="seconds without a velocity command before the robot is brought to "
+                                               "rest [s]; default the server's")] | None = None
+
+    def __post_init__(self) -> None:
+        speed = math.hypot(self.vx, self.vy)
+        if speed > SPEED_MAX:
+            raise ValueError(f"vx, vy: the platform speed hypot(vx, vy) must be at most {SPEED_MAX:g} m/s, "
+                             f"got {speed:.6g}")
+
+
 ModelName = Literal["exact", "paper"]
 
 
@@ -269,7 +295,8 @@ def _trajectory_command(message: Struct) -> SetTrajectory:
 
 
 VERBS: dict[str, type] = {
-    cls.verb: cls for cls in (Pause, Resume, Step, Reset, SetTrajectory, SetGains, SetParams, SetRate, SetModel)
+    cls.verb: cls for cls in (Pause, Resume, Step, Reset, SetTrajectory, SetVelocity, SetGains, SetParams, SetRate,
+                               SetModel)
 }
 """Every command verb and its command type."""
 WIRE_TYPES: dict[str, Any] = {verb: (TrajectoryMessage if cls is SetTrajectory else cls) for verb, cls in VERBS.items()}

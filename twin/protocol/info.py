@@ -12,7 +12,7 @@ import msgspec
 from msgspec import Meta, Struct
 
 from twin.protocol.keys import STATE_TOPICS
-from twin.protocol.state import CLOCKS
+from twin.protocol.state import CLOCKS, MOTIONS
 from twin.protocol.wire import SCHEMA_VERSION, ProtocolError, decode
 
 __all__ = ["MAX_INFO", "Info", "ModelInfo", "decode_info"]
@@ -61,7 +61,11 @@ class Info(Struct, frozen=True, kw_only=True):
     overruns: Annotated[int, Meta(ge=0)] = 0
     gains: GainsInfo | None = None
     trajectory: Annotated[dict[_Text, Any],
-                          Meta(description="{name, its parameters, frame, t0 [s], origin [x, y, phi]}")] | None = None
+                          Meta(description="{name, its parameters, frame, t0 [s], origin [x, y, phi]}; in velocity "
+                                           "mode {name: velocity, vx, vy, wz, deadman, t0, origin}")] | None = None
+    motion: Annotated[Literal[MOTIONS], Meta(description="trajectory: the trajectory command's reference; velocity: "
+                                                         "velocity commands (trajectory then says which)")
+                      ] = "trajectory"
     initial: InitialInfo | None = None
     keys: Annotated[dict[_Text, _Text], Meta(description="this robot's keys (fleet_state among them when published)")
                     ] = {}

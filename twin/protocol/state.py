@@ -30,6 +30,7 @@ __all__ = [
     "CLOCKS",
     "FLEET_PER_ROBOT",
     "MAX_STATE",
+    "MOTIONS",
     "SCALARS",
     "STATE_ARRAYS",
     "STATE_TOPICS",
@@ -51,6 +52,8 @@ COUNT_MAX = 2**53
 """Largest tick or sampling-instant count (exact in a double)."""
 CLOCKS = ("running", "paused", "stepping")
 BRIDGE_STATUSES = ("none", "ok", "hold", "watchdog", "late", "lost")
+MOTIONS = ("trajectory", "velocity")
+"""Where a robot's reference comes from: a trajectory command, or velocity commands."""
 
 STATE_ARRAYS: dict[str, tuple[int, str]] = {name: (spec.size, spec.description) for name, spec in TICK_ARRAYS.items()}
 """Per-robot arrays of a state message: name -> (length, description)."""
@@ -99,6 +102,11 @@ SCALARS: dict[str, _Scalar] = {
     "fault_reason": _Scalar(Annotated[str, Meta(max_length=256)], "why the robot is faulted ('' when it is not)", "",
                             True),
     "missed": _Scalar(_Count, "hardware mode: periods the bridge missed its deadline, since start", 0, True),
+    "motion": _Scalar(Literal[MOTIONS],
+                      "what the robot's reference comes from: 'trajectory' (the trajectory command's) or 'velocity' "
+                      "(velocity commands, shaped; docs/protocol.md 'Velocity mode')", "trajectory", True),
+    "deadman": _Scalar(bool, "velocity mode: no velocity command for the deadman time, so the robot is being brought "
+                             "to rest (or is at rest); false in trajectory mode", False, True),
 }
 """The tick's scalar fields, in order, with their types, meanings and (for the optional ones)
 the values they take when left out (ideal mode, or recordings made before they existed)."""
@@ -171,7 +179,8 @@ class FleetState:
 
     The tick's scalars as in :class:`State`; ``robots`` the ids, in the order of every array:
     ``q`` (N, 5), ``xv`` (N, 3), ``theta`` ``w`` ``u`` (N, 4), ``xd`` ``xvd`` ``xad`` ``e``
-    (N, 3), and per robot ``resets``, ``bridge``, ``fault``, ``fault_reason``, ``missed`` (N,).
+    (N, 3), and per robot ``resets``, ``bridge``, ``fault``, ``fault_reason``, ``missed``,
+    ``motion``, ``deadman`` (N,).
     ``message`` is the decoded wire message (:class:`FleetStateMessage`).
     """
 
@@ -221,7 +230,7 @@ def encode_states(robot_ids: Sequence[str], arrays: Mapping[str, np.ndarray],
     (length,), shared by every robot); ``scalars`` gives every field of :data:`SCALARS` but
     ``schema``, one value for every robot, and ``per_robot`` those that differ between robots,
     one value per robot. The optional fields (``lockstep``, ``resets``, ``bridge``, ``fault``,
-    ``fault_reason``, ``missed``) may be left out: they then take their defaults;
+    ``fault_reason``, ``missed``, ``motion``, ``deadman``) may be left out: they then take their defaults;
     ``replay=True`` marks states a replay publishes.
     """
     head, per_robot, lists = _state_fields(len(robot_ids), arrays, per_robot, scalars)

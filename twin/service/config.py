@@ -14,6 +14,7 @@ from twin.model.control import Gains
 from twin.model.limits import Envelope, check_period
 from twin.model.models import MODELS
 from twin.model.params import RobotParams
+from twin.model.velocity import DEADMAN, check_deadman
 from twin.service.hardware_mode import HardwareConfig
 from twin.sim import scenario as find_scenario
 
@@ -65,7 +66,9 @@ class ServerConfig:
     loop may fall behind before it skips slots. Zenoh (``zenoh`` False serves in-process
     only): ``listen`` and ``connect`` endpoints, ``zenoh_config`` a Zenoh JSON5 file;
     ``command_timeout`` [s] a command waits for the loop before it is withdrawn;
-    ``envelope`` where a robot may be before it counts as diverged and is stopped
+    ``deadman`` [s of simulated time] how long a robot in velocity mode keeps its commanded
+    velocity without a new velocity command before it is brought smoothly to rest
+    (:mod:`twin.model.velocity`; a command may give its own); ``envelope`` where a robot may be before it counts as diverged and is stopped
     (:class:`twin.model.limits.Envelope`); ``command_queue`` commands that may wait for the
     loop (past it a command is refused at once as busy); ``secure`` a certificate folder of
     the secure profile (:mod:`twin.infra.security`: TLS only, by default on
@@ -106,6 +109,7 @@ class ServerConfig:
     secure: str | Path | Identity | None = None
     command_timeout: float = 5.0
     command_queue: int = 1024
+    deadman: float = DEADMAN
     envelope: Envelope = field(default_factory=Envelope)
     max_message_size: int = 4 << 20
     publish_backlog: int = 65536
@@ -150,6 +154,7 @@ class ServerConfig:
         _positive("max_lag", self.max_lag)
         _positive("command_timeout", self.command_timeout)
         _count("command_queue", self.command_queue)
+        put("deadman", check_deadman(self.deadman))
         _count("max_message_size", self.max_message_size)
         if self.max_message_size < 2 * protocol.MAX_PAYLOAD:
             raise ValueError(f"max_message_size must be at least {2 * protocol.MAX_PAYLOAD} bytes, "

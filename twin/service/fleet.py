@@ -20,6 +20,7 @@ from twin.model.dynamics import Model
 from twin.model.limits import Envelope, check_period
 from twin.model.models import make_model
 from twin.model.params import RobotParams
+from twin.model.velocity import BodyState, Shaping, VelocityReference
 from twin.service.config import ServerConfig
 
 __all__ = ["Fleet"]
@@ -74,6 +75,11 @@ class Fleet:
             period=period, substeps=config.substeps,
         )
         self.envelope = envelope or Envelope()
+        self.deadman = config.deadman
+        self.shaping = Shaping()
+        self.motion = ["trajectory"] * n  # per robot: protocol.MOTIONS
+        self.velocity: list[VelocityReference | None] = [None] * n  # the reference of velocity mode
+        self.stop_at = np.full(n, math.inf)  # when each robot's deadman runs out [s] (inf: trajectory mode)
         self.faults = [""] * n
         self._changes = 0
         self._cache: tuple[tuple[int, int], sim.Sample] | None = None
@@ -120,13 +126,50 @@ class Fleet:
     # -- per-robot commands: each validates everything before it changes anything ------------
 
     def reset(self, i: int, cmd: protocol.Reset) -> dict[str, Any]:
+        """Put robot i at q0, xv0; in velocity mode its reference starts again there, shaped to rest."""
         q0 = self.q0[i] if cmd.q0 is None else np.array(cmd.q0)
         xv0 = self.xv0[i] if cmd.xv0 is None else np.array(cmd.xv0)
         self.sim.reset(q0, xv0, robots=[i])
         self.sim.hold([i], held=False)  # a reset recovers a faulted robot
         self.faults[i] = ""
+        if self.motion[i] == "velocity":
+            self._drive(i, BodyState.from_world(q0[:3], xv0, np.zeros(3)), (0.0, 0.0, 0.0), 0.0)
         self._changes += 1
         return {"q": q0.tolist(), "xv": xv0.tolist()}
+
+    def set_velocity(self, i: int, cmd: protocol.SetVelocity) -> dict[str, Any]:
+        """Velocity mode for robot i (:mod:`twin.model.velocity`): already in it, the new reference
+        continues the current one exactly (pose, body velocity and acceleration at this instant);
+        coming from a trajectory, it starts where the robot is, at its pose and velocity (so the
+        controller's error starts at zero), with the old reference's acceleration (within the
+        shaping limits: the feedforward goes on smoothly)."""
+        t = self.sim.t
+        current = self.velocity[i]
+        if current is not None:
+            start = current.state_at(t)
+        else:
+            s = self.sample()
+            start = BodyState.from_world(s.q[i, :3], s.xv[i], s.xad[i])
+            limit = np.array(self.shaping.acceleration)
+            start = BodyState(start.pose, start.velocity, np.clip(start.acceleration, -limit, limit))
+        deadman = self.deadman if cmd.deadman is None else cmd.deadman
+        ref = self._drive(i, start, (cmd.vx, cmd.vy, cmd.wz), deadman)
+        self._changes += 1
+        return {"motion": "velocity", "velocity": list(ref.command), "deadman": deadman, "stop": ref.stop}
+
+    def _drive(self, i: int, start: BodyState, command: tuple[float, float, float], deadman: float
+               ) -> VelocityReference:
+        """Robot i tracks a velocity reference from ``start`` now, to ``command``, to rest after ``deadman`` [s]."""
+        t = self.sim.t
+        ref = VelocityReference.make(t, start, command, t + deadman, self.shaping)
+        self.sim.set_trajectory(ref, robots=[i])
+        self.velocity[i], self.motion[i], self.stop_at[i] = ref, "velocity", ref.stop
+        self.trajectory_info[i] = {**ref.to_dict(), "t0": t, "origin": start.pose.tolist()}
+        return ref
+
+    def deadman_out(self, t: float) -> np.ndarray:
+        """Which robots (bool (N,)) are in velocity mode with their deadman run out at time ``t`` [s]."""
+        return self.stop_at <= t
 
     def set_trajectory(self, i: int, cmd: protocol.SetTrajectory) -> dict[str, Any]:
         base = cmd.trajectory
@@ -136,6 +179,7 @@ class Fleet:
             origin = tuple(float(v) for v in base.start_pose())
         t0 = self.sim.t
         self.sim.set_trajectory(trajectories.Anchored(base, t0, origin), robots=[i])
+        self.velocity[i], self.motion[i], self.stop_at[i] = None, "trajectory", math.inf
         self._changes += 1
         self.trajectory_info[i] = {**cmd.to_payload(), "t0": t0, "origin": list(origin)}
         return {"trajectory": self.trajectory_info[i]}
@@ -193,6 +237,7 @@ class Fleet:
             "controller": {"model": self.controller_name, "params": self.controller_params[i].to_dict()},
             "gains": self.gains(i),
             "trajectory": dict(self.trajectory_info[i]),
+            "motion": self.motion[i],
             "initial": {"q0": self.q0[i].tolist(), "xv0": self.xv0[i].tolist()},
             "fault": self.faults[i],
             "keys": {"state": protocol.state_key(rid), "cmd": protocol.cmd_key(rid, "<verb>"),

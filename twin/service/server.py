@@ -25,7 +25,10 @@ Threads and who owns what:
   only, visibly, counted in ``dropped``.
 
 Pause, resume, step and rate act on the single clock, hence on every robot of the server;
-their replies list the robots affected. Trajectory, gains, params and reset act on one robot.
+their replies list the robots affected. Trajectory, velocity, gains, params and reset act on
+one robot. A velocity command puts its robot in velocity mode (:mod:`twin.model.velocity`:
+the reference shaped from the commanded body velocity, brought to rest when no velocity
+command came for the deadman); a trajectory command puts it back.
 
 Hardware mode (``mode="hardware"``): each robot's plant takes its torques from a
 hardware-emulation bridge (``omnitwin bridge``), and the server's own controller runs as on
@@ -483,7 +486,8 @@ class TwinServer:
             robot_ids=tuple(self.robot_ids), sample=sample, running=self._clock != PAUSED, clock=self._clock,
             mode=self.mode, rate=self._rate, overruns=self._overruns, skipped=self._skipped, late=late,
             lockstep=self.config.lockstep, resets=tuple(self._resets), fault=tuple(bool(r) for r in reasons),
-            fault_reason=reasons, **hardware,
+            fault_reason=reasons, motion=tuple(self._fleet.motion),
+            deadman=tuple(self._fleet.deadman_out(sample.t).tolist()), **hardware,
         )
         self._seq += 1
         self._last_publish = time.monotonic()
@@ -522,6 +526,9 @@ class TwinServer:
                 fut.set_result(reply)
             if isinstance(cmd, protocol.SetModel):
                 every = True
+            elif isinstance(cmd, protocol.SetVelocity):  # 50-100 Hz per robot: refresh only what it changed
+                self._info[index]["trajectory"] = dict(self._fleet.trajectory_info[index])
+                self._info[index]["motion"] = self._fleet.motion[index]
             elif cmd.verb not in protocol.CLOCK_VERBS:
                 changed.add(index)
         for i in range(len(self.robot_ids)) if every else changed:
@@ -552,8 +559,8 @@ class TwinServer:
         else:
             robot = self.robot_ids[index]
             apply = {protocol.Reset: self._fleet.reset, protocol.SetTrajectory: self._fleet.set_trajectory,
-                     protocol.SetGains: self._fleet.set_gains, protocol.SetParams: self._fleet.set_params,
-                     protocol.SetModel: self._fleet.set_model}[type(cmd)]
+                     protocol.SetVelocity: self._fleet.set_velocity, protocol.SetGains: self._fleet.set_gains,
+                     protocol.SetParams: self._fleet.set_params, protocol.SetModel: self._fleet.set_model}[type(cmd)]
             fields = apply(index, cmd)  # type: ignore[operator]
             if isinstance(cmd, protocol.Reset):
                 self._resets[index] += 1

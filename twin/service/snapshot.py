@@ -34,7 +34,9 @@ class Snapshot:
     since start; in hardware mode ``bridge`` (what the bridge did for the period that ended
     here) and ``missed`` deadlines, and the sample's ``u`` is the torque the bridge's drives
     held over that period. ``fault`` says which robots are stopped (diverged, or their bridge
-    lost) and ``fault_reason`` why. ``replay`` marks a tick played back from a recording.
+    lost) and ``fault_reason`` why; ``motion`` whether each robot follows a trajectory or
+    velocity commands, and ``deadman`` which ones in velocity mode are being brought to rest
+    for want of a command. ``replay`` marks a tick played back from a recording.
     """
 
     seq: int
@@ -57,6 +59,8 @@ class Snapshot:
     fault: tuple[bool, ...] = ()
     fault_reason: tuple[str, ...] = ()
     missed: tuple[int, ...] = ()
+    motion: tuple[str, ...] = ()
+    deadman: tuple[bool, ...] = ()
     replay: bool = False
 
 
@@ -75,7 +79,8 @@ def _state_fields(snap: Snapshot, dropped: int) -> dict[str, Any]:
     s = snap.sample
     n = len(snap.robot_ids)
     per_robot: dict[str, Any] = {"resets": snap.resets or (0,) * n, "fault": snap.fault or (False,) * n,
-                                 "fault_reason": snap.fault_reason or ("",) * n}
+                                 "fault_reason": snap.fault_reason or ("",) * n,
+                                 "motion": snap.motion or ("trajectory",) * n, "deadman": snap.deadman or (False,) * n}
     if snap.bridge:
         per_robot.update(bridge=snap.bridge, missed=snap.missed)
     return dict(
@@ -91,7 +96,7 @@ def snapshot_from_states(robot_ids: Sequence[str], states: Mapping[str, Mapping[
     """A snapshot of recorded state messages (decoded JSON objects, one per robot of
     ``robot_ids``): their values as recorded, the clock (``running``, ``clock``, ``rate``) of
     whoever plays them back. A missing number is NaN; missing hardware fields take their
-    ideal-mode values."""
+    ideal-mode values, and a recording made before velocity mode existed reads as trajectory mode."""
     first = states[robot_ids[0]]
 
     def column(name: str, size: int) -> np.ndarray:
@@ -110,4 +115,5 @@ def snapshot_from_states(robot_ids: Sequence[str], states: Mapping[str, Mapping[
         overruns=int(first.get("overruns", 0)), skipped=0, late=float(first.get("late", 0.0)),
         lockstep=bool(first.get("lockstep", False)), resets=per_robot("resets", 0),
         bridge=per_robot("bridge", "none") if hardware else (), fault=per_robot("fault", False),
-        fault_reason=per_robot("fault_reason", ""), missed=per_robot("missed", 0) if hardware else (), replay=replay)
+        fault_reason=per_robot("fault_reason", ""), missed=per_robot("missed", 0) if hardware else (),
+        motion=per_robot("motion", "trajectory"), deadman=per_robot("deadman", False), replay=replay)

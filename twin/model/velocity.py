@@ -1,0 +1,199 @@
+"""Velocity mode: a commanded platform velocity shaped into the desired trajectory the
+resolved acceleration controller tracks (Eqs 33-34 take x_d, x_d', x_d'').
+
+A velocity command gives the platform's velocity in its own frame Sigma_o (docs/model.md
+section 1): ``vx`` along X (towards steering axis 1, "forward"), ``vy`` along Y (to the
+left), ``wz`` = phi' (anticlockwise) [m/s, m/s, rad/s]. :class:`VelocityReference` shapes each
+of the three body-frame components on its own (:mod:`twin.model.shaping`: jerk-limited,
+time-optimal, continuous acceleration) from the reference's state when the command arrives
+to the commanded value; at ``stop`` (the command's time plus the deadman) it shapes all three
+to rest the same way, and then holds the pose it has reached. So the reference never jumps:
+pose, velocity and acceleration are continuous across commands and at the deadman.
+
+Why per axis in the body frame: a command is a body-frame velocity (a ROS ``cmd_vel`` is
+one), so "forward" stays forward while the robot turns, and each component's limit is the
+one that axis of the platform sees; the price is that the world-frame acceleration adds the
+turning term phi' J v (up to |wz| |v| beyond the per-axis limits) and that a diagonal change
+reaches its two components at different times.
+
+From body to world (R(phi) the rotation by phi, J = R(pi/2)):
+
+    x_d'  = R(phi_d) v_b,               phi_d' = wz
+    x_d'' = R(phi_d) (a_b + wz J v_b),   phi_d'' = wz'
+    x_d   = x_d(t0) + integral of R(phi_d) v_b dt
+
+phi_d is the exact integral of the shaped wz (a piecewise cubic); the position integral has
+no closed form when the turn rate varies, so it is computed by 4-point Gauss-Legendre
+quadrature on pieces at most :data:`QUADRATURE_STEP` long that never straddle a change of
+jerk (the integrand is smooth on each; at 10 rad/s and 5 m/s the error bound is 6e-13 m a
+piece).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import numpy as np
+
+from twin.model.shaping import Profile, shape
+from twin.model.trajectory import Trajectory
+
+__all__ = ["ACCELERATION", "DEADMAN", "DEADMAN_MAX", "DEADMAN_MIN", "JERK", "QUADRATURE_STEP", "BodyState",
+           "Shaping", "VelocityReference", "check_deadman"]
+
+DEADMAN = 0.5
+"""Default deadman [s of simulated time]: with no velocity command for this long, the reference
+is shaped to rest."""
+DEADMAN_MIN = 0.02
+"""Shortest deadman a server or a command may set [s]."""
+DEADMAN_MAX = 60.0
+"""Longest deadman a server or a command may set [s]: a scripted client may say "this velocity
+for a minute", never "for ever"."""
+
+ACCELERATION = (0.5, 0.5, 1.0)
+"""Default acceleration limits of the shaped body velocity per axis [m/s^2, m/s^2, rad/s^2]:
+0.5 m/s^2 moves Table 1's 22 kg platform with about 0.15 N m per wheel, a third of the
+drives' limit; 0 to 0.2 m/s takes 0.65 s."""
+JERK = (2.0, 2.0, 4.0)
+"""Default jerk limits per axis [m/s^3, m/s^3, rad/s^3]: the acceleration limit is reached in 0.25 s."""
+QUADRATURE_STEP = 0.05
+"""Longest piece of the position quadrature [s] (at 10 rad/s a piece turns 0.5 rad)."""
+_NODES, _WEIGHTS = np.polynomial.legendre.leggauss(4)
+
+
+def check_deadman(value: float) -> float:
+    """``value`` [s] if it is a deadman the twin takes, else ``ValueError`` with the range."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or not (
+            DEADMAN_MIN <= value <= DEADMAN_MAX):
+        raise ValueError(f"deadman must be between {DEADMAN_MIN:g} and {DEADMAN_MAX:g} s, got {value!r}")
+    return float(value)
+
+
+@dataclass(frozen=True)
+class Shaping:
+    """The limits a velocity command is shaped with, per body axis (vx, vy, wz):
+    ``acceleration`` [m/s^2, m/s^2, rad/s^2] and ``jerk`` [m/s^3, m/s^3, rad/s^3], all positive."""
+
+    acceleration: tuple[float, float, float] = ACCELERATION
+    jerk: tuple[float, float, float] = JERK
+
+    def __post_init__(self) -> None:
+        for name in ("acceleration", "jerk"):
+            values = tuple(float(v) for v in getattr(self, name))
+            if len(values) != 3 or not all(math.isfinite(v) and v > 0 for v in values):
+                raise ValueError(f"shaping {name}: need three positive numbers (x, y, phi), got {values!r}")
+            object.__setattr__(self, name, values)
+
+
+@dataclass(frozen=True, eq=False)
+class BodyState:
+    """Where a velocity reference is at one instant: world pose [x m, y m, phi rad], body-frame
+    velocity and acceleration (vx, vy, wz) and their rates, each of shape (3,)."""
+
+    pose: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+
+    @classmethod
+    def from_world(cls, pose: Any, velocity: Any, acceleration: Any) -> BodyState:
+        """From world-frame values (x, y, phi), (x', y', phi'), (x'', y'', phi''): v_b = R^T x',
+        a_b = R^T x'' - phi' J v_b."""
+        pose, xv, xa = (np.asarray(v, dtype=float).reshape(3) for v in (pose, velocity, acceleration))
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        vb = np.array([c * xv[0] + s * xv[1], -s * xv[0] + c * xv[1], xv[2]])
+        ab = np.array([c * xa[0] + s * xa[1] + xv[2] * vb[1], -s * xa[0] + c * xa[1] - xv[2] * vb[0], xa[2]])
+        return cls(pose, vb, ab)
+
+
+@dataclass(frozen=True, eq=False)
+class VelocityReference(Trajectory):
+    """Desired motion of velocity mode (module docstring): from ``start`` at time ``t0`` [s],
+    the body velocity shaped to ``command`` (vx, vy, wz), then to rest from ``stop`` [s] on.
+
+    Made with :meth:`make`; ``profiles`` holds one :class:`~twin.model.shaping.Profile` per body
+    axis. Sampled like every trajectory (:meth:`sample`), in the world frame.
+    """
+
+    name: ClassVar[str] = "velocity"
+    t0: float = 0.0
+    stop: float = 0.5
+    command: tuple = (0.0, 0.0, 0.0)
+    start: BodyState = field(default_factory=lambda: BodyState(np.zeros(3), np.zeros(3), np.zeros(3)))
+    profiles: tuple = ()
+
+    @classmethod
+    def make(cls, t0: float, start: BodyState, command: tuple[float, float, float], stop: float,
+             shaping: Shaping = Shaping()) -> VelocityReference:
+        """The reference from ``start`` at ``t0`` [s] to body velocity ``command`` [m/s, m/s,
+        rad/s], shaped to rest from ``stop`` >= t0 [s] on, with ``shaping``'s limits."""
+        if not stop >= t0:
+            raise ValueError(f"stop ({stop!r}) must not come before t0 ({t0!r})")
+        profiles = []
+        for axis in range(3):
+            limits = shaping.acceleration[axis], shaping.jerk[axis]
+            v0, a0 = float(start.velocity[axis]), float(start.acceleration[axis])
+            go = Profile.from_pieces(t0, v0, a0, shape(v0, a0, float(command[axis]), *limits))
+            _, v_stop, a_stop = (float(x) for x in go.at(stop))
+            pieces = go.until(stop) + shape(v_stop, a_stop, 0.0, *limits)
+            profiles.append(Profile.from_pieces(t0, v0, a0, pieces))
+        return cls(t0=float(t0), stop=float(stop), command=tuple(float(c) for c in command), start=start,
+                   profiles=tuple(profiles))
+
+    @property
+    def rest(self) -> float:
+        """When every axis is at rest after the stop [s]: the pose holds from then on."""
+        return max(p.end for p in self.profiles)
+
+    def _body(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Displacement, velocity, acceleration of the body axes at ``t``: each t.shape + (3,)."""
+        parts = [p.at(t) for p in self.profiles]
+        return tuple(np.stack([part[i] for part in parts], axis=-1) for i in range(3))  # type: ignore[return-value]
+
+    def _positions(self, t: np.ndarray) -> np.ndarray:
+        """x_d, y_d at times ``t`` (flat, within [t0, rest]): the quadrature of R(phi_d) v_b from t0."""
+        top = float(t.max(initial=self.t0))
+        breaks = np.concatenate([p.starts for p in self.profiles])
+        pieces = max(1, math.ceil((top - self.t0) / QUADRATURE_STEP))
+        grid = np.unique(np.concatenate([[self.t0], t, breaks[(breaks > self.t0) & (breaks < top)],
+                                         np.linspace(self.t0, top, pieces + 1)]))
+        a, b = grid[:-1], grid[1:]
+        nodes = (a + b)[:, None] / 2 + (b - a)[:, None] / 2 * _NODES  # (M, 8)
+        d, v, _ = self._body(nodes)
+        phi = self.start.pose[2] + d[..., 2]
+        c, s = np.cos(phi), np.sin(phi)
+        integrand = np.stack([c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1]], axis=-1)  # (M, 8, 2)
+        steps = (b - a)[:, None] / 2 * np.einsum("k,mkc->mc", _WEIGHTS, integrand)
+        cumulative = np.vstack([np.zeros((1, 2)), np.cumsum(steps, axis=0)])
+        return self.start.pose[:2] + cumulative[np.searchsorted(grid, t)]
+
+    def _evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        t = np.maximum(t, self.t0)
+        d, v, a = self._body(t)
+        phi = self.start.pose[2] + d[..., 2]
+        c, s = np.cos(phi), np.sin(phi)
+        wz = v[..., 2]
+        xy = self._positions(np.minimum(t, self.rest).ravel()).reshape(*t.shape, 2)
+        ax, ay = a[..., 0] - wz * v[..., 1], a[..., 1] + wz * v[..., 0]  # a_b + wz J v_b
+        position = np.concatenate([xy, phi[..., None]], axis=-1)
+        velocity = np.stack([c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1], wz], axis=-1)
+        acceleration = np.stack([c * ax - s * ay, s * ax + c * ay, a[..., 2]], axis=-1)
+        return position, velocity, acceleration
+
+    def state_at(self, t: float) -> BodyState:
+        """The reference at time ``t`` [s] as a :class:`BodyState`: where a new command continues from."""
+        d, v, a = (x.reshape(3) for x in self._body(np.array(max(t, self.t0))))
+        xy = self._positions(np.array([min(max(t, self.t0), self.rest)]))[0]
+        return BodyState(np.array([xy[0], xy[1], self.start.pose[2] + d[2]]), v, a)
+
+    def stopped(self, t: float) -> bool:
+        """True from the stop on: the deadman has run out and the reference is shaped to rest."""
+        return t >= self.stop
+
+    def to_dict(self) -> dict[str, Any]:
+        vx, vy, wz = self.command
+        return {"name": self.name, "vx": vx, "vy": vy, "wz": wz, "deadman": self.stop - self.t0}
+
+    def _peak_times(self) -> np.ndarray:
+        return np.linspace(self.t0, self.rest + 1.0, 2001)
