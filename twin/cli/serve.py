@@ -26,6 +26,7 @@ from twin.cli._common import (
     input_file,
     load_params,
     non_negative,
+    number,
     origin,
     output_file,
     port,
@@ -37,6 +38,7 @@ from twin.cli._common import (
 )
 from twin.hardware.board import BoardParams
 from twin.infra import DEFAULT_ENDPOINT, SECURE_ENDPOINT, SecurityError
+from twin.model.velocity import DEADMAN, DEADMAN_MAX, DEADMAN_MIN
 from twin.service import HardwareConfig, ServerConfig
 
 log = logging.getLogger(__name__)
@@ -79,6 +81,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--period", type=positive, metavar="T", help="sampling period in seconds (default: the scenario's)")
     c.add_argument("--paused", action="store_true", help="start with the clock paused")
     c.add_argument("--duration", type=non_negative, metavar="S", help="stop after this many simulated seconds")
+    c.add_argument("--deadman", type=number(DEADMAN_MIN, DEADMAN_MAX), default=DEADMAN, metavar="S",
+                   help="velocity mode: simulated seconds without a velocity command (or cmd_vel) before the robot "
+                        f"is brought smoothly to rest, {DEADMAN_MIN:g} to {DEADMAN_MAX:g} (default: {DEADMAN:g})")
     h = p.add_argument_group("hardware mode (the interface board, emulated by `omnitwin bridge`)")
     h.add_argument("--mode", default="ideal", choices=("ideal", "hardware"),
                    help="ideal: full state feedback; hardware: the plant's torques come from a bridge per robot and "
@@ -130,6 +135,7 @@ def _config(args: argparse.Namespace) -> ServerConfig:
             period=args.period, substeps=args.substeps, rate=rate, paused=args.paused, duration=args.duration,
             listen=listen, connect=args.connect, zenoh_config=args.zenoh_config, state_topics=args.state,
             name=args.name, mode=args.mode, lockstep=args.lockstep, hardware=hardware, secure=args.secure,
+            deadman=args.deadman,
         )
     except (OSError, ValueError, SecurityError) as exc:
         raise CommandError(str(exc)) from None

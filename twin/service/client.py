@@ -359,6 +359,16 @@ class TwinClient:
         pose (``frame="robot"``) or as defined in the world frame (``frame="world"``)."""
         return self.call("trajectory", {"name": name, "frame": frame, **params})
 
+    def velocity(self, vx: float = 0.0, vy: float = 0.0, wz: float = 0.0, deadman: float | None = None
+                 ) -> dict[str, Any]:
+        """Drive at body-frame velocity ``vx``, ``vy`` [m/s] (X forward, Y left) and turn rate ``wz``
+        [rad/s] (velocity mode); with no further velocity command for ``deadman`` seconds
+        (default the server's) the robot is brought smoothly to rest."""
+        payload = {"vx": float(vx), "vy": float(vy), "wz": float(wz)}
+        if deadman is not None:
+            payload["deadman"] = float(deadman)
+        return self.call("velocity", payload)
+
     def gains(self, kp: float | Sequence[float] | None = None, kv: float | Sequence[float] | None = None
               ) -> dict[str, Any]:
         """Set Kp [1/s^2] and/or Kv [1/s]: one value or three (x, y, phi)."""

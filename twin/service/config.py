@@ -68,7 +68,8 @@ class ServerConfig:
     ``command_timeout`` [s] a command waits for the loop before it is withdrawn;
     ``deadman`` [s of simulated time] how long a robot in velocity mode keeps its commanded
     velocity without a new velocity command before it is brought smoothly to rest
-    (:mod:`twin.model.velocity`; a command may give its own); ``envelope`` where a robot may be before it counts as diverged and is stopped
+    (:mod:`twin.model.velocity`; a command may give its own); ``envelope`` where a robot may
+    be before it counts as diverged and is stopped
     (:class:`twin.model.limits.Envelope`); ``command_queue`` commands that may wait for the
     loop (past it a command is refused at once as busy); ``secure`` a certificate folder of
     the secure profile (:mod:`twin.infra.security`: TLS only, by default on
