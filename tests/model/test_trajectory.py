@@ -41,7 +41,7 @@ def test_table3_path_is_continuous_and_closes():
     assert np.allclose(traj.sample(30.0).position, [0.0, 1.0, math.pi / 4], atol=1e-12)
 
 
-@pytest.mark.parametrize("name", ["table2", "table3", "circle", "figure8", "line", "spin", "waypoints"])
+@pytest.mark.parametrize("name", ["table2", "table3", "circle", "figure8", "line", "spin", "waypoints", "move"])
 def test_derivatives_are_analytic_and_consistent(name):
     """Central differences of position and velocity match the analytic derivatives away from
     the paper's breakpoints; the library's trajectories have continuous acceleration everywhere."""
@@ -67,6 +67,24 @@ def test_waypoints_end_at_the_last_pose_at_rest():
     d = traj.sample(np.array([end, end + 5.0]))
     assert np.allclose(d.position, pts[-1], atol=1e-12)
     assert np.allclose(d.velocity, 0.0, atol=1e-12)
+
+
+def test_move_goes_from_its_start_to_its_target_at_rest_within_its_limits():
+    traj = tr.make("move", x0=1.0, y0=-1.0, phi0=0.2, x1=3.0, y1=0.5, phi1=-0.4, speed=0.3, yaw_rate=0.2,
+                   acceleration=0.02)
+    T = traj.duration
+    distance = math.hypot(2.0, 1.5)
+    # the slowest of the three limits sets T: here the acceleration, sqrt(5.774 D / 0.02) = 26.9 s
+    # (the speed asks for 1.875 D / 0.3 = 15.6 s, the turn for 1.875 0.6 / 0.2 = 5.6 s)
+    assert math.isclose(T, math.sqrt(10 / math.sqrt(3) * distance / 0.02), rel_tol=1e-12)
+    start, end = traj.sample(np.array([0.0, T, T + 10.0])).position[[0, 1]], traj.sample(T + 10.0)
+    assert np.allclose(start[0], [1.0, -1.0, 0.2], atol=1e-15) and np.allclose(start[1], [3.0, 0.5, -0.4], atol=1e-12)
+    assert np.allclose(end.position, [3.0, 0.5, -0.4], atol=1e-12) and not end.velocity.any()
+    speed, turn, acceleration, _ = traj.peaks()
+    assert speed <= 0.3 + 1e-12 and turn <= 0.2 + 1e-12 and acceleration <= 0.02 + 1e-9
+    assert math.isclose(acceleration, 0.02, rel_tol=1e-3)  # the binding limit is reached
+    mid = traj.sample(T / 2)  # on the straight line, halfway
+    assert np.allclose(mid.position, [2.0, -0.25, -0.1], atol=1e-12)
 
 
 def test_line_goes_where_it_says():

@@ -47,10 +47,13 @@ class Profile:
     d: np.ndarray
 
     @classmethod
-    def from_pieces(cls, t0: float, v0: float, a0: float, pieces: list[tuple[float, float]]) -> Profile:
+    def from_pieces(cls, t0: float, v0: float, a0: float, pieces: list[tuple[float, float]],
+                    settle: float | None = None) -> Profile:
         """The profile starting at ``t0`` [s] with velocity ``v0`` and acceleration ``a0`` whose
         pieces are (duration [s], jerk) in order (zero-length ones dropped); after them the
-        last velocity holds (the acceleration is then 0 if the pieces end at rest)."""
+        last velocity holds (the acceleration is then 0 if the pieces end at rest). ``settle``:
+        the velocity the pieces end at, at rest (as :func:`shape` made them), written exactly
+        (the sums leave a rounding error of about 1e-16)."""
         starts, v, a, j, d = [t0], [v0], [a0], [], [0.0]
         for duration, jerk in pieces:
             if duration <= 0.0:
@@ -62,6 +65,8 @@ class Profile:
             a.append(a[-1] + jerk * tau)
             starts.append(starts[-1] + tau)
         j.append(0.0)
+        if settle is not None:
+            v[-1], a[-1] = settle, 0.0
         return cls(*(np.array(x, dtype=float) for x in (starts, v, a, j, d)))
 
     @property

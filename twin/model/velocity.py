@@ -134,10 +134,11 @@ class VelocityReference(Trajectory):
         for axis in range(3):
             limits = shaping.acceleration[axis], shaping.jerk[axis]
             v0, a0 = float(start.velocity[axis]), float(start.acceleration[axis])
-            go = Profile.from_pieces(t0, v0, a0, shape(v0, a0, float(command[axis]), *limits))
+            target = float(command[axis])
+            go = Profile.from_pieces(t0, v0, a0, shape(v0, a0, target, *limits), settle=target)
             _, v_stop, a_stop = (float(x) for x in go.at(stop))
             pieces = go.until(stop) + shape(v_stop, a_stop, 0.0, *limits)
-            profiles.append(Profile.from_pieces(t0, v0, a0, pieces))
+            profiles.append(Profile.from_pieces(t0, v0, a0, pieces, settle=0.0))
         return cls(t0=float(t0), stop=float(stop), command=tuple(float(c) for c in command), start=start,
                    profiles=tuple(profiles))
 
