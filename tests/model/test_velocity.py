@@ -66,7 +66,7 @@ def test_bad_limits_are_refused():
         shape(0.0, 0.0, 1.0, 0.0, 1.0)
     with pytest.raises(ValueError, match="three positive numbers"):
         Shaping(acceleration=(1.0, -1.0, 1.0))
-    with pytest.raises(ValueError, match="between 0.02 and 60"):
+    with pytest.raises(ValueError, match=r"between 0\.02 and 60"):
         check_deadman(0.0)
     assert check_deadman(2) == 2.0
 

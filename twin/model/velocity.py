@@ -40,8 +40,8 @@ import numpy as np
 from twin.model.shaping import Profile, shape
 from twin.model.trajectory import Trajectory
 
-__all__ = ["ACCELERATION", "DEADMAN", "DEADMAN_MAX", "DEADMAN_MIN", "JERK", "QUADRATURE_STEP", "BodyState",
-           "Shaping", "VelocityReference", "check_deadman"]
+__all__ = ["ACCELERATION", "DEADMAN", "DEADMAN_MAX", "DEADMAN_MIN", "JERK", "QUADRATURE_STEP", "TIME_TOLERANCE",
+           "BodyState", "Shaping", "VelocityReference", "check_deadman"]
 
 DEADMAN = 0.5
 """Default deadman [s of simulated time]: with no velocity command for this long, the reference
@@ -60,6 +60,9 @@ JERK = (2.0, 2.0, 4.0)
 """Default jerk limits per axis [m/s^3, m/s^3, rad/s^3]: the acceleration limit is reached in 0.25 s."""
 QUADRATURE_STEP = 0.05
 """Longest piece of the position quadrature [s] (at 10 rad/s a piece turns 0.5 rad)."""
+TIME_TOLERANCE = 1e-9
+"""Instants this close [s] count as one: t = k T and t0 + deadman differ by a rounding error
+(0.1 + 0.2 != 15 * 0.02), and the deadman runs out at the sampling instant it falls on."""
 _NODES, _WEIGHTS = np.polynomial.legendre.leggauss(4)
 
 
@@ -189,8 +192,9 @@ class VelocityReference(Trajectory):
         return BodyState(np.array([xy[0], xy[1], self.start.pose[2] + d[2]]), v, a)
 
     def stopped(self, t: float) -> bool:
-        """True from the stop on: the deadman has run out and the reference is shaped to rest."""
-        return t >= self.stop
+        """True from the stop on (within :data:`TIME_TOLERANCE`): the deadman has run out and
+        the reference is shaped to rest."""
+        return t >= self.stop - TIME_TOLERANCE
 
     def to_dict(self) -> dict[str, Any]:
         vx, vy, wz = self.command

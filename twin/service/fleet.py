@@ -20,7 +20,7 @@ from twin.model.dynamics import Model
 from twin.model.limits import Envelope, check_period
 from twin.model.models import make_model
 from twin.model.params import RobotParams
-from twin.model.velocity import BodyState, Shaping, VelocityReference
+from twin.model.velocity import TIME_TOLERANCE, BodyState, Shaping, VelocityReference
 from twin.service.config import ServerConfig
 
 __all__ = ["Fleet"]
@@ -169,7 +169,7 @@ class Fleet:
 
     def deadman_out(self, t: float) -> np.ndarray:
         """Which robots (bool (N,)) are in velocity mode with their deadman run out at time ``t`` [s]."""
-        return self.stop_at <= t
+        return self.stop_at <= t + TIME_TOLERANCE
 
     def set_trajectory(self, i: int, cmd: protocol.SetTrajectory) -> dict[str, Any]:
         base = cmd.trajectory
