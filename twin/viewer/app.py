@@ -197,6 +197,8 @@ class Viewer:
                 self.panel.apply_info(infos[0])
             elif self.gate.mode == "read-only":
                 server.gui.add_markdown("**Read-only viewer**: the twin is driven over Zenoh only.")
+            if self.gate.mode != "read-only":
+                server.scene.on_click()(self._clicked)
             period = float(infos[0].get("period", 0.02))
             self.plot_panel = server.gui.add_panel()
             with self.plot_panel.add_tab("Plots", viser.Icon.CHART_LINE):
@@ -255,7 +257,18 @@ class Viewer:
     def _panel(self, gui: viser.GuiApi) -> ControlPanel:
         assert self.gate is not None
         return ControlPanel(gui, self.twin, on_select=self._select, on_view=self._view,
-                            may_drive=self.gate.may_drive)
+                            may_drive=self.gate.may_drive, pose=self._pose)
+
+    def _pose(self, index: int) -> np.ndarray | None:
+        """Robot ``index``'s pose [x, y, phi, phi1, phi2] at the last tick (None before it)."""
+        snapshot = self._latest
+        return None if snapshot is None else np.atleast_2d(snapshot.sample.q)[index]
+
+    def _clicked(self, event: Any) -> None:
+        """A click in the scene: click-to-go for the panel of the browser that clicked, if it has one."""
+        panel = self.panels.get(event.client_id, self.panels.get(None))
+        if panel is not None:
+            panel.teleop.go_to(event)
 
     def _give_controls(self, client: viser.ClientHandle) -> None:
         """A browser entered the token: controls of its own, in its own panel."""

@@ -12,7 +12,8 @@ notice to the user who sent it and on the panel's "refused" line) while the cont
 to the twin's value. Their hints give the ranges the twin accepts.
 
 Controls: robot selector (a fleet), clock (play, pause, step, reset, real-time factor),
-view (camera follow, frames, trails), trajectory (every one of :mod:`twin.model.trajectory`, with
+view (camera follow, frames, trails), drive (a velocity pad, keys and click-to-go:
+:mod:`twin.viewer.teleop`), trajectory (every one of :mod:`twin.model.trajectory`, with
 inputs built from :func:`twin.model.trajectory.parameters`), gains Kp and Kv per axis with the
 ideal closed loop's natural frequency sqrt(Kp) and damping ratio Kv / (2 sqrt(Kp)) (Eq 36),
 driving gain factors k1, k2, plant and controller parameters (and a payload added to the
@@ -38,6 +39,7 @@ from twin.model.models import MODELS
 from twin.model.params import RANGES, RobotParams
 from twin.protocol.commands import DEFAULT_FRAME, FRAMES, MAX_RATE, MIN_RATE
 from twin.service.interface import Twin
+from twin.viewer.teleop import Teleop
 
 __all__ = ["PAYLOAD_FOOTPRINT", "ControlPanel", "StatusLine", "payload_inertia"]
 
@@ -77,7 +79,8 @@ class ControlPanel:
     picks another robot; ``on_view`` with ``("follow" | "frames" | "trails" | "clear_trails",
     value)`` for the view controls and ``("frame", client_id)`` for the browser that asked to
     frame the selected robot. ``may_drive(client_id)`` says whether a browser may change
-    anything: an event from one that may not is refused and changes nothing.
+    anything: an event from one that may not is refused and changes nothing. ``pose(index)``
+    is robot ``index``'s pose now (for click-to-go, :mod:`twin.viewer.teleop`).
     """
 
     def __init__(
@@ -85,6 +88,7 @@ class ControlPanel:
         on_select: Callable[[int], None] = lambda i: None,
         on_view: Callable[[str, Any], None] = lambda name, value: None,
         may_drive: Callable[[int], bool] = lambda client_id: True,
+        pose: Callable[[int], Any] = lambda index: None,
     ) -> None:
         self.gui, self.backend, self.may_drive = gui, backend, may_drive
         self.robot_ids = list(backend.robot_ids)
@@ -107,6 +111,9 @@ class ControlPanel:
         with tabs.add_tab("Run", viser.Icon.PLAYER_PLAY):
             self._build_clock(gui)
             self._build_view(gui)
+        with tabs.add_tab("Drive", viser.Icon.STEERING_WHEEL):
+            self.teleop = Teleop(gui, self._send, lambda: pose(self.selected),
+                                 lambda: float(self._info.get("rate", 1.0)))
         with tabs.add_tab("Trajectory", viser.Icon.ROUTE):
             self._build_trajectory(gui)
         with tabs.add_tab("Gains", viser.Icon.ADJUSTMENTS):
