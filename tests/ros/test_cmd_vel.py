@@ -1,0 +1,104 @@
+"""A Twist on rmw_zenoh's cmd_vel key, with rmw_zenoh's attachment, drives the robot at the
+commanded body velocity (within 2 % in steady state), and the deadman stops it once Twists stop.
+The twin is paused and stepped, so the test follows simulated time, not the wall clock."""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from tests.serving import running_server
+from tests.waiting import wait_for
+from twin.ros import RosConfig
+from twin.ros import messages as msg
+from twin.ros.rmw import Attachment, Entity, gid, topic_key
+from twin.service.client import TwinClient
+from twin.service.config import ServerConfig
+
+pytestmark = pytest.mark.timeout(180)
+T = 0.02
+
+
+def body_velocity(state) -> np.ndarray:
+    phi = state.q[2]
+    c, s = math.cos(phi), math.sin(phi)
+    return np.array([c * state.xv[0] + s * state.xv[1], -s * state.xv[0] + c * state.xv[1], state.xv[2]])
+
+
+class Teleop:
+    """What a ROS 2 teleop node on rmw_zenoh puts: Twists on /robot0/cmd_vel, each with an attachment."""
+
+    def __init__(self, session) -> None:
+        self.session = session
+        self.key = topic_key(0, "/robot0/cmd_vel", "geometry_msgs/msg/Twist")
+        entity = Entity(0, "a1b2c3", 0, 1, "MP", "/", "teleop_twist_keyboard", topic="/robot0/cmd_vel",
+                        typename="geometry_msgs/msg/Twist")
+        self.gid, self.sequence = gid(entity.key), 0
+
+    def send(self, vx: float, vy: float, wz: float) -> None:
+        types = msg.TYPESTORE.types
+        vector = types["geometry_msgs/msg/Vector3"]
+        twist = types["geometry_msgs/msg/Twist"](linear=vector(x=vx, y=vy, z=0.0), angular=vector(x=0.0, y=0.0, z=wz))
+        self.sequence += 1
+        self.session.put(self.key, msg.serialize(twist),
+                         attachment=Attachment(self.sequence, time.time_ns(), self.gid).to_bytes())
+
+
+def test_a_twist_drives_the_robot_and_the_deadman_stops_it():
+    with running_server(ServerConfig(scenario="table3", rate=0.0, paused=True, ros=RosConfig())) as server:
+        node = server.ros
+        with TwinClient(connect=server.config.listen[0], robot="robot0", timeout=30) as client:
+            states: dict[int, object] = {}
+            lock = threading.Lock()
+
+            def keep(state) -> None:
+                with lock:
+                    states[state.k] = state
+
+            client.subscribe(keep)
+            teleop = Teleop(client.session)
+            command = np.array([0.25, 0.1, -0.3])
+            k0 = client.info()["k"]
+            for _ in range(20):  # a Twist every 0.2 s of simulated time, for 4 s
+                sent = node.commands
+                teleop.send(*command)
+                wait_for(lambda sent=sent: node.commands > sent, timeout=10, what="the Twist taken by the node")
+                # the node submitted it before this step is submitted: the loop applies it first
+                client.step(10)
+            k_last = k0 + 200
+            client.step(round(2.0 / T))  # no more Twists: the deadman (0.5 s) brings it to rest
+            k_end = k_last + round(2.0 / T)
+            wait_for(lambda: k_end in states, timeout=30, what=f"the state at k = {k_end}")
+            with lock:
+                steady = [states[k] for k in range(k0 + round(1.5 / T), k_last) if k in states]
+                after = [states[k] for k in range(k_last + round(0.5 / T) + 1, k_end + 1) if k in states]
+            assert len(steady) > 100 and node.bad_messages == 0
+            assert all(s.motion == "velocity" and not s.deadman for s in steady)
+            errors = np.array([body_velocity(s) - command for s in steady])
+            linear = np.hypot(errors[:, 0], errors[:, 1]) / np.hypot(command[0], command[1])
+            turn = np.abs(errors[:, 2]) / abs(command[2])
+            print(f"steady state over {len(steady)} states: body speed error at most {linear.max():.2e} of |v|, "
+                  f"turn rate at most {turn.max():.2e} of |wz|")
+            assert linear.max() < 0.02 and turn.max() < 0.02
+            assert after and all(s.deadman for s in after)
+            last = after[-1]
+            assert np.hypot(*last.xv[:2]) < 2e-3 and abs(last.xv[2]) < 2e-3
+
+
+def test_a_twist_beyond_the_bounds_is_refused_and_never_applied():
+    with running_server(ServerConfig(scenario="table3", rate=0.0, paused=True, ros=RosConfig())) as server:
+        node = server.ros
+        with TwinClient(connect=server.config.listen[0], robot="robot0", timeout=30) as client:
+            teleop = Teleop(client.session)
+            refusals: list[dict] = []
+            server.add_command_observer(lambda rid, verb, payload, reply: refusals.append(reply)
+                                        if verb == "velocity" and not reply.get("ok", True) else None)
+            for bad in ((1e9, 0.0, 0.0), (math.nan, 0.0, 0.0), (0.0, 0.0, math.inf)):
+                teleop.send(*bad)
+            wait_for(lambda: len(refusals) == 3, timeout=10, what="three refused Twists")
+            assert all("vx" in r["error"] or "wz" in r["error"] for r in refusals), refusals
+            assert client.info()["motion"] == "trajectory" and node.commands == 3
