@@ -72,3 +72,20 @@ def test_the_wheels_are_where_the_model_puts_them(robot, seed):
             expected = np.array([*(axis - s * heading + lateral * left), r])
             got = (world @ robot.get_transform(f"caster{i}_wheel_{side}_link", "base_link"))[:3, 3]
             np.testing.assert_allclose(got, expected, rtol=0, atol=1e-9)
+
+
+def test_the_viewer_draws_the_wheels_where_the_urdf_puts_them(robot):
+    """The viewer's batched scene (twin.viewer.scene.fleet_poses) and the URDF agree."""
+    from twin.viewer.scene import FleetGeometry, fleet_poses
+
+    rng = np.random.default_rng(7)
+    q, theta = rng.uniform(-3, 3, (1, 5)), rng.uniform(-10, 10, (1, 4))
+    x, y, phi, phi1, phi2 = q[0]
+    robot.update_cfg({"caster1_steering": phi1 - phi, "caster2_steering": phi2 - phi,
+                      **{j: a for j, a in zip(JOINTS[2:], theta[0], strict=True)}})
+    poses = fleet_poses(q, theta, np.zeros((1, 3)), FleetGeometry.from_params([RobotParams()]))
+    world = _world((x, y, phi))
+    for i in (1, 2):
+        for k, side in enumerate(("right", "left")):
+            got = (world @ robot.get_transform(f"caster{i}_wheel_{side}_link", "base_link"))[:3, 3]
+            np.testing.assert_allclose(poses.wheel_pos[0, i - 1, k], got, rtol=0, atol=1e-9)
