@@ -229,12 +229,20 @@ def _ros_cost(report: Report, seconds: float, fleets: Sequence[int] = (1, 100)) 
                 served.wait_ready(60)
                 with open_session(connect=served.endpoint) as z:
                     watcher = _Watcher(z)
+                    odometry: list[float] = []
+                    key = "0/robot0/odom/**"
+                    def count(sample: Any, odometry: list[float] = odometry, watcher: _Watcher = watcher) -> None:
+                        if watcher.recording:
+                            odometry.append(time.time())
+
+                    odom_sub = z.declare_subscriber(key, count)
                     if not watcher.first.wait(30):
                         raise RuntimeError(f"no state received from a fleet of {n}")
                     time.sleep(1.0)
                     cpu0 = _cpu_seconds(served.proc.pid)
                     watcher.window(seconds)
                     cpu1 = _cpu_seconds(served.proc.pid)
+                    odom_sub.undeclare()
             states = [s for _, s in watcher.states["robot0"]]
             if len(states) < 2:
                 raise RuntimeError(f"{len(states)} states received from a fleet of {n}")
@@ -242,11 +250,16 @@ def _ros_cost(report: Report, seconds: float, fleets: Sequence[int] = (1, 100)) 
             figures[ros]["cpu"].append((cpu1 - cpu0) / ticks)
             figures[ros]["late"] += [s.late for s in states]
             figures[ros]["overruns"].append(float(states[-1].overruns - states[0].overruns))
+            if ros:
+                figures[ros].setdefault("odometry", []).append(len(odometry) / len(states))
         for ros, f in figures.items():
             label = f"{'with' if ros else 'without'} --ros"
             report(f"ros: {n} robot(s) at T = 20 ms {label}: server CPU per tick (median of 2 windows), overruns "
                    f"{sum(f['overruns']):g}", float(np.median(f["cpu"])) * 1e3, "ms")
             report(f"ros: {n} robot(s) at T = 20 ms {label}: tick start late p99", _pct(f["late"], 99) * 1e3, "ms")
+            if ros:
+                report(f"ros: {n} robot(s) at T = 20 ms: robot0's odometry received per state received (a ROS "
+                       "publisher that falls behind drops ticks)", 100 * float(np.median(f["odometry"])), "%")
 
 
 def _fleet_trial(n: int, seconds: float, state: str = "robot") -> dict[str, Any]:
