@@ -11,7 +11,9 @@ refused exactly like one from Zenoh; a Twist that does not decode, or carries an
 that is not rmw_zenoh's, is dropped and counted (``bad_messages``), and never reaches the twin.
 
 Publishing runs on a thread of its own with a bounded backlog (the oldest ticks dropped and
-counted in ``dropped``), so ROS never slows the twin's loop.
+counted in ``dropped``) that spends at most :data:`MAX_SHARE` of the wall time publishing, so
+ROS does not take the twin's loop's time: a fleet too large to publish every tick in that share
+is published on fewer ticks, the newest each time.
 """
 
 from __future__ import annotations
@@ -39,7 +41,12 @@ __all__ = ["NODE_NAME", "QOS", "RosNode"]
 log = logging.getLogger(__name__)
 
 NODE_NAME = "omnitwin"
-BACKLOG_TICKS = 64
+BACKLOG_TICKS = 2
+"""Ticks waiting for the ROS publisher; past them the oldest is dropped (counted in ``dropped``)."""
+MAX_SHARE = 0.25
+"""Most of the wall time the ROS publisher spends publishing: after each tick it rests three times
+as long as that tick took, so it never holds the interpreter from the twin's loop for long; a
+fleet too large for that is published on fewer ticks (the newest each time) instead."""
 
 
 QOS = {  # what the usual ROS 2 publishers and subscribers of these topics declare
@@ -93,7 +100,7 @@ class RosNode:
         self._declared = Declarations(session)
         self._publishers: dict[tuple[str, str], _Publisher] = {}
         self._descriptions: dict[str, bytes] = {}
-        self._backlog: Backlog[Any] = Backlog(BACKLOG_TICKS, self.publish, "omnitwin-ros")
+        self._backlog: Backlog[Any] = Backlog(BACKLOG_TICKS, self._paced, "omnitwin-ros")
         self._zid = zid_string(session.info.zid())
 
     # -- lifecycle ---------------------------------------------------------------------------
@@ -176,6 +183,11 @@ class RosNode:
             log.warning("ros: /%s/cmd_vel refused: %s", rid, reply.get("error"))
 
     # -- out ---------------------------------------------------------------------------------
+
+    def _paced(self, snap: Any) -> None:
+        start = time.perf_counter()
+        self.publish(snap)
+        time.sleep((time.perf_counter() - start) * (1 / MAX_SHARE - 1))
 
     def publish(self, snap: Any) -> None:
         """Put one tick's messages (the publisher thread calls this for every snapshot)."""
