@@ -35,7 +35,14 @@ from twin.ros.messages import dds_type_name, type_hash
 
 __all__ = [
     "ADMIN_SPACE",
+    "AUTOMATIC",
+    "BEST_EFFORT",
     "DEFAULT_QOS",
+    "KEEP_ALL",
+    "KEEP_LAST",
+    "RELIABLE",
+    "TRANSIENT_LOCAL",
+    "VOLATILE",
     "Attachment",
     "Entity",
     "QoS",
