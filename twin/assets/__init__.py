@@ -1,8 +1,9 @@
 """The robot as files, built from its parameters: meshes of the platform, casters and wheels
-(GLB) and the robot as an MJCF model for MuJoCo.
+(GLB), a URDF, and an MJCF model for MuJoCo.
 
-:mod:`twin.assets.meshes` builds the meshes and :mod:`twin.assets.mjcf` the MJCF; ``omnitwin
-assets`` writes them into ``assets/`` (the MJCF with ``--mjcf``).
+:mod:`twin.assets.meshes` builds the meshes, :mod:`twin.assets.urdf` the URDF and
+:mod:`twin.assets.mjcf` the MJCF; ``omnitwin assets`` writes them into ``assets/`` (the MJCF
+with ``--mjcf``).
 """
 
 from twin.assets import mjcf
@@ -24,6 +25,7 @@ from twin.assets.meshes import (
     wheel_centres,
     write,
 )
+from twin.assets.urdf import urdf, write_urdf
 
 __all__ = [
     "AUX_WHEEL_RADIUS",
@@ -40,7 +42,9 @@ __all__ = [
     "platform_underside",
     "reach",
     "steering_axis",
+    "urdf",
     "wheel",
     "wheel_centres",
     "write",
+    "write_urdf",
 ]

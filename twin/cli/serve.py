@@ -27,6 +27,7 @@ from twin.cli._common import (
     load_machine,
     load_params,
     non_negative,
+    number,
     origin,
     output_file,
     port,
@@ -38,6 +39,8 @@ from twin.cli._common import (
 )
 from twin.hardware.board import BoardParams
 from twin.infra import DEFAULT_ENDPOINT, SECURE_ENDPOINT, SecurityError
+from twin.model.velocity import DEADMAN, DEADMAN_MAX, DEADMAN_MIN
+from twin.ros import RosConfig
 from twin.service import HardwareConfig, ServerConfig
 
 log = logging.getLogger(__name__)
@@ -66,6 +69,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     z.add_argument("--name", default="twin", type=robot_id,
                    help="this server's name in omnitwin/@fleet/<name>/state (default: twin)")
     add_secure_options(z, None)
+    r = p.add_argument_group("ROS 2 (docs/ros2.md)")
+    r.add_argument("--ros", action="store_true",
+                   help="serve each robot as ROS 2 node /<id>/omnitwin on rmw_zenoh's wire format: odom, joint_states, "
+                        "robot_description, /tf; cmd_vel drives it")
+    r.add_argument("--ros-domain", type=number(0, 232, integer=True), default=0, metavar="N",
+                   help="the ROS domain id (ROS_DOMAIN_ID; default: 0)")
+    r.add_argument("--ros-clock", action="store_true",
+                   help="publish /clock (the simulated time) and stamp every ROS message with it (for use_sim_time)")
     t = p.add_argument_group("twin")
     t.add_argument("--robots", type=count, default=1, metavar="N", help="robots served, ids robot0... (default: 1)")
     t.add_argument("--robot-ids", type=robot_ids, metavar="A,B,...",
@@ -86,6 +97,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--period", type=positive, metavar="T", help="sampling period in seconds (default: the scenario's)")
     c.add_argument("--paused", action="store_true", help="start with the clock paused")
     c.add_argument("--duration", type=non_negative, metavar="S", help="stop after this many simulated seconds")
+    c.add_argument("--deadman", type=number(DEADMAN_MIN, DEADMAN_MAX), default=DEADMAN, metavar="S",
+                   help="velocity mode: simulated seconds without a velocity command (or cmd_vel) before the robot "
+                        f"is brought smoothly to rest, {DEADMAN_MIN:g} to {DEADMAN_MAX:g} (default: {DEADMAN:g})")
     h = p.add_argument_group("hardware mode (the interface board, emulated by `omnitwin bridge`)")
     h.add_argument("--mode", default="ideal", choices=("ideal", "hardware"),
                    help="ideal: full state feedback; hardware: the plant's torques come from a bridge per robot and "
@@ -141,7 +155,8 @@ def _config(args: argparse.Namespace) -> ServerConfig:
             paused=args.paused, duration=args.duration,
             listen=listen, connect=args.connect, zenoh_config=args.zenoh_config, state_topics=args.state,
             fleet_encoding=args.fleet_encoding, name=args.name, mode=args.mode, lockstep=args.lockstep,
-            hardware=hardware, secure=args.secure,
+            hardware=hardware, secure=args.secure, ros=RosConfig(args.ros_domain, args.ros_clock) if args.ros else None,
+            deadman=args.deadman,
         )
     except (OSError, ValueError, SecurityError) as exc:
         raise CommandError(str(exc)) from None

@@ -37,6 +37,7 @@ from twin.protocol.commands import (
     SetParams,
     SetRate,
     SetTrajectory,
+    SetVelocity,
     Step,
     decode_command,
 )
@@ -155,6 +156,7 @@ __all__ = [
     "SetParams",
     "SetRate",
     "SetTrajectory",
+    "SetVelocity",
     "State",
     "Step",
     "TorqueMessage",

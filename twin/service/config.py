@@ -15,6 +15,8 @@ from twin.model.limits import Envelope, check_period
 from twin.model.machine import Machine
 from twin.model.models import MODELS
 from twin.model.params import RobotParams
+from twin.model.velocity import DEADMAN, check_deadman
+from twin.ros.config import RosConfig
 from twin.service.hardware_mode import HardwareConfig
 from twin.sim import scenario as find_scenario
 
@@ -70,7 +72,10 @@ class ServerConfig:
     loop may fall behind before it skips slots. Zenoh (``zenoh`` False serves in-process
     only): ``listen`` and ``connect`` endpoints, ``zenoh_config`` a Zenoh JSON5 file;
     ``command_timeout`` [s] a command waits for the loop before it is withdrawn;
-    ``envelope`` where a robot may be before it counts as diverged and is stopped
+    ``deadman`` [s of simulated time] how long a robot in velocity mode keeps its commanded
+    velocity without a new velocity command before it is brought smoothly to rest
+    (:mod:`twin.model.velocity`; a command may give its own); ``envelope`` where a robot may
+    be before it counts as diverged and is stopped
     (:class:`twin.model.limits.Envelope`); ``command_queue`` commands that may wait for the
     loop (past it a command is refused at once as busy); ``secure`` a certificate folder of
     the secure profile (:mod:`twin.infra.security`: TLS only, by default on
@@ -84,6 +89,8 @@ class ServerConfig:
     every robot: for fleets too large to publish robot by robot) or "both"; ``name`` names the
     server there; ``fleet_encoding`` is that message's encoding, "json" or "binary"
     (:mod:`twin.protocol.fleet_binary`).
+    server there. ``ros``: also serve every robot as a ROS 2 node on rmw_zenoh's wire format
+    (:class:`twin.ros.RosConfig`; not with ``secure``, whose rules cover the twin's own keys only).
     """
 
     scenario: str = "table3"
@@ -113,12 +120,14 @@ class ServerConfig:
     secure: str | Path | Identity | None = None
     command_timeout: float = 5.0
     command_queue: int = 1024
+    deadman: float = DEADMAN
     envelope: Envelope = field(default_factory=Envelope)
     max_message_size: int = 4 << 20
     publish_backlog: int = 65536
     state_topics: str = "robot"
     name: str = "twin"
     fleet_encoding: str = "json"
+    ros: RosConfig | None = None
 
     def __post_init__(self) -> None:
         def put(name: str, value: Any) -> None:
@@ -161,6 +170,7 @@ class ServerConfig:
         _positive("max_lag", self.max_lag)
         _positive("command_timeout", self.command_timeout)
         _count("command_queue", self.command_queue)
+        put("deadman", check_deadman(self.deadman))
         _count("max_message_size", self.max_message_size)
         if self.max_message_size < 2 * protocol.MAX_PAYLOAD:
             raise ValueError(f"max_message_size must be at least {2 * protocol.MAX_PAYLOAD} bytes, "
@@ -175,6 +185,11 @@ class ServerConfig:
             raise ValueError(f"fleet_encoding must be one of {', '.join(protocol.FLEET_ENCODINGS)}, "
                              f"got {self.fleet_encoding!r}")
         protocol.fleet_state_key(self.name)  # a valid name, or ProtocolError (a ValueError)
+        if self.ros is not None and not isinstance(self.ros, RosConfig):
+            raise ValueError(f"ros: a twin.ros.RosConfig or None, got {self.ros!r}")
+        if self.ros is not None and self.secure is not None:
+            raise ValueError("ros: the secure profile's access rules cover the twin's own keys only, not ROS 2's; "
+                             "serve ROS 2 without --secure")
         if self.secure is not None and not isinstance(self.secure, Identity):
             put("secure", load_identity(self.secure, "server"))  # SecurityError (a RuntimeError) naming the file
         if self.secure is not None and self.secure.role != "server":

@@ -25,7 +25,10 @@ Threads and who owns what:
   only, visibly, counted in ``dropped``.
 
 Pause, resume, step and rate act on the single clock, hence on every robot of the server;
-their replies list the robots affected. Trajectory, gains, params and reset act on one robot.
+their replies list the robots affected. Trajectory, velocity, gains, params and reset act on
+one robot. A velocity command puts its robot in velocity mode (:mod:`twin.model.velocity`:
+the reference shaped from the commanded body velocity, brought to rest when no velocity
+command came for the deadman); a trajectory command puts it back.
 
 Hardware mode (``mode="hardware"``): each robot's plant takes its torques from a
 hardware-emulation bridge (``omnitwin bridge``), and the server's own controller runs as on
@@ -155,6 +158,7 @@ class TwinServer:
         self._thread: threading.Thread | None = None
         self._session: zenoh.Session | None = None
         self._front: ZenohFront | None = None
+        self._ros: Any = None  # a twin.ros.node.RosNode with config.ros
         self._dropped = 0
         self.error: BaseException | None = None
 
@@ -181,6 +185,10 @@ class TwinServer:
                 if self.mode == "hardware":
                     self._hardware = HardwareMode(self._session, self.robot_ids, self._fleet.sim,
                                                   cfg.hardware or HardwareConfig(), cfg.lockstep)
+                if cfg.ros is not None:
+                    from twin.ros.node import RosNode  # rosbags and the URDF: only when asked
+
+                    self._ros = RosNode(self, self._session, cfg.ros).open()
             except BaseException:
                 self._close_zenoh()
                 self._done.set()
@@ -203,6 +211,9 @@ class TwinServer:
         self._done.set()
 
     def _close_zenoh(self) -> None:
+        if self._ros is not None:
+            self._ros.close()
+            self._ros = None
         if self._hardware is not None:
             self._hardware.close()
             self._hardware = None
@@ -229,6 +240,11 @@ class TwinServer:
         """The server's open Zenoh session (None before :meth:`start`, after :meth:`stop`, or
         without Zenoh), e.g. to record the bridge's traffic beside the states."""
         return self._session
+
+    @property
+    def ros(self) -> Any:
+        """The :class:`twin.ros.node.RosNode` serving ROS 2 (``config.ros``), else None."""
+        return self._ros
 
     @property
     def running(self) -> bool:
@@ -479,7 +495,8 @@ class TwinServer:
             robot_ids=tuple(self.robot_ids), sample=sample, running=self._clock != PAUSED, clock=self._clock,
             mode=self.mode, rate=self._rate, overruns=self._overruns, skipped=self._skipped, late=late,
             lockstep=self.config.lockstep, resets=tuple(self._resets), fault=tuple(bool(r) for r in reasons),
-            fault_reason=reasons, **hardware,
+            fault_reason=reasons, motion=tuple(self._fleet.motion),
+            deadman=tuple(self._fleet.deadman_out(sample.t).tolist()), **hardware,
         )
         self._seq += 1
         self._last_publish = time.monotonic()
@@ -515,6 +532,9 @@ class TwinServer:
             # info is current before the reply goes out: a client that reads it right after sees the change
             if isinstance(cmd, protocol.SetModel):
                 self._info = [self._fleet.robot_info(i) for i in range(len(self.robot_ids))]
+            elif isinstance(cmd, protocol.SetVelocity):  # 50-100 Hz per robot: refresh only what it changed
+                self._info[index]["trajectory"] = dict(self._fleet.trajectory_info[index])
+                self._info[index]["motion"] = self._fleet.motion[index]
             elif cmd.verb not in protocol.CLOCK_VERBS:
                 self._info[index] = self._fleet.robot_info(index)
             if reply is not None:
@@ -545,8 +565,8 @@ class TwinServer:
         else:
             robot = self.robot_ids[index]
             apply = {protocol.Reset: self._fleet.reset, protocol.SetTrajectory: self._fleet.set_trajectory,
-                     protocol.SetGains: self._fleet.set_gains, protocol.SetParams: self._fleet.set_params,
-                     protocol.SetModel: self._fleet.set_model}[type(cmd)]
+                     protocol.SetVelocity: self._fleet.set_velocity, protocol.SetGains: self._fleet.set_gains,
+                     protocol.SetParams: self._fleet.set_params, protocol.SetModel: self._fleet.set_model}[type(cmd)]
             fields = apply(index, cmd)  # type: ignore[operator]
             if isinstance(cmd, protocol.Reset):
                 self._resets[index] += 1
