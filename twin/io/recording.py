@@ -47,6 +47,7 @@ from twin import __version__, protocol
 
 __all__ = [
     "MAGIC",
+    "Encoded",
     "Record",
     "RecordingError",
     "RecordingReader",
@@ -63,6 +64,20 @@ METADATA_NAME = "omnitwin"
 FLUSH_AFTER = 0.5  # wall seconds a written message may wait before it is handed to the OS
 
 ANY_OBJECT_SCHEMA: dict[str, Any] = {"type": "object"}
+
+
+@dataclass(frozen=True)
+class Encoded:
+    """A message already encoded, with the schema of its channel: ``data`` the message bytes in
+    ``message_encoding`` (``protobuf``, ``cdr``, ``json``...), ``schema_name``, ``schema_encoding``
+    (``protobuf``, ``ros2msg``, ``jsonschema``...) and ``schema`` (its bytes) as MCAP records them.
+    A channel is registered with the schema of its first message."""
+
+    data: bytes
+    schema_name: str
+    schema_encoding: str
+    schema: bytes
+    message_encoding: str
 
 
 class RecordingError(Exception):
@@ -143,6 +158,8 @@ class RecordingWriter:
         to its last complete record (``open_recording(..., recover=True)``, or the ``mcap``
         library's ``StreamReader``). None: only full chunks are written before :meth:`close`.
     monotonic : the clock of ``flush_after`` [s] (a fake one in tests).
+    profile : the MCAP header's profile: ``""`` (omnitwin's own recordings) or ``"ros2"`` (a
+        rosbag2 file: ``ros2msg`` schemas, CDR messages; :mod:`twin.io.rosbag`).
     """
 
     def __init__(
@@ -155,6 +172,7 @@ class RecordingWriter:
         chunk_size: int = 256 * 1024,
         flush_after: float | None = FLUSH_AFTER,
         monotonic: Callable[[], float] = time.monotonic,
+        profile: str = "",
     ) -> None:
         if clock not in ("wall", "sim"):
             raise ValueError(f"clock must be 'wall' or 'sim', got {clock!r}")
@@ -165,7 +183,7 @@ class RecordingWriter:
         self._file: IO[bytes] = open(self.path, "wb")
         self._stream = _CountingStream(self._file)
         self._schemas = dict(schemas or {})
-        self._schema_ids: dict[str, int] = {}
+        self._schema_ids: dict[tuple[str, str], int] = {}
         self._channels: dict[str, int] = {}
         self._lock = threading.Lock()
         self.flush_after = flush_after
@@ -173,37 +191,46 @@ class RecordingWriter:
         self._pending_since: float | None = None  # when the oldest message not in the OS was written
         self.flushes = 0
         self._writer = Writer(self._stream, chunk_size=chunk_size, compression=CompressionType.ZSTD)
-        self._writer.start(profile="", library=f"omnitwin {__version__}")
+        self._writer.start(profile=profile, library=f"omnitwin {__version__}")
         meta = {"clock": clock, "version": __version__, **{k: str(v) for k, v in (metadata or {}).items()}}
         self._writer.add_metadata(METADATA_NAME, meta)
         self._writer.flush()  # the header and the metadata reach the OS at once
         self.count = 0
         self.closed = False
 
-    def _channel(self, key: str) -> int:
+    def _channel(self, key: str, encoded: Encoded | None) -> int:
         channel = self._channels.get(key)
         if channel is None:
             kind = key_kind(key)
-            name, schema = _schema_for(key)
-            if kind in self._schemas:
-                name, schema = f"omnitwin.{kind.replace('/', '.')}", dict(self._schemas[kind])
-            schema_id = self._schema_ids.get(name)
+            if encoded is not None:
+                name, encoding, data = encoded.schema_name, encoded.schema_encoding, encoded.schema
+                message_encoding = encoded.message_encoding
+            else:
+                name, schema = _schema_for(key)
+                if kind in self._schemas:
+                    name, schema = f"omnitwin.{kind.replace('/', '.')}", dict(self._schemas[kind])
+                encoding, data, message_encoding = "jsonschema", json.dumps(schema).encode(), "json"
+            schema_id = self._schema_ids.get((name, encoding))
             if schema_id is None:
-                schema_id = self._writer.register_schema(name, "jsonschema", json.dumps(schema).encode())
-                self._schema_ids[name] = schema_id
-            channel = self._writer.register_channel(key, "json", schema_id, {"kind": kind})
+                schema_id = self._writer.register_schema(name, encoding, data)
+                self._schema_ids[(name, encoding)] = schema_id
+            channel = self._writer.register_channel(key, message_encoding, schema_id, {"kind": kind})
             self._channels[key] = channel
         return channel
 
-    def write(self, key: str, message: Mapping[str, Any] | bytes, log_time: int, sequence: int = 0) -> None:
-        """Add one message on ``key`` at ``log_time`` [ns]: a JSON-able mapping, or JSON bytes
-        as published (recorded byte for byte)."""
-        data = message if isinstance(message, bytes) else json.dumps(message, allow_nan=False).encode()
+    def write(self, key: str, message: Mapping[str, Any] | bytes | Encoded, log_time: int, sequence: int = 0) -> None:
+        """Add one message on ``key`` at ``log_time`` [ns]: a JSON-able mapping, JSON bytes as
+        published (recorded byte for byte), or an :class:`Encoded` message with its own schema."""
+        encoded = message if isinstance(message, Encoded) else None
+        if encoded is not None:
+            data = encoded.data
+        else:
+            data = message if isinstance(message, bytes) else json.dumps(message, allow_nan=False).encode()
         with self._lock:
             if self.closed:
                 raise RecordingError(f"recording {self.path} is closed")
             before = self._stream.written
-            channel = self._channel(key)
+            channel = self._channel(key, encoded)
             self._writer.add_message(channel, int(log_time), data, int(log_time), sequence=int(sequence))
             self.count += 1
             now = self._monotonic()
@@ -294,7 +321,8 @@ class RecordingReader:
 
     ``metadata`` is the ``omnitwin`` metadata record (``clock``, ``robots``, ``period``...),
     ``keys`` the recorded keys in the order their channels appear, ``message_count`` the
-    messages that can be read, ``truncated`` whether the file ends early (read with recover).
+    messages that can be read, ``truncated`` whether the file ends early (read with recover),
+    ``encodings`` each key's message encoding (``json`` for the twin's own channels).
     """
 
     path: Path
@@ -303,6 +331,7 @@ class RecordingReader:
     message_count: int
     truncated: bool
     schemas: dict[str, dict[str, Any]] = field(default_factory=dict)
+    encodings: dict[str, str] = field(default_factory=dict)
 
     @property
     def robots(self) -> list[str]:
@@ -314,12 +343,16 @@ class RecordingReader:
         return list(seen)
 
     def records(self, keys: Iterable[str] | None = None, kinds: Iterable[str] | None = None) -> Iterator[Record]:
-        """Every message in file order (the order it was written), optionally only some keys
-        or kinds (``"state"``, ``"command"``, ``"hw/dac"``...)."""
+        """Every JSON message in file order (the order it was written), optionally only some keys
+        or kinds (``"state"``, ``"command"``, ``"hw/dac"``...). Channels in other encodings (the
+        Foxglove channels' protobuf, a ROS 2 bag's CDR) are skipped: read them with their own
+        decoders (see ``encodings``)."""
         keys = None if keys is None else set(keys)
         kinds = None if kinds is None else set(kinds)
         info: dict[str, Any] = {}
         for channel, message in _scan(self.path, info):
+            if channel.message_encoding != "json":
+                continue
             if keys is not None and channel.topic not in keys:
                 continue
             if kinds is not None and key_kind(channel.topic) not in kinds:
@@ -437,4 +470,5 @@ def open_recording(path: str | Path, *, recover: bool = False) -> RecordingReade
     return RecordingReader(
         path=path, metadata=info["metadata"].get(METADATA_NAME, {}), keys=[c.topic for c in channels],
         message_count=info["count"], truncated=not complete, schemas=schemas,
+        encodings={c.topic: c.message_encoding for c in channels},
     )
