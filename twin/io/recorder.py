@@ -20,10 +20,11 @@ import zenoh
 
 from twin import protocol
 from twin.infra import Declarations
-from twin.io.recording import RecordingWriter
+from twin.io.foxglove import FoxgloveEncoder
+from twin.io.recording import Encoded, RecordingWriter
 from twin.service import TwinServer, encode_snapshot
 
-__all__ = ["Recorder", "record_server"]
+__all__ = ["PROFILES", "Recorder", "record_server"]
 
 log = logging.getLogger(__name__)
 
@@ -39,18 +40,22 @@ class Recorder:
     disk. The writer thread also flushes the file when the writer's ``flush_after`` bound
     (0.5 s) is due, a new message or not (a quiet stream is flushed too), so a recorder killed
     with ``kill -9`` loses at most that much (plus what was still queued: normally nothing).
-    ``encode(snapshot)`` turns a snapshot into ``(key, message, sequence)`` triples.
+    ``encode(snapshot)`` turns a snapshot into ``(key, message, sequence)`` triples; ``extra(snapshot,
+    log_time)``, if given, into more of them, written after (the Foxglove channels, or a ROS 2 bag's
+    messages instead when ``encode`` is None), on the writer's thread too.
     ``gaps`` counts state sequence numbers that jumped (a snapshot the server never gave).
     """
 
     def __init__(
         self,
         writer: RecordingWriter,
-        encode: Callable[[Any], Iterable[tuple[str, Mapping[str, Any] | bytes, int]]],
+        encode: Callable[[Any], Iterable[tuple[str, Mapping[str, Any] | bytes, int]]] | None,
         clock: Callable[[], int] | None = None,
+        extra: Callable[[Any, int], Iterable[tuple[str, Encoded, int]]] | None = None,
     ) -> None:
         self.writer = writer
         self._encode = encode
+        self._extra = extra
         self._clock = clock or time.time_ns
         self._queue: queue.SimpleQueue[Any] = queue.SimpleQueue()
         self._last_seq: int | None = None
@@ -120,8 +125,12 @@ class Recorder:
                 if self._last_seq is not None and seq != self._last_seq + 1:
                     self.gaps += 1
                 self._last_seq = seq
-            for key, message, sequence in self._encode(value):
-                self.writer.write(key, message, stamp, sequence)
+            if self._encode is not None:
+                for key, message, sequence in self._encode(value):
+                    self.writer.write(key, message, stamp, sequence)
+            if self._extra is not None:
+                for key, message, sequence in self._extra(value, stamp):
+                    self.writer.write(key, message, stamp, sequence)
         elif what == "command":
             robot, verb, request, reply, t = value
             self.writer.write_command(robot, verb, request, reply, stamp, commands, t)
@@ -161,20 +170,42 @@ def _request(payload: Any) -> Any:
     return payload
 
 
-def record_server(server: TwinServer, path: str | Path, metadata: Mapping[str, str] | None = None) -> Recorder:
-    """Record a :class:`twin.service.TwinServer` to ``path``: every tick's states as the server
-    publishes them (:func:`twin.service.encode_snapshot`; ``dropped`` is 0, the recorder drops
-    nothing), every command with its reply, each robot's info when recording starts and when
-    it stops; once the server has started, ``recorder.listen(server.session, server.robot_ids)``
-    adds the bridge's traffic. Call before ``server.start()`` to have the first tick;
-    ``close()`` the recorder after ``server.stop()``."""
+PROFILES = ("foxglove", "ros2")
+"""Recording profiles: ``foxglove`` (the twin's JSON channels and the Foxglove channels of
+:mod:`twin.io.foxglove`; MCAP profile empty) and ``ros2`` (a rosbag2 file: :mod:`twin.io.rosbag`)."""
+
+
+def record_server(server: TwinServer, path: str | Path, metadata: Mapping[str, str] | None = None,
+                  profile: str = "foxglove") -> Recorder:
+    """Record a :class:`twin.service.TwinServer` to ``path``, log times wall time [ns since the
+    Unix epoch] (each message also carries the simulated time).
+
+    Profile ``foxglove``: every tick's states as the server publishes them
+    (:func:`twin.service.encode_snapshot`; ``dropped`` is 0, the recorder drops nothing) and the
+    Foxglove channels (:class:`twin.io.foxglove.FoxgloveEncoder`), every command with its reply,
+    each robot's info when recording starts and when it stops; once the server has started,
+    ``recorder.listen(server.session, server.robot_ids)`` adds the bridge's traffic. Profile
+    ``ros2``: the ROS 2 messages of :mod:`twin.io.rosbag` only. Call before ``server.start()``
+    to have the first tick; ``close()`` the recorder after ``server.stop()``."""
+    if profile not in PROFILES:
+        raise ValueError(f"profile must be one of {', '.join(PROFILES)}, got {profile!r}")
     ids = list(server.robot_ids)
     keys = [protocol.state_key(rid) for rid in ids]
     config = server.config
     meta = {"source": "serve", "scenario": config.scenario, "period": repr(server.period), "robots": ",".join(ids),
-            "plant": config.plant, "controller": config.controller, **(metadata or {})}
+            "plant": config.plant, "controller": config.controller, "profile": profile, **(metadata or {})}
+    infos_now = [server.info(rid) for rid in ids]
+    if profile == "ros2":
+        from twin.io import rosbag
+
+        bag = rosbag.BagEncoder(ids)
+        recorder = Recorder(RecordingWriter(path, clock="wall", metadata=meta, profile="ros2"), None,
+                            extra=bag.recorded)
+        server.add_observer(recorder.observe)
+        return recorder
+    fox = FoxgloveEncoder.for_infos(infos_now)
     recorder = Recorder(RecordingWriter(path, clock="wall", metadata=meta),
-                        lambda snap: zip(keys, encode_snapshot(snap), [snap.seq] * len(keys)))
+                        lambda snap: zip(keys, encode_snapshot(snap), [snap.seq] * len(keys)), extra=fox.recorded)
 
     def infos(rec: Recorder) -> None:
         for rid in ids:
