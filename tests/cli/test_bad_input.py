@@ -34,13 +34,14 @@ BAD_VALUES: dict[str, tuple[str, ...]] = {
     "robot_ids": ("a,a", "a,,b", "ok,a/b"),
     "role": ("admin", "bridge-a/b", "bridge-"),
     "hosts": ("a b", "-x", "a,,b"),
+    "ip_address": ("localhost", "1.2.3", ""),
     "absolute_path": ("relative/path",),
     "viewer_token": ("short", "has a space", ""),
     "origin": ("evil.com", "ftp://evil.com", "http://x/path"),
 }
 """Values each converter (named as argparse names it) must refuse."""
 
-PORT_OPTIONS = {"--port", "--viewer-port"}
+PORT_OPTIONS = {"--port", "--viewer-port", "--foxglove-port"}
 OUTPUT_SUFFIXES = {"--out": "x.bogus", "--record": "x.bogus"}
 
 CHECKED_AT_START = {

@@ -30,17 +30,24 @@ def test_every_recorded_message_matches_its_channel_schema(tmp_path: Path) -> No
                 client.request(verb, payload)
             wait_for(lambda: recorder.pending == 0, what="the recorder to catch up")
         recorder.close()
-    schemas, channels, checked = {}, {}, 0
+    schemas, channels, checked, other = {}, {}, 0, set()
     with open(path, "rb") as fh:
         for record in StreamReader(fh).records:
             if isinstance(record, Schema):
-                schemas[record.id] = json.loads(record.data)
+                schemas[record.id] = record
             elif isinstance(record, Channel):
-                channels[record.id] = (record.topic, schemas[record.schema_id])
+                channels[record.id] = (record.topic, record.message_encoding, schemas[record.schema_id])
             elif isinstance(record, Message):
-                _, schema = channels[record.channel_id]
-                jsonschema.validate(json.loads(record.data), schema)  # raises, naming the record, if not
+                topic, encoding, schema = channels[record.channel_id]
+                if encoding != "json":  # the Foxglove channels: protobuf, decoded in test_foxglove.py
+                    assert (encoding, schema.encoding) == ("protobuf", "protobuf")
+                    other.add(topic)
+                    continue
+                assert schema.encoding == "jsonschema"
+                jsonschema.validate(json.loads(record.data), json.loads(schema.data))  # raises, naming it, if not
                 checked += 1
-    kinds = {topic.split("/", 2)[2] for topic, _ in channels.values()}
+    kinds = {topic.split("/", 2)[2] for topic, _, _ in channels.values() if topic.startswith("omnitwin/")}
     assert {"state", "info", "cmd/pause", "cmd/gains", "cmd/fly", "cmd/gains/extra", "cmd/step"} <= kinds
+    assert {"/robot0/tracking"} <= {topic for topic, _, _ in channels.values()}
+    assert other == {"/tf", "/scene"}
     assert checked >= 14  # 12 commands, their infos and states

@@ -9,6 +9,7 @@ rate for the clock) is checked once, by the library's own configs.
 from __future__ import annotations
 
 import argparse
+import ipaddress
 import contextlib
 import logging
 import math
@@ -158,6 +159,14 @@ def hosts(text: str) -> list[str]:
         if not re.fullmatch(r"[A-Za-z0-9]([A-Za-z0-9.-]{0,251}[A-Za-z0-9])?|[0-9A-Fa-f:.]+", name):
             raise argparse.ArgumentTypeError(f"not a host name or IP address: {name!r}")
     return names
+
+
+def ip_address(text: str) -> str:
+    """A converter to an IP address literal (an address to listen on: 127.0.0.1, ::1, 0.0.0.0)."""
+    try:
+        return str(ipaddress.ip_address(text.strip("[]")))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an IP address: {text!r}") from None
 
 
 def absolute_path(text: str) -> str:
@@ -370,6 +379,18 @@ def run_with_progress(sim, duration: float, desc: str):
     steps = round(duration / sim.period)
     with progress(steps, desc) as bar:
         return run(sim, duration, progress=lambda k: bar.update(k - bar.n))
+
+
+RECORD_PROFILES = ("foxglove", "ros2")
+"""``--record-profile`` values (:data:`twin.io.recorder.PROFILES`, kept here so the CLI
+parses without importing the recorder)."""
+
+
+def add_record_profile(p: argparse.ArgumentParser) -> None:
+    """``--record-profile``: what a recording holds (docs/recording.md)."""
+    p.add_argument("--record-profile", choices=RECORD_PROFILES, default="foxglove",
+                   help="foxglove: the twin's JSON channels and Foxglove's /tf, /scene and plot channels (the "
+                        "default); ros2: a rosbag2 MCAP (ros2msg schemas, CDR) of the standard ROS 2 messages")
 
 
 def write_output(path: Path | None, what: str, writer: Callable[..., object], *args: Any, **kwargs: Any) -> None:

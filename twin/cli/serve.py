@@ -17,6 +17,7 @@ from twin.cli._common import (
     add_gain_options,
     add_log_level,
     add_model_options,
+    add_record_profile,
     add_secure_options,
     check_viewer_address,
     configure_logging,
@@ -24,6 +25,7 @@ from twin.cli._common import (
     endpoint,
     gains,
     input_file,
+    ip_address,
     load_params,
     non_negative,
     origin,
@@ -110,6 +112,13 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "only the viewer's own")
     p.add_argument("--record", type=output_file(".mcap"), metavar="MCAP",
                    help="record every tick's states and every command with its reply to this MCAP file")
+    add_record_profile(p)
+    f = p.add_argument_group("Foxglove")
+    f.add_argument("--foxglove-port", type=port, metavar="PORT",
+                   help="serve /tf, /scene and the plot channels live on Foxglove's websocket protocol on this port "
+                        "(connect the Foxglove app to ws://HOST:PORT)")
+    f.add_argument("--foxglove-host", type=ip_address, default="127.0.0.1", metavar="ADDRESS",
+                   help="the address the Foxglove server listens on (default: 127.0.0.1, loopback only)")
     add_log_level(p)
     p.set_defaults(func=serve)
 
@@ -154,6 +163,23 @@ def _start_viewer(server: Any, args: argparse.Namespace) -> Any:
         raise CommandError(str(exc)) from None
     print(f"omnitwin serve: viewer on {viewer.url}", flush=True)
     return viewer
+
+
+def _start_foxglove(server: Any, args: argparse.Namespace) -> Any:
+    """The live Foxglove server on ``server`` (:class:`twin.io.foxglove_live.FoxgloveLive`), or None."""
+    if args.foxglove_port is None:
+        return None
+    from twin.io.foxglove_live import FoxgloveError, FoxgloveLive
+
+    try:
+        live = FoxgloveLive(server, args.foxglove_host, args.foxglove_port).start()
+    except FoxgloveError as exc:
+        raise CommandError(str(exc)) from None
+    print(f"omnitwin serve: Foxglove on {live.url}", flush=True)
+    if not ipaddress.ip_address(args.foxglove_host).is_loopback:
+        log.warning("the Foxglove server listens on %s: anyone who can reach it sees the twin (read-only)",
+                    args.foxglove_host)
+    return live
 
 
 def _viewer_token(args: argparse.Namespace) -> str | None:
@@ -226,12 +252,12 @@ def serve(args: argparse.Namespace) -> int:
         from twin.io.recorder import record_server
 
         try:
-            recorder = record_server(server, args.record)
+            recorder = record_server(server, args.record, profile=args.record_profile)
         except OSError as exc:
             raise CommandError(f"cannot write recording {args.record}: {exc}") from None
     stop = threading.Event()
     previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
-    viewer = None
+    viewer = live = None
     started = None
     try:
         try:
@@ -253,6 +279,7 @@ def serve(args: argparse.Namespace) -> int:
         hints(server, args)
         _warn_if_open(server)
         viewer = _start_viewer(server, args)
+        live = _start_foxglove(server, args)
         tune_for_real_time()
         while not stop.is_set() and not server.wait(0.1):
             pass
@@ -262,6 +289,8 @@ def serve(args: argparse.Namespace) -> int:
         return 0
     finally:
         t0 = time.monotonic()
+        if live is not None:
+            live.stop()
         if viewer is not None:
             viewer.stop()
         server.stop()

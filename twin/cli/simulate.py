@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +16,7 @@ from twin.cli._common import (
     SCENARIO_HELP,
     add_gain_options,
     add_model_options,
+    add_record_profile,
     figure_file,
     folder,
     gains,
@@ -40,7 +42,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=output_file(".csv"), metavar="CSV", help="write every sampling instant to this CSV")
     p.add_argument("--plot", type=figure_file, metavar="PNG", help="write a figure of the run")
     p.add_argument("--record", type=output_file(".mcap"), metavar="MCAP",
-                   help="write every sampling instant as an MCAP recording")
+                   help="write every sampling instant as an MCAP recording (log times from the run's wall start)")
+    add_record_profile(p)
     p.set_defaults(func=simulate)
 
     r = sub.add_parser("reproduce", help="reproduce the paper's Section 6 runs as CSVs and figures",
@@ -90,13 +93,15 @@ def simulate(args: argparse.Namespace) -> int:
     for warning in simulation.controller.gains.sampled(simulation.period):
         print(f"omnitwin simulate: warning: {warning}", file=sys.stderr)
     duration = scenario.duration if args.duration is None else args.duration
+    started = time.time_ns()
     run = run_with_progress(simulation, duration, args.scenario)
     run.scenario = args.scenario
     print(format_summary(args.scenario, run, args.plant, args.controller))
     write_output(args.out, "CSV", run.write_csv)
     write_output(args.plot, "figure", plotting.plot_motion, run, simulation.plant.params, title=scenario.description)
     write_output(args.record, "recording", runs.write_run, run,
-                 metadata={"plant": args.plant, "controller": args.controller})
+                 metadata={"plant": args.plant, "controller": args.controller}, params=[simulation.plant.params],
+                 epoch_ns=started, profile=args.record_profile)
     if run.fault:
         print(f"omnitwin simulate: error: {args.scenario} {run.fault}", file=sys.stderr)
         return 1

@@ -9,44 +9,68 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from twin import protocol
+from twin.io import foxglove
+from twin.io.foxglove import FoxgloveEncoder
 from twin.io.recording import RecordingError, RecordingReader, RecordingWriter
-from twin.sim import TICK_ARRAYS, Run
+from twin.model.params import RobotParams
+from twin.sim import TICK_ARRAYS, Run, Sample
 
 __all__ = ["run_from_recording", "write_run"]
 
 
 def write_run(run: Run, path: str | Path, robot_ids: list[str] | None = None,
-              metadata: Mapping[str, str] | None = None) -> int:
-    """Write a :class:`twin.sim.Run` as a recording: every sampling instant as the state
-    messages of ``omnitwin/<id>/state`` (ids ``robot0``... by default) in the server's shape
-    (:func:`twin.protocol.encode_states`; ``rate`` 0: as fast as possible, ``wall`` when
-    written), ``log_time`` the simulated time. Returns the number of messages written."""
+              metadata: Mapping[str, str] | None = None, *, params: Sequence[RobotParams] | None = None,
+              epoch_ns: int | None = None, profile: str = "foxglove") -> int:
+    """Write a :class:`twin.sim.Run` as a recording; returns the number of messages written.
+
+    ``log_time`` is ``epoch_ns + t`` [ns]: the simulated time from an epoch, by default the
+    wall time when writing starts (``omnitwin simulate`` passes the run's wall start), so tools
+    that show dates show the day of the run; the metadata says ``clock: sim`` and ``epoch_ns``.
+    Profile ``foxglove``: every sampling instant as the state messages of ``omnitwin/<id>/state``
+    (ids ``robot0``... by default) in the server's shape (:func:`twin.protocol.encode_states`;
+    ``rate`` 0: as fast as possible, ``wall`` when written) and the Foxglove channels
+    (:class:`twin.io.foxglove.FoxgloveEncoder`, robots of ``params``: one per robot, the
+    defaults if None). Profile ``ros2``: a rosbag2 file (:mod:`twin.io.rosbag`)."""
     fleet = run.q.ndim == 3
     n = run.q.shape[1] if fleet else 1
     ids = robot_ids or [f"robot{i}" for i in range(n)]
     if len(ids) != n:
         raise ValueError(f"need {n} robot ids, got {len(ids)}")
+    if profile not in ("foxglove", "ros2"):
+        raise ValueError(f"profile must be foxglove or ros2, got {profile!r}")
+    epoch = time.time_ns() if epoch_ns is None else int(epoch_ns)
     meta = {"source": "simulate", "scenario": run.scenario, "period": repr(run.period), "robots": ",".join(ids),
-            **(metadata or {})}
-    arrays = {name: getattr(run, name) for name in protocol.STATE_ARRAYS}
+            "epoch_ns": str(epoch), "profile": profile, **(metadata or {})}
+    arrays = {name: getattr(run, name) for name in TICK_ARRAYS}
     keys = [protocol.state_key(rid) for rid in ids]
-    with RecordingWriter(path, clock="sim", metadata=meta) as writer:
+    if profile == "ros2":
+        from twin.io.rosbag import BagEncoder
+
+        extra = BagEncoder(ids).tick
+    else:
+        extra = FoxgloveEncoder(ids, list(params) if params is not None else [RobotParams()] * n).tick
+    with RecordingWriter(path, clock="sim", metadata=meta, profile="ros2" if profile == "ros2" else "") as writer:
         for i in range(len(run.t)):
             t = float(run.t[i])
-            stamp = round(t * 1e9)
-            payloads = protocol.encode_states(
-                ids, {name: a[i] for name, a in arrays.items()}, seq=i, k=i, t=t, wall=time.time(),
-                period=run.period, running=True, clock="running", mode="ideal", rate=0.0, overruns=0, late=0.0,
-                dropped=0)
-            for key, payload in zip(keys, payloads):
-                writer.write(key, payload, stamp, i)
+            stamp = epoch + round(t * 1e9)
+            tick = {name: a[i] for name, a in arrays.items()}
+            if profile == "foxglove":
+                payloads = protocol.encode_states(
+                    ids, {name: tick[name] for name in protocol.STATE_ARRAYS}, seq=i, k=i, t=t, wall=time.time(),
+                    period=run.period, running=True, clock="running", mode="ideal", rate=0.0, overruns=0,
+                    late=0.0, dropped=0)
+                for key, payload in zip(keys, payloads):
+                    writer.write(key, payload, stamp, i)
+            sample = Sample(i, t, **{name: np.reshape(a, (n, -1)) for name, a in tick.items()})
+            for topic, message in extra(stamp, sample, i):
+                writer.write(topic, foxglove.encode(message) if profile == "foxglove" else message, stamp, i)
         return writer.count
 
 
