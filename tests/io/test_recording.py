@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import threading
+import time
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -32,14 +33,20 @@ def test_simulate_record_holds_every_step_in_order(table2_recording: Path) -> No
     with open(table2_recording, "rb") as fh:
         reader = make_reader(fh, validate_crcs=True)
         summary = reader.get_summary()
+        epoch = int(next(reader.iter_metadata()).metadata["epoch_ns"])
         messages = [(ch.topic, msg.sequence, msg.log_time, json.loads(msg.data))
-                    for _, ch, msg in reader.iter_messages(log_time_order=False)]
-    assert summary is not None and summary.statistics.message_count == 251  # 5 s at 20 ms, both ends
-    assert {topic for topic, *_ in messages} == {"omnitwin/robot0/state"}
+                    for _, ch, msg in reader.iter_messages(topics=["omnitwin/robot0/state"], log_time_order=False)]
+    assert summary is not None
+    counts = {summary.channels[k].topic: n for k, n in summary.statistics.channel_message_counts.items()}
+    # 5 s at 20 ms, both ends; the Foxglove channels beside: /tf and the tracking numbers every step,
+    # /scene at the start and once per second of trails
+    assert counts == {"omnitwin/robot0/state": 251, "/tf": 251, "/robot0/tracking": 251, "/scene": 6}
     seqs = [data["seq"] for *_, data in messages]
     assert seqs == list(range(251)), "every step, none lost or reordered"
     assert [s for _, s, _, _ in messages] == seqs  # the MCAP sequence is the state's seq
-    assert [t for _, _, t, _ in messages] == [round(k * 0.02 * 1e9) for k in range(251)]
+    # log times: the simulated time from the run's wall start (recorded as epoch_ns, a date of today)
+    assert [t for _, _, t, _ in messages] == [epoch + round(k * 0.02 * 1e9) for k in range(251)]
+    assert abs(epoch / 1e9 - time.time()) < 3600
 
     run = sim.run(sim.build("table2"), 5.0)
     q = np.array([data["q"] for *_, data in messages])
@@ -49,10 +56,15 @@ def test_simulate_record_holds_every_step_in_order(table2_recording: Path) -> No
 
 
 def test_channels_are_json_with_json_schemas_as_foxglove_reads_them(table2_recording: Path) -> None:
+    """The twin's own channels and the plot channels; /tf and /scene are Foxglove's protobuf
+    (tests/io/test_foxglove.py)."""
     with open(table2_recording, "rb") as fh:
         summary = make_reader(fh).get_summary()
     assert summary is not None
+    assert {c.topic for c in summary.channels.values() if c.message_encoding == "protobuf"} == {"/tf", "/scene"}
     for channel in summary.channels.values():
+        if channel.topic in ("/tf", "/scene"):
+            continue
         assert channel.message_encoding == "json"
         schema = summary.schemas[channel.schema_id]
         assert schema.encoding == "jsonschema"
@@ -61,9 +73,10 @@ def test_channels_are_json_with_json_schemas_as_foxglove_reads_them(table2_recor
 
 def test_open_recording_reports_metadata_and_keys(table2_recording: Path) -> None:
     rec = open_recording(table2_recording)
-    assert rec.keys == ["omnitwin/robot0/state"]
+    assert rec.keys == ["omnitwin/robot0/state", "/tf", "/scene", "/robot0/tracking"]
+    assert rec.encodings["/tf"] == "protobuf" and rec.encodings["omnitwin/robot0/state"] == "json"
     assert rec.robots == ["robot0"]
-    assert rec.message_count == 251 and not rec.truncated
+    assert rec.message_count == 251 * 3 + 6 and not rec.truncated
     assert rec.metadata["clock"] == "sim"
     assert rec.metadata["scenario"] == "table2"
     assert float(rec.metadata["period"]) == 0.02
@@ -261,7 +274,8 @@ def test_serve_record_holds_every_tick_and_every_command(tmp_path: Path) -> None
 
     with open(path, "rb") as fh:
         messages = [(ch.topic, msg.sequence, json.loads(msg.data))
-                    for _, ch, msg in make_reader(fh).iter_messages(log_time_order=False)]
+                    for _, ch, msg in make_reader(fh).iter_messages(log_time_order=False)
+                    if ch.topic.startswith("omnitwin/")]
     by_robot: dict[str, list[int]] = {}
     for topic, sequence, data in messages:
         if topic.endswith("/state"):
@@ -285,7 +299,8 @@ def test_serve_record_holds_every_tick_and_every_command(tmp_path: Path) -> None
     assert [s for s, _ in dac] == [0, 1, 2] and dac[0][1]["v"] == [0.5, -0.5, 0.25, 0.0]
     with open(path, "rb") as fh:
         summary = make_reader(fh).get_summary()
-    schemas = {ch.topic: json.loads(summary.schemas[ch.schema_id].data) for ch in summary.channels.values()}
+    schemas = {ch.topic: json.loads(summary.schemas[ch.schema_id].data) for ch in summary.channels.values()
+               if ch.message_encoding == "json"}
     from twin.protocol import HW_SCHEMAS, STATE_SCHEMA
 
     assert schemas["omnitwin/r1/hw/dac"] == HW_SCHEMAS["hw/dac"] and schemas["omnitwin/r0/state"] == STATE_SCHEMA
