@@ -9,8 +9,8 @@ rate for the clock) is checked once, by the library's own configs.
 from __future__ import annotations
 
 import argparse
-import ipaddress
 import contextlib
+import ipaddress
 import logging
 import math
 import os

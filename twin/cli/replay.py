@@ -15,6 +15,7 @@ from typing import Any
 from twin.cli import CommandError, tune_for_real_time
 from twin.cli._common import (
     add_log_level,
+    add_record_profile,
     add_secure_options,
     check_viewer_address,
     configure_logging,
@@ -22,6 +23,7 @@ from twin.cli._common import (
     input_file,
     load_secure,
     non_negative,
+    output_file,
     port,
     robot_ids,
 )
@@ -43,6 +45,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--paused", action="store_true", help="start paused at the first tick")
     p.add_argument("--robots", type=robot_ids, metavar="A,B", help="replay only these recorded robots")
     p.add_argument("--recover", action="store_true", help="play the complete part of a truncated recording")
+    p.add_argument("--record", type=output_file(".mcap"), metavar="MCAP",
+                   help="record what is played (wall-clock log times) to this MCAP file")
+    add_record_profile(p)
     z = p.add_argument_group("Zenoh")
     z.add_argument("--listen", action="append", type=endpoint, metavar="ENDPOINT",
                    help=f"endpoint to listen on, repeatable (default: {DEFAULT_ENDPOINT})")
@@ -123,6 +128,17 @@ def replay(args: argparse.Namespace) -> int:
                                    served=player.robot_ids)
         except SessionError as exc:
             raise CommandError(str(exc)) from None
+    recorder = None
+    if args.record is not None:
+        from twin.io.recorder import record_server
+
+        try:
+            recorder = record_server(player, args.record, {"source": "replay", "replayed": rec.path.name},
+                                     profile=args.record_profile)
+        except OSError as exc:
+            if session is not None:
+                session.close()
+            raise CommandError(f"cannot write recording {args.record}: {exc}") from None
     stop = threading.Event()
     previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
     viewer = None
@@ -155,6 +171,9 @@ def replay(args: argparse.Namespace) -> int:
         return 0
     finally:
         player.stop()
+        if recorder is not None:
+            recorder.close()
+            print(f"omnitwin replay: recorded {recorder.writer.count} messages to {args.record}", flush=True)
         if viewer is not None:
             viewer.stop()
         if session is not None:

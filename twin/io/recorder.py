@@ -20,7 +20,7 @@ import zenoh
 
 from twin import protocol
 from twin.infra import Declarations
-from twin.io.foxglove import FoxgloveEncoder
+from twin.io.foxglove import FoxgloveEncoder, params_of
 from twin.io.recording import Encoded, RecordingWriter
 from twin.service import TwinServer, encode_snapshot
 
@@ -74,8 +74,8 @@ class Recorder:
         """Queue a command with its reply."""
         self._queue.put(("command", self._clock(), (robot, verb, request, dict(reply), t)))
 
-    def message(self, key: str, message: Mapping[str, Any] | bytes, sequence: int = 0) -> None:
-        """Queue any other message (hardware traffic) on its key."""
+    def message(self, key: str, message: Mapping[str, Any] | bytes | Encoded, sequence: int = 0) -> None:
+        """Queue any other message (hardware traffic, a bag's cmd_vel) on its key."""
         self._queue.put(("raw", self._clock(), (key, message, sequence)))
 
     def listen(self, session: zenoh.Session, robot_ids: Iterable[str]) -> None:
@@ -175,10 +175,11 @@ PROFILES = ("foxglove", "ros2")
 :mod:`twin.io.foxglove`; MCAP profile empty) and ``ros2`` (a rosbag2 file: :mod:`twin.io.rosbag`)."""
 
 
-def record_server(server: TwinServer, path: str | Path, metadata: Mapping[str, str] | None = None,
+def record_server(server: TwinServer | Any, path: str | Path, metadata: Mapping[str, str] | None = None,
                   profile: str = "foxglove") -> Recorder:
-    """Record a :class:`twin.service.TwinServer` to ``path``, log times wall time [ns since the
-    Unix epoch] (each message also carries the simulated time).
+    """Record a :class:`twin.service.TwinServer` (or another twin: a :class:`twin.io.replay.Player`,
+    whose commands are not recorded) to ``path``, log times wall time [ns since the Unix epoch]
+    (each message also carries the simulated time).
 
     Profile ``foxglove``: every tick's states as the server publishes them
     (:func:`twin.service.encode_snapshot`; ``dropped`` is 0, the recorder drops nothing) and the
@@ -191,17 +192,27 @@ def record_server(server: TwinServer, path: str | Path, metadata: Mapping[str, s
         raise ValueError(f"profile must be one of {', '.join(PROFILES)}, got {profile!r}")
     ids = list(server.robot_ids)
     keys = [protocol.state_key(rid) for rid in ids]
-    config = server.config
-    meta = {"source": "serve", "scenario": config.scenario, "period": repr(server.period), "robots": ",".join(ids),
-            "plant": config.plant, "controller": config.controller, "profile": profile, **(metadata or {})}
     infos_now = [server.info(rid) for rid in ids]
+    first = infos_now[0]
+    meta = {"source": "serve", "scenario": str(first.get("scenario", "")), "period": repr(server.period),
+            "robots": ",".join(ids), "plant": str(first.get("plant", {}).get("model", "")),
+            "controller": str(first.get("controller", {}).get("model", "")), "profile": profile, **(metadata or {})}
     if profile == "ros2":
         from twin.io import rosbag
 
-        bag = rosbag.BagEncoder(ids)
+        bag = rosbag.BagEncoder(ids, [params_of(info) for info in infos_now])
         recorder = Recorder(RecordingWriter(path, clock="wall", metadata=meta, profile="ros2"), None,
                             extra=bag.recorded)
+
+        def on_velocity(robot: str, verb: str, payload: Any, reply: dict[str, Any]) -> None:
+            request = _request(payload)
+            if verb == "velocity" and reply.get("ok") and isinstance(request, dict):
+                topic, message = bag.cmd_vel(robot, request)
+                recorder.message(topic, message)
+
         server.add_observer(recorder.observe)
+        if hasattr(server, "add_command_observer"):
+            server.add_command_observer(on_velocity)
         return recorder
     fox = FoxgloveEncoder.for_infos(infos_now)
     recorder = Recorder(RecordingWriter(path, clock="wall", metadata=meta),
@@ -217,6 +228,7 @@ def record_server(server: TwinServer, path: str | Path, metadata: Mapping[str, s
 
     infos(recorder)
     server.add_observer(recorder.observe)
-    server.add_command_observer(on_command)
+    if hasattr(server, "add_command_observer"):
+        server.add_command_observer(on_command)
     recorder.on_close = infos
     return recorder

@@ -50,12 +50,13 @@ def write_run(run: Run, path: str | Path, robot_ids: list[str] | None = None,
             "epoch_ns": str(epoch), "profile": profile, **(metadata or {})}
     arrays = {name: getattr(run, name) for name in TICK_ARRAYS}
     keys = [protocol.state_key(rid) for rid in ids]
+    robots = list(params) if params is not None else [RobotParams()] * n
     if profile == "ros2":
         from twin.io.rosbag import BagEncoder
 
-        extra = BagEncoder(ids).tick
+        extra = BagEncoder(ids, robots).tick
     else:
-        extra = FoxgloveEncoder(ids, list(params) if params is not None else [RobotParams()] * n).tick
+        extra = FoxgloveEncoder(ids, robots).tick
     with RecordingWriter(path, clock="sim", metadata=meta, profile="ros2" if profile == "ros2" else "") as writer:
         for i in range(len(run.t)):
             t = float(run.t[i])
