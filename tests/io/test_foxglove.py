@@ -71,11 +71,13 @@ def test_tf_decodes_to_the_twin_pose_at_every_tick(served: Path) -> None:
         state = states[seq][1]
         x, y, phi, phi1, phi2 = state["q"]
         by_child = {t.child_frame_id: t for t in msg.transforms}
-        assert len(by_child) == len(msg.transforms) == 8
+        assert len(by_child) == len(msg.transforms) == 9
         for t in msg.transforms:
             assert t.timestamp.seconds * 10**9 + t.timestamp.nanos == log_time
+        odom = by_child["robot0/odom"]
+        assert odom.parent_frame_id == "world" and (odom.translation.x, odom.rotation.w) == (0.0, 1.0)
         base = by_child["robot0/base_link"]
-        assert base.parent_frame_id == "world"
+        assert base.parent_frame_id == "robot0/odom"
         assert (base.translation.x, base.translation.y, base.translation.z) == pytest.approx((x, y, 0.0), abs=1e-12)
         assert _wrap(_yaw(base.rotation) - phi) == pytest.approx(0.0, abs=1e-9)
         desired = by_child["robot0/desired"]
@@ -86,9 +88,9 @@ def test_tf_decodes_to_the_twin_pose_at_every_tick(served: Path) -> None:
             assert link.parent_frame_id == "robot0/base_link"
             assert (link.translation.x, link.translation.y) == pytest.approx((offset, 0.0), abs=1e-12)
             assert _wrap(_yaw(link.rotation) - (phi_c - phi)) == pytest.approx(0.0, abs=1e-9)
-            for side, centre, theta in zip("rl", assets.wheel_centres(params, c),
+            for side, centre, theta in zip(("right", "left"), assets.wheel_centres(params, c),
                                            state["theta"][2 * (c - 1):2 * c]):
-                wheel = by_child[f"robot0/wheel_{side}{c}_link"]
+                wheel = by_child[f"robot0/caster{c}_wheel_{side}_link"]
                 assert wheel.parent_frame_id == f"robot0/caster{c}_link"
                 assert [wheel.translation.x, wheel.translation.y, wheel.translation.z] == pytest.approx(centre)
                 assert _wrap(_pitch(wheel.rotation) - theta) == pytest.approx(0.0, abs=1e-9)
@@ -106,10 +108,12 @@ def test_scene_holds_the_meshes_upright_on_their_frames(served: Path) -> None:
     scenes = _decoded(served, ["/scene"])
     first = scenes[0][2]
     models = {e.id: e for e in first.entities if e.models}
-    assert set(models) == {f"robot0/{p}" for p in ("platform", "ghost", "caster1", "caster2", "wheel_r1",
-                                                    "wheel_l1", "wheel_r2", "wheel_l2")}
+    assert set(models) == {f"robot0/{p}" for p in ("platform", "ghost", "caster1", "caster2", "caster1_wheel_right",
+                                                    "caster1_wheel_left", "caster2_wheel_right",
+                                                    "caster2_wheel_left")}
     built = assets.build(RobotParams())
-    for name, mesh in [("platform", "platform"), ("caster1", "caster1"), ("wheel_r2", "wheel2"), ("ghost", "ghost")]:
+    for name, mesh in [("platform", "platform"), ("caster1", "caster1"), ("caster2_wheel_right", "wheel2"),
+                       ("ghost", "ghost")]:
         entity = models[f"robot0/{name}"]
         assert entity.frame_locked
         model = entity.models[0]
@@ -119,7 +123,7 @@ def test_scene_holds_the_meshes_upright_on_their_frames(served: Path) -> None:
     assert platform[1, 2] - platform[0, 2] == pytest.approx(assets.PLATFORM_SIZE[2], abs=1e-6)  # Z is up
     assert platform[1, 0] - platform[0, 0] == pytest.approx(assets.PLATFORM_SIZE[0], abs=1e-6)  # X is forward
     assert {e.frame_id for e in first.entities if e.models} >= {"robot0/base_link", "robot0/desired",
-                                                                "robot0/wheel_l1_link"}
+                                                                "robot0/caster1_wheel_left_link"}
     trails = [e for _, _, s in scenes for e in s.entities if e.lines]
     assert {e.id.rsplit("/", 1)[0] for e in trails} == {"robot0/trail/actual", "robot0/trail/desired"}
     assert all(e.frame_id == "world" and e.lifetime.seconds == 30 for e in trails)
@@ -152,7 +156,8 @@ def test_a_headless_run_is_dated_from_its_epoch_and_carries_the_channels(tmp_pat
     assert [r.log_time for r in rec.states()] == [epoch + round(v * 1e9) for v in t]
     tfs = _decoded(path, ["/tf"])
     assert [log_time for _, log_time, _ in tfs] == [epoch + round(v * 1e9) for v in t]
-    assert [m.transforms[0].translation.x for _, _, m in tfs] == pytest.approx(arrays["q"][:, 0])
+    bases = [next(t for t in m.transforms if t.child_frame_id == "robot0/base_link") for _, _, m in tfs]
+    assert [b.translation.x for b in bases] == pytest.approx(arrays["q"][:, 0])
 
 
 def test_meshes_come_again_each_keyframe_and_when_asked() -> None:

@@ -6,25 +6,29 @@ the twin's JSON channels and ``omnitwin serve --foxglove-port`` (:mod:`twin.io.f
 serves the same on Foxglove's websocket protocol. The schemas and their protobuf encoding are
 foxglove-sdk's message classes (``foxglove.messages``), not written here.
 
-Frames (Z up, metres, the twin's world frame W and platform frame O of docs/model.md):
+Frames (Z up, metres, the twin's world frame W and platform frame O of docs/model.md), named
+as the URDF's links (:mod:`twin.assets.urdf`) and the ROS 2 topics' frames (:mod:`twin.ros.messages`):
 
 ``world``
-    the ground frame W.
+    the ground frame W, common to the fleet.
+``<id>/odom``
+    robot ``<id>``'s odometry frame: W itself (an identity transform from ``world``), the root
+    of the robot's frames on its ROS 2 topics.
 ``<id>/base_link``
-    frame O of robot ``<id>``: at (x, y, 0), turned by phi about Z.
+    frame O of robot ``<id>``: at (x, y, 0) in ``<id>/odom``, turned by phi about Z.
 ``<id>/caster1_link``, ``<id>/caster2_link``
     caster frame i: on steering axis i (+L1 or -L2 on X of O), turned by phi_i - phi about Z.
-``<id>/wheel_r1_link`` ... ``<id>/wheel_l2_link``
+``<id>/caster<i>_wheel_right_link``, ``<id>/caster<i>_wheel_left_link``
     the right and left wheel of caster i: at their centres (-s_i, -+d_i, r_i) in caster frame
     i, spun by theta about Y (the axle).
 ``<id>/desired``
-    the desired pose (x_d, y_d, phi_d) of the trajectory, on the ground.
+    the desired pose (x_d, y_d, phi_d) of the trajectory, on the ground (a child of ``world``).
 
 Channels:
 
 ``/tf`` (``foxglove.FrameTransforms``)
-    every tick: world to each base and to each desired pose, base to each caster link,
-    caster links to wheels.
+    every tick: world to each odom frame and each desired pose, odom to base, base to each
+    caster link, caster links to wheels.
 ``/scene`` (``foxglove.SceneUpdate``)
     the meshes of :mod:`twin.assets` as models frame-locked to those frames (the ghost, a
     translucent platform, on ``<id>/desired``), sent at the first tick and again every
@@ -134,9 +138,13 @@ _COLOURS = {"actual": Color(r=0.12, g=0.43, b=0.9, a=1.0), "desired": Color(r=0.
 
 
 def frame(robot: str, part: str) -> str:
-    """The frame id of a robot's part: ``base_link``, ``caster1_link``, ``wheel_r1_link``,
-    ``desired``..."""
+    """The frame id of a robot's part: ``base_link``, ``caster1_link``,
+    ``caster1_wheel_right_link``, ``desired``..."""
     return f"{robot}/{part}"
+
+
+def _wheel_link(caster: int, side: str) -> str:
+    return f"caster{caster}_wheel_{side}_link"
 
 
 def tracking_topic(robot: str) -> str:
@@ -234,6 +242,10 @@ class FoxgloveEncoder:
         self._trails = {(rid, kind): _Trail() for rid in self.robot_ids for kind in ("actual", "desired")}
         self._next_point = -math.inf
         self._chunk_start = 0.0
+        self._links = [[(c, assets.steering_axis(p, c).tolist(),
+                         [(side, centre.tolist(), _WHEELS.index(f"{side[0]}{c}"), _wheel_link(c, side))
+                          for side, centre in zip(("right", "left"), assets.wheel_centres(p, c))])
+                        for c in (1, 2)] for p in self.params]  # the fixed geometry, placed once
 
     def resend_meshes(self) -> None:
         """Send the meshes again at the next tick (a client subscribed to ``/scene``)."""
@@ -274,19 +286,19 @@ class FoxgloveEncoder:
 
     def _transforms(self, ts: Timestamp, q: np.ndarray, theta: np.ndarray, xd: np.ndarray) -> FrameTransforms:
         transforms = []
-        for i, (rid, params) in enumerate(zip(self.robot_ids, self.params)):
-            x, y, phi, phi1, phi2 = (float(v) for v in q[i])
-            base = frame(rid, "base_link")
-            transforms.append(_transform(ts, WORLD, base, (x, y, 0.0), _quat_z(phi)))
-            transforms.append(_transform(ts, WORLD, frame(rid, "desired"), (xd[i, 0], xd[i, 1], 0.0),
-                                         _quat_z(float(xd[i, 2]))))
-            for c, phi_c in ((1, phi1), (2, phi2)):
+        q, theta, xd = q.tolist(), theta.tolist(), xd.tolist()
+        for i, (rid, links) in enumerate(zip(self.robot_ids, self._links)):
+            x, y, phi = q[i][:3]
+            base, odom = frame(rid, "base_link"), frame(rid, "odom")
+            transforms.append(_transform(ts, WORLD, odom, (0.0, 0.0, 0.0), _quat_z(0.0)))
+            transforms.append(_transform(ts, odom, base, (x, y, 0.0), _quat_z(phi)))
+            transforms.append(_transform(ts, WORLD, frame(rid, "desired"), (xd[i][0], xd[i][1], 0.0),
+                                         _quat_z(xd[i][2])))
+            for c, (ax, ay), wheels in links:
                 link = frame(rid, f"caster{c}_link")
-                ax, ay = assets.steering_axis(params, c)
-                transforms.append(_transform(ts, base, link, (ax, ay, 0.0), _quat_z(phi_c - phi)))
-                for side, centre in zip(("r", "l"), assets.wheel_centres(params, c)):
-                    spin = float(theta[i, _WHEELS.index(f"{side}{c}")])
-                    transforms.append(_transform(ts, link, frame(rid, f"wheel_{side}{c}_link"), centre, _quat_y(spin)))
+                transforms.append(_transform(ts, base, link, (ax, ay, 0.0), _quat_z(q[i][2 + c] - phi)))
+                for _, centre, index, name in wheels:
+                    transforms.append(_transform(ts, link, frame(rid, name), centre, _quat_y(theta[i][index])))
         return FrameTransforms(transforms=transforms)
 
     def _glbs(self, params: RobotParams) -> dict[str, bytes]:
@@ -312,7 +324,8 @@ class FoxgloveEncoder:
             glbs = self._glbs(params)
             parts = [("platform", "base_link", "platform"), ("ghost", "desired", "ghost")]
             parts += [(f"caster{c}", f"caster{c}_link", f"caster{c}") for c in (1, 2)]
-            parts += [(f"wheel_{s}{c}", f"wheel_{s}{c}_link", f"wheel{c}") for c in (1, 2) for s in ("r", "l")]
+            parts += [(f"caster{c}_wheel_{s}", _wheel_link(c, s), f"wheel{c}") for c in (1, 2)
+                      for s in ("right", "left")]
             for name, link, mesh in parts:
                 model = ModelPrimitive(pose=_ORIGIN, scale=Vector3(x=1.0, y=1.0, z=1.0), data=glbs[mesh],
                                        media_type="model/gltf-binary",

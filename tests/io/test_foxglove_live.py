@@ -1,0 +1,123 @@
+"""``serve --foxglove-port``: a real websocket client speaking Foxglove's protocol (subprotocol
+``foxglove.sdk.v1``, the one foxglove-sdk's server speaks) on a loopback port; messages decoded
+with protobuf's decoder from the schema the server advertises."""
+
+from __future__ import annotations
+
+import base64
+import itertools
+import json
+import struct
+import subprocess
+import sys
+from typing import Any
+
+import pytest
+from mcap.records import Schema
+from mcap_protobuf.decoder import DecoderFactory
+from websockets.sync.client import ClientConnection, connect
+
+from tests.serving import running_server, wait_for
+from twin.io.foxglove_live import FoxgloveLive
+from twin.service import ServerConfig
+
+pytestmark = pytest.mark.timeout(120)
+
+SUBPROTOCOL = "foxglove.sdk.v1"
+
+
+def _handshake(ws: ClientConnection) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
+    """The serverInfo, then the advertised channels by topic (up to /tf's)."""
+    info = json.loads(ws.recv(timeout=30))
+    channels: dict[str, dict[str, Any]] = {}
+    while "/tf" not in channels:
+        message = json.loads(ws.recv(timeout=30))
+        if message["op"] == "advertise":
+            channels.update({c["topic"]: c for c in message["channels"]})
+    return info, channels
+
+
+def _subscribe(ws: ClientConnection, channels: dict[str, dict[str, Any]], topics: dict[int, str]) -> None:
+    ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": sub, "channelId": channels[topic]["id"]}
+                                                             for sub, topic in topics.items()]}))
+
+
+def _data(message: bytes) -> tuple[int, int, bytes]:
+    """A messageData frame: (subscription id, log time [ns], payload)."""
+    opcode, subscription, log_time = struct.unpack_from("<BIQ", message)
+    assert opcode == 0x01
+    return subscription, log_time, message[13:]
+
+
+def test_a_client_gets_server_info_advertise_and_tf_at_the_tick_rate() -> None:
+    with running_server(ServerConfig(scenario="table3")) as server:
+        with FoxgloveLive(server, port=0) as live:
+            with connect(live.url, subprotocols=[SUBPROTOCOL], open_timeout=30) as ws:
+                assert ws.subprotocol == SUBPROTOCOL
+                info, channels = _handshake(ws)
+                assert info["op"] == "serverInfo" and info["name"] == "omnitwin"
+                tf = channels["/tf"]
+                assert (tf["encoding"], tf["schemaName"], tf["schemaEncoding"]) == (
+                    "protobuf", "foxglove.FrameTransforms", "protobuf")
+                assert channels["/scene"]["schemaName"] == "foxglove.SceneUpdate"
+                _subscribe(ws, channels, {1: "/tf", 2: "/robot0/tracking"})
+                decode = DecoderFactory().decoder_for("protobuf", Schema(
+                    id=1, name=tf["schemaName"], encoding="protobuf", data=base64.b64decode(tf["schema"])))
+                tfs, seqs = [], []
+                while len(tfs) < 60 or len(seqs) < 60:
+                    message = ws.recv(timeout=30)
+                    if isinstance(message, str):
+                        continue
+                    sub, log_time, payload = _data(message)
+                    if sub == 1:
+                        tfs.append((log_time, decode(payload)))
+                    else:
+                        seqs.append(json.loads(payload)["seq"])
+    base = [m for _, m in tfs]
+    assert all(m.transforms[0].child_frame_id == "robot0/odom" for m in base)
+    for log_time, m in tfs:
+        assert {t.timestamp.seconds * 10**9 + t.timestamp.nanos for t in m.transforms} == {log_time}
+    # every tick, in order: the tracking channel's seq counts ticks, one message each
+    assert seqs[:60] == list(range(seqs[0], seqs[0] + 60))
+    gaps = sorted(b[0] - a[0] for a, b in itertools.pairwise(tfs))
+    assert gaps[len(gaps) // 2] == pytest.approx(0.02e9, rel=0.25)  # the median: the 20 ms period
+
+
+def _client_window(server: Any, live: FoxgloveLive, mode: str, ticks: int = 400) -> tuple[int, int, dict]:
+    """Run tests/io/foxglove_client.py in ``mode`` for ``ticks`` ticks of the server: (the loop's
+    overruns meanwhile, ticks the encoder published meanwhile, the client's report)."""
+    client = subprocess.Popen([sys.executable, "-m", "tests.io.foxglove_client", live.url, mode],
+                              stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert client.stdout.readline().strip() == "subscribed"
+        start, sent = server.latest(), live.sent
+        wait_for(lambda: server.latest().seq >= start.seq + ticks, timeout=60, what=f"{ticks} ticks, {mode}")
+        end = server.latest()
+        published = live.sent - sent
+        report = json.loads(client.communicate("report\n", timeout=60)[0].strip().splitlines()[-1])
+    finally:
+        if client.poll() is None:
+            client.kill()
+            client.wait()
+    return end.overruns - start.overruns, published, report
+
+
+def test_a_client_that_never_reads_does_not_slow_the_loop() -> None:
+    """16 robots (about 1 MB/s of /tf, the meshes every 5 s) to a client process that subscribes
+    and then stops reading: the server's socket fills, the sdk drops that client's oldest
+    messages, and the path from the loop to the sdk never waits (the encoder publishes every
+    tick, none dropped before the sdk). The loop's own overrun counter over those 400 ticks
+    is compared with 400 ticks of the same server serving a client that reads everything: on a
+    shared 2-core machine neither is always 0 (other processes take the cores), so the stalled
+    window may not overrun more than the reading one's twice, plus 4 (1 % of the ticks)."""
+    with running_server(ServerConfig(scenario="table3", robots=16, spacing=2.0)) as server:
+        with FoxgloveLive(server, port=0, backlog=8) as live:
+            reading, published_reading, fast = _client_window(server, live, "read")
+            stalled, published_stalled, slow = _client_window(server, live, "stall")
+    print(f"overruns in 400 ticks: {reading} with a reading client, {stalled} with a stalled one; the encoder "
+          f"published {published_reading} and {published_stalled} ticks, dropped {live.dropped}; the clients got "
+          f"{fast['tf']} and {slow['tf']} /tf messages, largest gaps {fast['max_gap'] / 1e6:.0f} and "
+          f"{slow['max_gap'] / 1e6:.0f} ms")
+    assert live.dropped == 0 and published_stalled >= 399  # nothing waited before the sdk
+    assert fast["max_gap"] < 10 * 0.02e9 <= slow["max_gap"], "the stalled client's oldest messages were dropped"
+    assert stalled <= 2 * reading + 4, f"the loop overran {stalled} times with a stalled client, {reading} without"
