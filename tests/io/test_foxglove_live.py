@@ -106,18 +106,22 @@ def test_a_client_that_never_reads_does_not_slow_the_loop() -> None:
     """16 robots (about 1 MB/s of /tf, the meshes every 5 s) to a client process that subscribes
     and then stops reading: the server's socket fills, the sdk drops that client's oldest
     messages, and the path from the loop to the sdk never waits (the encoder publishes every
-    tick, none dropped before the sdk). The loop's own overrun counter over those 400 ticks
-    is compared with 400 ticks of the same server serving a client that reads everything: on a
-    shared 2-core machine neither is always 0 (other processes take the cores), so the stalled
-    window may not overrun more than the reading one's twice, plus 4 (1 % of the ticks)."""
+    tick, none dropped before the sdk). The loop's own overrun counter over windows of 400 ticks
+    with that client is compared with as many windows of the same server serving a client that
+    reads everything, alternated (read, stall, read, stall): on a shared 2-core machine neither
+    is always 0 (other processes take the cores, in bursts), so the stalled windows may not
+    overrun more than twice the reading ones, plus 8 (1 % of the ticks)."""
+    windows: dict[str, list[tuple[int, int, dict]]] = {"read": [], "stall": []}
     with running_server(ServerConfig(scenario="table3", robots=16, spacing=2.0)) as server:
         with FoxgloveLive(server, port=0, backlog=8) as live:
-            reading, published_reading, fast = _client_window(server, live, "read")
-            stalled, published_stalled, slow = _client_window(server, live, "stall")
-    print(f"overruns in 400 ticks: {reading} with a reading client, {stalled} with a stalled one; the encoder "
-          f"published {published_reading} and {published_stalled} ticks, dropped {live.dropped}; the clients got "
-          f"{fast['tf']} and {slow['tf']} /tf messages, largest gaps {fast['max_gap'] / 1e6:.0f} and "
-          f"{slow['max_gap'] / 1e6:.0f} ms")
-    assert live.dropped == 0 and published_stalled >= 399  # nothing waited before the sdk
-    assert fast["max_gap"] < 10 * 0.02e9 <= slow["max_gap"], "the stalled client's oldest messages were dropped"
-    assert stalled <= 2 * reading + 4, f"the loop overran {stalled} times with a stalled client, {reading} without"
+            for mode in ("read", "stall", "read", "stall"):
+                windows[mode].append(_client_window(server, live, mode))
+    overruns = {mode: [w[0] for w in ws] for mode, ws in windows.items()}
+    print(f"overruns per 400 ticks: {overruns['read']} with a reading client, {overruns['stall']} with a stalled "
+          f"one; the encoder published {[w[1] for ws in windows.values() for w in ws]} ticks, dropped "
+          f"{live.dropped}; largest /tf gaps at the client "
+          f"{[round(w[2]['max_gap'] / 1e6) for ws in windows.values() for w in ws]} ms")
+    assert live.dropped == 0 and all(w[1] >= 399 for ws in windows.values() for w in ws)  # nothing waited
+    assert all(w[2]["max_gap"] < 10 * 0.02e9 for w in windows["read"]), "the reading client got every tick"
+    assert all(w[2]["max_gap"] >= 10 * 0.02e9 for w in windows["stall"]), "the stalled client's oldest were dropped"
+    assert sum(overruns["stall"]) <= 2 * sum(overruns["read"]) + 8, f"the loop overran more when stalled: {overruns}"
