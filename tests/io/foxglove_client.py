@@ -1,11 +1,12 @@
 """A Foxglove websocket client in a process of its own, for tests/io/test_foxglove_live.py:
 ``python -m tests.io.foxglove_client URL read|stall``.
 
-It subscribes to ``/tf`` and ``/scene`` and prints ``subscribed`` once the first message has
-come; then ``read`` keeps reading, ``stall`` reads nothing (a receive buffer of 4 KiB, the
-websockets client stopping once one frame waits). On a line on stdin, a stalled client reads what
-it was left, up to a message of that moment (5 s at most), and either prints one JSON line: how many ``/tf`` messages it got and the largest gap
-between their log times [ns]; then it exits.
+It subscribes to ``/tf``, ``/scene`` and ``/trails`` and prints ``subscribed`` once the first
+message has come; then ``read`` keeps reading, ``stall`` reads nothing (a receive buffer of
+4 KiB, the websockets client stopping once one frame waits). On a line on stdin it stops: a
+reading client at once, a stalled one after reading what it was left, up to a message of that
+moment (5 s at most). Then it prints one JSON line, how many ``/tf`` messages it got and the
+largest gap between their log times [ns], and exits.
 """
 
 from __future__ import annotations
@@ -36,7 +37,8 @@ def main(url: str, mode: str) -> None:
             if message["op"] == "advertise":
                 channels.update({c["topic"]: c["id"] for c in message["channels"]})
         ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": 1, "channelId": channels["/tf"]},
-                                                                 {"id": 2, "channelId": channels["/scene"]}]}))
+                                                                 {"id": 2, "channelId": channels["/scene"]},
+                                                                 {"id": 3, "channelId": channels["/trails"]}]}))
         done = threading.Event()
 
         def take(message: str | bytes) -> None:

@@ -124,7 +124,8 @@ def test_scene_holds_the_meshes_upright_on_their_frames(served: Path) -> None:
     assert platform[1, 0] - platform[0, 0] == pytest.approx(assets.PLATFORM_SIZE[0], abs=1e-6)  # X is forward
     assert {e.frame_id for e in first.entities if e.models} >= {"robot0/base_link", "robot0/desired",
                                                                 "robot0/caster1_wheel_left_link"}
-    trails = [e for _, _, s in scenes for e in s.entities if e.lines]
+    assert all(e.models for _, _, s in scenes for e in s.entities)  # /scene: the meshes only
+    trails = [e for _, _, s in _decoded(served, ["/trails"]) for e in s.entities if e.lines]
     assert {e.id.rsplit("/", 1)[0] for e in trails} == {"robot0/trail/actual", "robot0/trail/desired"}
     assert all(e.frame_id == "world" and e.lifetime.seconds == 30 for e in trails)
 
@@ -168,7 +169,7 @@ def test_meshes_come_again_each_keyframe_and_when_asked() -> None:
 
     def has_meshes(log_time: int) -> bool:
         for topic, msg in enc.tick(log_time, sample):
-            if topic == "/scene":
+            if topic == "/scene":  # only when the meshes are due
                 encoded = encode(msg)
                 schema = Schema(id=1, name=encoded.schema_name, encoding=encoded.schema_encoding, data=encoded.schema)
                 decoded = DecoderFactory().decoder_for("protobuf", schema)(encoded.data)

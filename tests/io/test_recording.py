@@ -39,8 +39,8 @@ def test_simulate_record_holds_every_step_in_order(table2_recording: Path) -> No
     assert summary is not None
     counts = {summary.channels[k].topic: n for k, n in summary.statistics.channel_message_counts.items()}
     # 5 s at 20 ms, both ends; the Foxglove channels beside: /tf and the tracking numbers every step,
-    # /scene at the start and once per second of trails
-    assert counts == {"omnitwin/robot0/state": 251, "/tf": 251, "/robot0/tracking": 251, "/scene": 6}
+    # /scene's meshes at the start, /trails once per second
+    assert counts == {"omnitwin/robot0/state": 251, "/tf": 251, "/robot0/tracking": 251, "/scene": 1, "/trails": 5}
     seqs = [data["seq"] for *_, data in messages]
     assert seqs == list(range(251)), "every step, none lost or reordered"
     assert [s for _, s, _, _ in messages] == seqs  # the MCAP sequence is the state's seq
@@ -61,9 +61,10 @@ def test_channels_are_json_with_json_schemas_as_foxglove_reads_them(table2_recor
     with open(table2_recording, "rb") as fh:
         summary = make_reader(fh).get_summary()
     assert summary is not None
-    assert {c.topic for c in summary.channels.values() if c.message_encoding == "protobuf"} == {"/tf", "/scene"}
+    assert {c.topic for c in summary.channels.values() if c.message_encoding == "protobuf"} == {"/tf", "/scene",
+                                                                                                "/trails"}
     for channel in summary.channels.values():
-        if channel.topic in ("/tf", "/scene"):
+        if channel.topic in ("/tf", "/scene", "/trails"):
             continue
         assert channel.message_encoding == "json"
         schema = summary.schemas[channel.schema_id]
@@ -73,10 +74,10 @@ def test_channels_are_json_with_json_schemas_as_foxglove_reads_them(table2_recor
 
 def test_open_recording_reports_metadata_and_keys(table2_recording: Path) -> None:
     rec = open_recording(table2_recording)
-    assert rec.keys == ["omnitwin/robot0/state", "/tf", "/scene", "/robot0/tracking"]
+    assert rec.keys == ["omnitwin/robot0/state", "/tf", "/scene", "/robot0/tracking", "/trails"]
     assert rec.encodings["/tf"] == "protobuf" and rec.encodings["omnitwin/robot0/state"] == "json"
     assert rec.robots == ["robot0"]
-    assert rec.message_count == 251 * 3 + 6 and not rec.truncated
+    assert rec.message_count == 251 * 3 + 1 + 5 and not rec.truncated
     assert rec.metadata["clock"] == "sim"
     assert rec.metadata["scenario"] == "table2"
     assert float(rec.metadata["period"]) == 0.02

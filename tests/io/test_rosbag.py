@@ -135,9 +135,9 @@ def test_convert_an_old_recording_to_ros2_and_foxglove(tmp_path: Path) -> None:
     count = convert(open_recording(old), fox, "foxglove")
     rec = open_recording(fox)
     assert rec.metadata["epoch_ns"] == str(epoch) and rec.metadata["converted_from"] == "old.mcap"
-    assert {"/tf", "/scene", "/robot0/tracking"} <= set(rec.keys)
+    assert {"/tf", "/scene", "/trails", "/robot0/tracking"} <= set(rec.keys)
     assert [r.data["q"] for r in rec.states("robot0")] == [s["q"] for s in states]
     assert [r.log_time for r in rec.states("robot0")] == [epoch + t for t in times]
-    assert count == len(states) * 3 + 1 + 2  # state, /tf, tracking per tick; the command; /scene at 0 and 1 s
+    assert count == len(states) * 3 + 1 + 1 + 1  # state, /tf, tracking per tick; the command; /scene; /trails at 1 s
     with pytest.raises(ValueError, match="being converted"):
         convert(open_recording(old), old, "ros2")

@@ -101,7 +101,7 @@ def bench_accuracy(report: Report, quick: bool = False) -> None:
         report(f"table3 {duration:g} s, {substeps} substep(s): max position error", error, "m")
 
 
-SECTIONS = ("model", "fleet", "accuracy", "zenoh")
+SECTIONS = ("model", "fleet", "accuracy", "zenoh", "recording")
 
 
 def run(report: Report, quick: bool = False, sections: tuple[str, ...] = SECTIONS) -> None:
@@ -119,3 +119,7 @@ def run(report: Report, quick: bool = False, sections: tuple[str, ...] = SECTION
             report(f"zenoh benchmarks unavailable ({exc})", math.nan, "")
         else:
             network.run(report)
+    if "recording" in sections:
+        from twin.bench import recording
+
+        recording.run(report, quick)

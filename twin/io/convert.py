@@ -71,7 +71,7 @@ def convert(rec: RecordingReader, out: str | Path, profile: str, *, epoch_ns: in
                         writer.write(topic, message, tick.log_time + shift, tick.seq)
             return writer.count
         fox = FoxgloveEncoder.for_infos(infos)
-        own = {"/tf", "/scene", *(f"/{rid}/tracking" for rid in ids)}
+        own = {"/tf", "/scene", "/trails", *(f"/{rid}/tracking" for rid in ids)}
         current: Tick | None = None  # the tick being gathered, written once its states are all read
 
         def flush() -> None:

@@ -32,9 +32,13 @@ Channels:
 ``/scene`` (``foxglove.SceneUpdate``)
     the meshes of :mod:`twin.assets` as models frame-locked to those frames (the ghost, a
     translucent platform, on ``<id>/desired``), sent at the first tick and again every
-    ``keyframe`` seconds of log time (so a player that seeks, or a client that joins, has
-    them); and the trails of p and of the desired position as line strips in ``world``, one
-    entity per ``trail_chunk`` seconds, each kept ``trail_length`` seconds (its lifetime).
+    ``keyframe`` seconds of log time, and at once to a live client that subscribes. Only the
+    meshes are on this channel, so the last message before any instant holds them all: a
+    player that seeks gives a panel each channel's last message before the new instant.
+``/trails`` (``foxglove.SceneUpdate``)
+    the desired pose's and the platform's paths (of p and of the desired position) as line
+    strips in ``world``, one entity per ``trail_chunk`` seconds of each, each kept
+    ``trail_length`` seconds (its lifetime).
 ``/<id>/tracking`` (JSON, schema ``omnitwin.Tracking``)
     every tick, named numbers for the plot panel: ``t``, the tracking error ``e`` {x, y, phi}
     (Eq 33), the torques ``u`` {r1, l1, r2, l2} [N m], the casters' postures ``caster``
@@ -88,6 +92,7 @@ __all__ = [
     "SCENE_TOPIC",
     "TF_TOPIC",
     "TRACKING_SCHEMA",
+    "TRAILS_TOPIC",
     "FoxgloveEncoder",
     "encode",
     "foxglove_glb",
@@ -99,6 +104,7 @@ __all__ = [
 
 TF_TOPIC = "/tf"
 SCENE_TOPIC = "/scene"
+TRAILS_TOPIC = "/trails"
 WORLD = "world"
 
 MESHES_UP_TO = 16
@@ -223,7 +229,7 @@ class FoxgloveEncoder:
     encoder per writer.
     """
 
-    def __init__(self, robot_ids: Sequence[str], params: Sequence[RobotParams], *, keyframe: float = 5.0,
+    def __init__(self, robot_ids: Sequence[str], params: Sequence[RobotParams], *, keyframe: float = 10.0,
                  trail_length: float = 30.0, trail_chunk: float = 1.0, trail_step: float = 0.1) -> None:
         if len(robot_ids) != len(params) or not robot_ids:
             raise ValueError(f"need one RobotParams per robot: {len(robot_ids)} ids, {len(params)} params")
@@ -263,13 +269,12 @@ class FoxgloveEncoder:
         u = np.asarray(sample.u, dtype=float).reshape(n, 4)
         ts = stamp(log_time)
         out: list[tuple[str, Any]] = [(TF_TOPIC, self._transforms(ts, q, theta, xd))]
-        entities = []
         if self._next_keyframe is None or log_time >= self._next_keyframe:
-            entities += self._mesh_entities(ts)
+            out.append((SCENE_TOPIC, SceneUpdate(entities=self._mesh_entities(ts))))
             self._next_keyframe = log_time + self.keyframe_ns
-        entities += self._trail_entities(ts, float(sample.t), q, xd)
-        if entities:
-            out.append((SCENE_TOPIC, SceneUpdate(entities=entities)))
+        trails = self._trail_entities(ts, float(sample.t), q, xd)
+        if trails:
+            out.append((TRAILS_TOPIC, SceneUpdate(entities=trails)))
         for i, rid in enumerate(self.robot_ids):
             out.append((tracking_topic(rid), self._tracking(float(sample.t), seq, q[i], xd[i], e[i], u[i])))
         return out

@@ -2,7 +2,7 @@
 
 :class:`FoxgloveLive` is an observer of a twin (a :class:`twin.service.TwinServer` or a
 :class:`twin.io.replay.Player`) serving the channels of :mod:`twin.io.foxglove` (``/tf``,
-``/scene``, ``/<id>/tracking``) with foxglove-sdk's websocket server, so the Foxglove app
+``/scene``, ``/trails``, ``/<id>/tracking``) with foxglove-sdk's websocket server, so the Foxglove app
 connects to ``ws://HOST:PORT`` (subprotocol ``foxglove.sdk.v1``) and shows the robot move.
 
 The twin's loop only appends its snapshot to a bounded queue and returns; a thread of this
@@ -22,7 +22,7 @@ from typing import Any
 import foxglove
 from foxglove.websocket import ChannelView, Client, ServerListener
 
-from twin.io.foxglove import SCENE_TOPIC, TF_TOPIC, FoxgloveEncoder, encode, tracking_topic
+from twin.io.foxglove import SCENE_TOPIC, TF_TOPIC, TRAILS_TOPIC, FoxgloveEncoder, encode, tracking_topic
 
 __all__ = ["FoxgloveError", "FoxgloveLive"]
 
@@ -117,7 +117,7 @@ class FoxgloveLive:
         """A message of each channel's type, to advertise the channels before the first tick."""
         from foxglove.messages import FrameTransforms, SceneUpdate
 
-        return [(TF_TOPIC, FrameTransforms()), (SCENE_TOPIC, SceneUpdate())] + [
+        return [(TF_TOPIC, FrameTransforms()), (SCENE_TOPIC, SceneUpdate()), (TRAILS_TOPIC, SceneUpdate())] + [
             (tracking_topic(rid), {}) for rid in self.encoder.robot_ids]
 
     def observe(self, snapshot: Any) -> None:
