@@ -51,11 +51,11 @@ def _wrap(a: float) -> float:
 
 @pytest.fixture(scope="module")
 def served(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A served twin's recording: 1.5 s of table3 as fast as possible."""
+    """A served twin's recording: 1.5 s of table3 (75 steps, asked for once the recorder is on)."""
     path = tmp_path_factory.mktemp("fox") / "served.mcap"
-    with running_server(ServerConfig(scenario="table3", rate=0.0, duration=1.5)) as server:
+    with running_server(ServerConfig(scenario="table3", rate=0.0, paused=True)) as server:
         recorder = record_server(server, path)
-        assert server.wait(60)
+        assert server.submit("robot0", "step", {"n": 75}).result(60)["ok"]
     recorder.close()
     return path
 
@@ -179,3 +179,26 @@ def test_meshes_come_again_each_keyframe_and_when_asked() -> None:
     assert [has_meshes(k * 500_000_000) for k in range(5)] == [True, False, True, False, True]
     enc.resend_meshes()
     assert has_meshes(2_100_000_000)
+
+
+def test_the_committed_layout_is_the_generated_one_and_names_real_channels() -> None:
+    import json
+
+    from twin.io.foxglove_layout import layout
+
+    committed = (Path(__file__).resolve().parents[2] / "docs" / "foxglove-layout.json").read_text()
+    assert committed == layout("robot0"), "regenerate: python -c 'from twin.io.foxglove_layout import layout; ...'"
+    text = json.dumps(json.loads(committed))
+    for name in ("/robot0/tracking.e.x", "/robot0/tracking.u.r1", "omnitwin/robot0/state", "robot0/base_link",
+                 "ThreeDee", "/scene", "/trails"):
+        assert name in text
+
+
+def test_the_scene_renders_from_the_decoded_recording(served: Path, tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    out = tmp_path / "scene.png"
+    script = Path(__file__).resolve().parents[2] / "scripts" / "foxglove_scene.py"
+    subprocess.run([sys.executable, str(script), str(served), str(out)], check=True, timeout=60)
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -93,6 +93,7 @@ __all__ = [
     "TF_TOPIC",
     "TRACKING_SCHEMA",
     "TRAILS_TOPIC",
+    "WORLD",
     "FoxgloveEncoder",
     "encode",
     "foxglove_glb",
