@@ -56,8 +56,15 @@ START_BAD = {"--viewer-host": "::2", "--host": "::2"}
 """A bad value for each option of :data:`CHECKED_AT_START`: an address not on this machine."""
 
 POSITIONALS = {"simulate": ["table3"], "compare": ["table3"], "export": ["table3"], "replay": [A_FILE],
+               "convert": [A_FILE, "/tmp/omnitwin-never-written.mcap"],
                "secure init": ["/tmp/omnitwin-never-written"], "secure config": [str(REPO)]}
 """What the subcommands need besides the option under test."""
+
+POSITIONALS_BEFORE = {("convert", "out"): [A_FILE]}
+"""Good values of the positionals before a positional under test."""
+
+POSITIONAL_NAMES = {("convert", "recording"): "recording", ("convert", "out"): "out"}
+"""The name a positional's error gives, where it is not the subcommand's usual one."""
 
 
 def _subcommands(parser: argparse.ArgumentParser | None = None, prefix: str = "") -> dict[str, argparse.ArgumentParser]:
@@ -79,8 +86,8 @@ def _options() -> list[tuple[str, argparse.Action]]:
             and not isinstance(action, argparse._SubParsersAction)]
 
 
-def _cases() -> list[tuple[str, str | None, str]]:
-    """(subcommand, option or None for the positional, bad value)."""
+def _cases() -> list[tuple[str, str | tuple[str], str]]:
+    """(subcommand, option or (dest,) for a positional, bad value)."""
     cases = []
     for name, action in _options():
         option = action.option_strings[0] if action.option_strings else None
@@ -96,7 +103,7 @@ def _cases() -> list[tuple[str, str | None, str]]:
             values.append(OUTPUT_SUFFIXES[option])
         if (name, option) in CHECKED_AT_START:
             values.append(START_BAD[option])
-        cases.extend((name, option, value) for value in values)
+        cases.extend((name, option or (action.dest,), value) for value in values)
     return cases
 
 
@@ -117,11 +124,17 @@ def test_every_bad_value_is_a_one_line_error_with_exit_2(capsys):
     for name, option, value in cases:
         positionals = POSITIONALS.get(name, [])
         words = name.split()
-        argv = [*words, *positionals, option, value] if option else [*words, value]
+        if isinstance(option, tuple):  # a positional: the ones before it good, this one bad
+            (dest,) = option
+            argv = [*words, *POSITIONALS_BEFORE.get((name, dest), []), value]
+            named = POSITIONAL_NAMES.get((name, dest)) or {
+                "replay": "recording", "secure init": "DIR", "secure config": "DIR",
+                "secure issue": "DIR"}.get(name, "scenario")
+        else:
+            argv = [*words, *positionals, option, value]
+            named = option
         code = main(argv)
         err = capsys.readouterr().err.strip()
-        named = option or {"replay": "recording", "secure init": "DIR", "secure config": "DIR",
-                               "secure issue": "DIR"}.get(name, "scenario")
         if code != 2 or "\n" in err or "Traceback" in err or not err.startswith("omnitwin") or named not in err:
             failures.append(f"{argv}: exit {code}, stderr {err!r}")
     assert not failures, "\n".join(failures)
