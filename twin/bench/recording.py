@@ -131,7 +131,10 @@ def _sizes(report: Report, fleets: Sequence[int], duration: float) -> None:
 
 def run(report: Report, quick: bool = False) -> None:
     """Measure and report (see the module docstring)."""
+    import os
+
     fleets = (1, 16)
+    report("recording: load average over the last minute before these runs", os.getloadavg()[0], "")
     _encoders(report, fleets, quick)
     _sizes(report, fleets, 10.0 if quick else 30.0)
     _loop(report, fleets, 2.0 if quick else 5.0)

@@ -1,17 +1,21 @@
 """Recordings of the twin: MCAP files of its Zenoh traffic, written and read back.
 
 A recording holds one MCAP channel per Zenoh key, each message the JSON the key carries,
-each channel with a JSON schema (``jsonschema`` schema encoding, ``json`` message encoding),
-so a file opens in Foxglove as it is:
+each channel with a JSON schema (``jsonschema`` schema encoding, ``json`` message encoding):
 
 - ``omnitwin/<id>/state``: the state messages, every sampling instant, in order; the MCAP
   message's ``sequence`` is the state's ``seq``;
 - ``omnitwin/<id>/cmd/<verb>``: a command with its reply, ``{"request": {...}, "reply": {...}}``;
-- ``omnitwin/<id>/hw/...`` and ``omnitwin/<id>/plant/...``: the hardware bridge's traffic.
+- ``omnitwin/<id>/hw/...`` and ``omnitwin/<id>/plant/...``: the hardware bridge's traffic;
 
-A message's ``log_time`` is when it happened [ns]: wall time (since the Unix epoch) for a
-served twin, simulated time (since t = 0) for a headless run. A metadata record named
-``omnitwin`` says which (``clock``), and carries the robot ids, the period and the source.
+and beside them channels of other schemas written as :class:`Encoded` messages: Foxglove's
+(:mod:`twin.io.foxglove`), or, in a file of profile ``ros2``, only a ROS 2 bag's
+(:mod:`twin.io.rosbag`).
+
+A message's ``log_time`` is when it happened [ns since the Unix epoch]: the wall time for a
+served twin (``clock: wall``), ``epoch_ns`` plus the simulated time for a headless run
+(``clock: sim``; recordings made before epochs have none: from 0). A metadata record named
+``omnitwin`` says which, and carries the robot ids, the period, the profile and the source.
 
 :class:`RecordingWriter` writes a file; :func:`open_recording` reads one, with a clear
 :class:`RecordingError` for a missing, foreign or truncated file (``recover=True`` reads the
@@ -145,7 +149,8 @@ class RecordingWriter:
     Parameters
     ----------
     path : the file to write (its folder is created).
-    clock : ``"wall"`` (log times since the Unix epoch) or ``"sim"`` (since t = 0).
+    clock : ``"wall"`` (log times: wall time) or ``"sim"`` (an epoch plus the simulated time;
+        the writer of the file puts ``epoch_ns`` in ``metadata``).
     metadata : extra string fields for the ``omnitwin`` metadata record.
     schemas : JSON schema per kind of key (see :func:`key_kind`), overriding the protocol's.
     chunk_size : bytes per compressed chunk (the most; a flush closes a chunk sooner).
