@@ -10,6 +10,7 @@ import json
 import struct
 import subprocess
 import sys
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -18,7 +19,10 @@ from mcap_protobuf.decoder import DecoderFactory
 from websockets.sync.client import ClientConnection, connect
 
 from tests.serving import running_server, wait_for
+from twin.cli import main
 from twin.io.foxglove_live import FoxgloveLive
+from twin.io.recording import open_recording
+from twin.io.replay import Player
 from twin.service import ServerConfig
 
 pytestmark = pytest.mark.timeout(120)
@@ -125,3 +129,27 @@ def test_a_client_that_never_reads_does_not_slow_the_loop() -> None:
     assert all(w[2]["max_gap"] < 10 * 0.02e9 for w in windows["read"]), "the reading client got every tick"
     assert all(w[2]["max_gap"] >= 10 * 0.02e9 for w in windows["stall"]), "the stalled client's oldest were dropped"
     assert sum(overruns["stall"]) <= 2 * sum(overruns["read"]) + 8, f"the loop overran more when stalled: {overruns}"
+
+
+def test_a_replay_serves_its_ticks_to_foxglove(tmp_path: Path) -> None:
+    """``omnitwin replay --foxglove-port``: the player is a twin like the server, so the same
+    socket serves the recorded ticks (their recorded values, at the replay's own time)."""
+    path = tmp_path / "run.mcap"
+    assert main(["simulate", "table2", "--duration", "2", "--record", str(path)]) == 0
+    rec = open_recording(path)
+    recorded = {r.data["seq"]: r.data for r in rec.records(keys=["omnitwin/robot0/state"])}
+    player = Player(rec, speed=1.0, paused=True)
+    with FoxgloveLive(player, port=0) as live, connect(live.url, subprotocols=[SUBPROTOCOL], open_timeout=30) as ws:
+        _, channels = _handshake(ws)
+        _subscribe(ws, channels, {1: "/robot0/tracking"})
+        player.start()
+        player.submit("robot0", "resume")
+        rows = []
+        while len(rows) < 20:
+            message = ws.recv(timeout=30)
+            if isinstance(message, bytes):
+                rows.append(json.loads(_data(message)[2]))
+        player.stop()
+    assert [r["seq"] for r in rows] == list(range(rows[0]["seq"], rows[0]["seq"] + 20))
+    for row in rows:
+        assert [row["e"][k] for k in ("x", "y", "phi")] == recorded[row["seq"]]["e"]

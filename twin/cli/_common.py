@@ -393,6 +393,34 @@ def add_record_profile(p: argparse.ArgumentParser) -> None:
                         "default); ros2: a rosbag2 MCAP (ros2msg schemas, CDR) of the standard ROS 2 messages")
 
 
+def add_foxglove_options(p: argparse.ArgumentParser) -> None:
+    """``--foxglove-port`` and ``--foxglove-host``: the live Foxglove socket (docs/recording.md)."""
+    f = p.add_argument_group("Foxglove")
+    f.add_argument("--foxglove-port", type=port, metavar="PORT",
+                   help="serve /tf, /scene, /trails and the plot channels live on Foxglove's websocket protocol on "
+                        "this port (connect the Foxglove app to ws://HOST:PORT)")
+    f.add_argument("--foxglove-host", type=ip_address, default="127.0.0.1", metavar="ADDRESS",
+                   help="the address the Foxglove server listens on (default: 127.0.0.1, loopback only)")
+
+
+def start_foxglove(twin: Any, args: argparse.Namespace, command: str) -> Any:
+    """The live Foxglove socket on ``twin`` (:class:`twin.io.foxglove_live.FoxgloveLive`) with
+    ``--foxglove-port``, else None; a port that cannot be taken is a CommandError."""
+    if args.foxglove_port is None:
+        return None
+    from twin.io.foxglove_live import FoxgloveError, FoxgloveLive
+
+    try:
+        live = FoxgloveLive(twin, args.foxglove_host, args.foxglove_port).start()
+    except FoxgloveError as exc:
+        raise CommandError(str(exc)) from None
+    print(f"omnitwin {command}: Foxglove on {live.url}", flush=True)
+    if not ipaddress.ip_address(args.foxglove_host).is_loopback:
+        logging.getLogger(f"twin.cli.{command}").warning(
+            "the Foxglove server listens on %s: anyone who can reach it sees the twin (read-only)", args.foxglove_host)
+    return live
+
+
 def write_output(path: Path | None, what: str, writer: Callable[..., object], *args: Any, **kwargs: Any) -> None:
     """Call ``writer(*args, path, **kwargs)`` and say so; a file-system error becomes a CommandError."""
     if path is None:

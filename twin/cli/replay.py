@@ -14,6 +14,7 @@ from typing import Any
 
 from twin.cli import CommandError, tune_for_real_time
 from twin.cli._common import (
+    add_foxglove_options,
     add_log_level,
     add_record_profile,
     add_secure_options,
@@ -26,6 +27,7 @@ from twin.cli._common import (
     output_file,
     port,
     robot_ids,
+    start_foxglove,
 )
 from twin.infra import DEFAULT_ENDPOINT, SECURE_ENDPOINT
 
@@ -59,6 +61,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     v.add_argument("--no-viewer", action="store_true", help="no browser viewer")
     v.add_argument("--viewer-host", default="127.0.0.1", help="viewer address (default: 127.0.0.1)")
     v.add_argument("--viewer-port", type=port, default=8080, help="viewer port (default: 8080)")
+    add_foxglove_options(p)
     add_secure_options(p, "server")
     add_log_level(p)
     p.set_defaults(func=replay)
@@ -141,10 +144,11 @@ def replay(args: argparse.Namespace) -> int:
             raise CommandError(f"cannot write recording {args.record}: {exc}") from None
     stop = threading.Event()
     previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
-    viewer = None
+    viewer = live = None
     try:
         if session is not None:
             player.serve(session)
+        live = start_foxglove(player, args, "replay")
         if not args.no_viewer:
             from twin.viewer import Viewer, ViewerConfig, ViewerError
 
@@ -171,6 +175,8 @@ def replay(args: argparse.Namespace) -> int:
         return 0
     finally:
         player.stop()
+        if live is not None:
+            live.stop()
         if recorder is not None:
             recorder.close()
             print(f"omnitwin replay: recorded {recorder.writer.count} messages to {args.record}", flush=True)

@@ -14,6 +14,7 @@ from twin import protocol
 from twin.cli import CommandError, tune_for_real_time
 from twin.cli._common import (
     SCENARIO_HELP,
+    add_foxglove_options,
     add_gain_options,
     add_log_level,
     add_model_options,
@@ -25,7 +26,6 @@ from twin.cli._common import (
     endpoint,
     gains,
     input_file,
-    ip_address,
     load_params,
     non_negative,
     number,
@@ -36,6 +36,7 @@ from twin.cli._common import (
     robot_id,
     robot_ids,
     scenario_name,
+    start_foxglove,
     viewer_token,
 )
 from twin.hardware.board import BoardParams
@@ -123,12 +124,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--record", type=output_file(".mcap"), metavar="MCAP",
                    help="record every tick's states and every command with its reply to this MCAP file")
     add_record_profile(p)
-    f = p.add_argument_group("Foxglove")
-    f.add_argument("--foxglove-port", type=port, metavar="PORT",
-                   help="serve /tf, /scene and the plot channels live on Foxglove's websocket protocol on this port "
-                        "(connect the Foxglove app to ws://HOST:PORT)")
-    f.add_argument("--foxglove-host", type=ip_address, default="127.0.0.1", metavar="ADDRESS",
-                   help="the address the Foxglove server listens on (default: 127.0.0.1, loopback only)")
+    add_foxglove_options(p)
     add_log_level(p)
     p.set_defaults(func=serve)
 
@@ -174,23 +170,6 @@ def _start_viewer(server: Any, args: argparse.Namespace) -> Any:
         raise CommandError(str(exc)) from None
     print(f"omnitwin serve: viewer on {viewer.url}", flush=True)
     return viewer
-
-
-def _start_foxglove(server: Any, args: argparse.Namespace) -> Any:
-    """The live Foxglove server on ``server`` (:class:`twin.io.foxglove_live.FoxgloveLive`), or None."""
-    if args.foxglove_port is None:
-        return None
-    from twin.io.foxglove_live import FoxgloveError, FoxgloveLive
-
-    try:
-        live = FoxgloveLive(server, args.foxglove_host, args.foxglove_port).start()
-    except FoxgloveError as exc:
-        raise CommandError(str(exc)) from None
-    print(f"omnitwin serve: Foxglove on {live.url}", flush=True)
-    if not ipaddress.ip_address(args.foxglove_host).is_loopback:
-        log.warning("the Foxglove server listens on %s: anyone who can reach it sees the twin (read-only)",
-                    args.foxglove_host)
-    return live
 
 
 def _viewer_token(args: argparse.Namespace) -> str | None:
@@ -290,7 +269,7 @@ def serve(args: argparse.Namespace) -> int:
         hints(server, args)
         _warn_if_open(server)
         viewer = _start_viewer(server, args)
-        live = _start_foxglove(server, args)
+        live = start_foxglove(server, args, "serve")
         tune_for_real_time()
         while not stop.is_set() and not server.wait(0.1):
             pass
