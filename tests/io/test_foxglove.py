@@ -202,3 +202,17 @@ def test_the_scene_renders_from_the_decoded_recording(served: Path, tmp_path: Pa
     script = Path(__file__).resolve().parents[2] / "scripts" / "foxglove_scene.py"
     subprocess.run([sys.executable, str(script), str(served), str(out)], check=True, timeout=60)
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_a_diverged_robot_has_no_frames_and_no_trail_point() -> None:
+    from twin.sim import Sample
+
+    enc = FoxgloveEncoder(["a", "b"], [RobotParams()] * 2)
+    arrays = {name: np.zeros((2, spec.size)) for name, spec in TICK_ARRAYS.items()}
+    arrays["q"][1] = np.nan
+    out = dict(enc.tick(0, Sample(0, 0.0, **arrays)))
+    encoded = encode(out["/tf"])
+    schema = Schema(id=1, name=encoded.schema_name, encoding=encoded.schema_encoding, data=encoded.schema)
+    tf = DecoderFactory().decoder_for("protobuf", schema)(encoded.data)
+    assert {t.child_frame_id.split("/")[0] for t in tf.transforms} == {"a"}
+    assert out["/b/tracking"]["pose"] == {"x": None, "y": None, "phi": None}

@@ -110,7 +110,7 @@ WORLD = "world"
 
 MESHES_UP_TO = 16
 """Fleets up to this size get the meshes; a larger one gets a box per platform (a keyframe of
-meshes for every robot would cost about 50 kB per robot)."""
+meshes for every robot would cost about 60 kB per robot)."""
 
 GLTF_TO_FOXGLOVE = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 """The turn Foxglove's 3D panel gives a glTF model (rotate Z by 90 degrees, then X by 90
@@ -223,7 +223,8 @@ class FoxgloveEncoder:
 
     ``robot_ids`` and one :class:`twin.model.params.RobotParams` per robot place the frames
     and build the meshes. :meth:`tick` returns ``(topic, message)`` pairs: a foxglove-sdk
-    message object for ``/tf`` and ``/scene``, a JSON-able dict for the tracking channels.
+    message object for ``/tf``, ``/scene`` and ``/trails``, a JSON-able dict for the tracking
+    channels. A robot whose pose is not finite (diverged) has no transforms and no trail point.
     ``keyframe`` [s of log time]: how often the meshes are sent again; ``trail_length`` [s]:
     how long a trail segment stays; ``trail_chunk`` [s]: the time one trail entity covers;
     ``trail_step`` [s of simulated time]: the spacing of trail points. Not thread-safe: one
@@ -294,6 +295,8 @@ class FoxgloveEncoder:
         transforms = []
         q, theta, xd = q.tolist(), theta.tolist(), xd.tolist()
         for i, (rid, links) in enumerate(zip(self.robot_ids, self._links)):
+            if not all(math.isfinite(v) for v in (*q[i], *theta[i], *xd[i])):
+                continue
             x, y, phi = q[i][:3]
             base, odom = frame(rid, "base_link"), frame(rid, "odom")
             transforms.append(_transform(ts, WORLD, odom, (0.0, 0.0, 0.0), _quat_z(0.0)))
@@ -353,7 +356,8 @@ class FoxgloveEncoder:
         for i, rid in enumerate(self.robot_ids):
             for kind, xy in (("actual", q[i, :2]), ("desired", xd[i, :2])):
                 trail = self._trails[(rid, kind)]
-                trail.points.append((float(xy[0]), float(xy[1])))
+                if np.all(np.isfinite(xy)):
+                    trail.points.append((float(xy[0]), float(xy[1])))
                 if done and len(trail.points) > 1:
                     line = LinePrimitive(type=LinePrimitiveLineType.LineStrip, pose=_ORIGIN, thickness=0.01,
                                          points=[Point3(x=px, y=py, z=0.002) for px, py in trail.points],
