@@ -32,12 +32,15 @@ from twin.sim.scenarios import SCENARIOS
 
 __all__ = [
     "LOG_LEVELS",
+    "RECORD_PROFILES",
     "SCENARIO_HELP",
     "SCENARIO_NAMES",
     "absolute_path",
+    "add_foxglove_options",
     "add_gain_options",
     "add_log_level",
     "add_model_options",
+    "add_record_profile",
     "add_secure_options",
     "check_viewer_address",
     "configure_logging",
@@ -51,6 +54,7 @@ __all__ = [
     "gains",
     "hosts",
     "input_file",
+    "ip_address",
     "load_params",
     "load_secure",
     "non_negative",
@@ -67,6 +71,7 @@ __all__ = [
     "scenario_name",
     "scenario_or_recording",
     "staged_progress",
+    "start_foxglove",
     "viewer_token",
     "write_output",
 ]
