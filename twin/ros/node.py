@@ -11,15 +11,15 @@ refused exactly like one from Zenoh; a Twist that does not decode, or carries an
 that is not rmw_zenoh's, is dropped and counted (``bad_messages``), and never reaches the twin.
 
 Publishing runs on a thread of its own with a bounded backlog (the oldest ticks dropped and
-counted in ``dropped``), so ROS never slows the twin's loop.
+counted in ``dropped``) that spends at most :data:`MAX_SHARE` of the wall time publishing, so
+ROS does not take the twin's loop's time: a fleet too large to publish every tick in that share
+is published on fewer ticks, the newest each time.
 """
 
 from __future__ import annotations
 
-import collections
 import logging
 import math
-import threading
 import time
 from collections.abc import Callable
 from typing import Any
@@ -30,6 +30,7 @@ import zenoh.ext
 
 from twin.assets import urdf
 from twin.infra import Declarations
+from twin.infra.backlog import Backlog
 from twin.model import RobotParams
 from twin.ros import messages as msg
 from twin.ros.config import RosConfig
@@ -40,7 +41,12 @@ __all__ = ["NODE_NAME", "QOS", "RosNode"]
 log = logging.getLogger(__name__)
 
 NODE_NAME = "omnitwin"
-BACKLOG_TICKS = 64
+BACKLOG_TICKS = 2
+"""Ticks waiting for the ROS publisher; past them the oldest is dropped (counted in ``dropped``)."""
+MAX_SHARE = 0.25
+"""Most of the wall time the ROS publisher spends publishing: after each tick it rests three times
+as long as that tick took, so it never holds the interpreter from the twin's loop for long; a
+fleet too large for that is published on fewer ticks (the newest each time) instead."""
 
 
 QOS = {  # what the usual ROS 2 publishers and subscribers of these topics declare
@@ -90,15 +96,11 @@ class RosNode:
         self.params = {rid: RobotParams.from_dict(twin.info(rid).get("plant", {}).get("params", {}))
                        for rid in self.robot_ids}
         self.bad_messages = 0
-        self.dropped = 0
         self.commands = 0
         self._declared = Declarations(session)
         self._publishers: dict[tuple[str, str], _Publisher] = {}
         self._descriptions: dict[str, bytes] = {}
-        self._backlog: collections.deque[Any] = collections.deque()
-        self._cond = threading.Condition()
-        self._closing = False
-        self._thread = threading.Thread(target=self._publish_loop, name="omnitwin-ros", daemon=True)
+        self._backlog: Backlog[Any] = Backlog(BACKLOG_TICKS, self._paced, "omnitwin-ros")
         self._zid = zid_string(session.info.zid())
 
     # -- lifecycle ---------------------------------------------------------------------------
@@ -142,18 +144,19 @@ class RosNode:
         except BaseException:
             d.close()
             raise
-        self._thread.start()
-        self.twin.add_observer(self._on_snapshot)
+        self._backlog.start()
+        self.twin.add_observer(self._backlog.push)
         return self
 
     def close(self) -> None:
-        self.twin.remove_observer(self._on_snapshot)
-        with self._cond:
-            self._closing = True
-            self._cond.notify_all()
-        if self._thread.is_alive():
-            self._thread.join(2.0)
+        self.twin.remove_observer(self._backlog.push)
+        self._backlog.close()
         self._declared.close()
+
+    @property
+    def dropped(self) -> int:
+        """Ticks dropped because ROS publishing fell behind, since the node opened."""
+        return self._backlog.dropped
 
     # -- in ----------------------------------------------------------------------------------
 
@@ -181,27 +184,10 @@ class RosNode:
 
     # -- out ---------------------------------------------------------------------------------
 
-    def _on_snapshot(self, snapshot: Any) -> None:
-        with self._cond:
-            if len(self._backlog) >= BACKLOG_TICKS:
-                self._backlog.popleft()
-                self.dropped += 1
-            self._backlog.append(snapshot)
-            self._cond.notify_all()
-
-    def _publish_loop(self) -> None:
-        while True:
-            with self._cond:
-                while not self._backlog and not self._closing:
-                    self._cond.wait()
-                if self._closing:
-                    return
-                snap = self._backlog.popleft()
-            try:
-                self.publish(snap)
-            except zenoh.ZError as exc:  # the session is closing under us
-                log.debug("ros: publish failed: %s", exc)
-                return
+    def _paced(self, snap: Any) -> None:
+        start = time.perf_counter()
+        self.publish(snap)
+        time.sleep((time.perf_counter() - start) * (1 / MAX_SHARE - 1))
 
     def publish(self, snap: Any) -> None:
         """Put one tick's messages (the publisher thread calls this for every snapshot)."""

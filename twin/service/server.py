@@ -25,7 +25,10 @@ Threads and who owns what:
   only, visibly, counted in ``dropped``.
 
 Pause, resume, step and rate act on the single clock, hence on every robot of the server;
-their replies list the robots affected. Trajectory, gains, params and reset act on one robot.
+their replies list the robots affected. Trajectory, velocity, gains, params and reset act on
+one robot. A velocity command puts its robot in velocity mode (:mod:`twin.model.velocity`:
+the reference shaped from the commanded body velocity, brought to rest when no velocity
+command came for the deadman); a trajectory command puts it back.
 
 Hardware mode (``mode="hardware"``): each robot's plant takes its torques from a
 hardware-emulation bridge (``omnitwin bridge``), and the server's own controller runs as on
@@ -59,7 +62,7 @@ from twin.service.config import ServerConfig
 from twin.service.fleet import Fleet
 from twin.service.front import ZenohFront
 from twin.service.hardware_mode import HardwareConfig, HardwareMode
-from twin.service.interface import CommandObserver, Observer, Observers
+from twin.service.interface import CommandObserver, Observer, Observers, take_command
 from twin.service.snapshot import Snapshot
 
 __all__ = ["ServerError", "TwinServer"]
@@ -282,17 +285,12 @@ class TwinServer:
     def _submit(self, robot_id: str, verb: str, payload: Mapping[str, Any] | bytes | None = None
                 ) -> concurrent.futures.Future[dict[str, Any]]:
         """Validate and queue (see :meth:`submit`)."""
-        fut: concurrent.futures.Future[dict[str, Any]] = concurrent.futures.Future()
         index = self._index.get(robot_id) if isinstance(robot_id, str) else None
-        if index is None:
-            fut.set_result(protocol.error_reply(f"unknown robot {robot_id!r}; this server serves "
-                                                f"{self._describe_ids()}"))
+        cmd, fut = take_command(index is not None, lambda: f"this server serves {self._describe_ids()}", robot_id, verb,
+                                payload)
+        if cmd is None:
             return fut
-        try:
-            cmd = protocol.decode_command(verb, payload)
-        except protocol.ProtocolError as exc:
-            fut.set_result(protocol.error_reply(str(exc)))
-            return fut
+        assert index is not None
         with self._submit_lock:
             if self._stopping:
                 fut.set_result(protocol.error_reply("server stopped"))
@@ -496,7 +494,8 @@ class TwinServer:
             robot_ids=tuple(self.robot_ids), sample=sample, running=self._clock != PAUSED, clock=self._clock,
             mode=self.mode, rate=self._rate, overruns=self._overruns, skipped=self._skipped, late=late,
             lockstep=self.config.lockstep, resets=tuple(self._resets), fault=tuple(bool(r) for r in reasons),
-            fault_reason=reasons, **hardware,
+            fault_reason=reasons, motion=tuple(self._fleet.motion),
+            deadman=tuple(self._fleet.deadman_out(sample.t).tolist()), **hardware,
         )
         self._seq += 1
         self._last_publish = time.monotonic()
@@ -510,8 +509,6 @@ class TwinServer:
     def _drain_commands(self) -> bool:
         """Apply the queued commands, for up to :data:`APPLY_BUDGET` of a period since the last
         tick (the rest wait for the next); True if any was applied."""
-        changed: set[int] = set()
-        every = False
         applied = 0
         budget = APPLY_BUDGET * (self._wall_period() or self.period)
         start = time.monotonic()
@@ -531,14 +528,16 @@ class TwinServer:
             except Exception as exc:  # a bug, not bad input (that was refused in submit)
                 log.exception("applying %s to %s failed", cmd.verb, self.robot_ids[index])
                 reply = protocol.error_reply(f"{cmd.verb}: internal error: {exc}")
+            # info is current before the reply goes out: a client that reads it right after sees the change
+            if isinstance(cmd, protocol.SetModel):
+                self._info = [self._fleet.robot_info(i) for i in range(len(self.robot_ids))]
+            elif isinstance(cmd, protocol.SetVelocity):  # 50-100 Hz per robot: refresh only what it changed
+                self._info[index]["trajectory"] = dict(self._fleet.trajectory_info[index])
+                self._info[index]["motion"] = self._fleet.motion[index]
+            elif cmd.verb not in protocol.CLOCK_VERBS:
+                self._info[index] = self._fleet.robot_info(index)
             if reply is not None:
                 fut.set_result(reply)
-            if isinstance(cmd, protocol.SetModel):
-                every = True
-            elif cmd.verb not in protocol.CLOCK_VERBS:
-                changed.add(index)
-        for i in range(len(self.robot_ids)) if every else changed:
-            self._info[i] = self._fleet.robot_info(i)
         self._applying_since_tick += time.monotonic() - start
         if not self._commands.empty() and self._applying_since_tick < budget:
             self._wake.set()  # more to do at the next wake-up
@@ -565,8 +564,8 @@ class TwinServer:
         else:
             robot = self.robot_ids[index]
             apply = {protocol.Reset: self._fleet.reset, protocol.SetTrajectory: self._fleet.set_trajectory,
-                     protocol.SetGains: self._fleet.set_gains, protocol.SetParams: self._fleet.set_params,
-                     protocol.SetModel: self._fleet.set_model}[type(cmd)]
+                     protocol.SetVelocity: self._fleet.set_velocity, protocol.SetGains: self._fleet.set_gains,
+                     protocol.SetParams: self._fleet.set_params, protocol.SetModel: self._fleet.set_model}[type(cmd)]
             fields = apply(index, cmd)  # type: ignore[operator]
             if isinstance(cmd, protocol.Reset):
                 self._resets[index] += 1
