@@ -141,3 +141,18 @@ def test_convert_an_old_recording_to_ros2_and_foxglove(tmp_path: Path) -> None:
     assert count == len(states) * 3 + 1 + 1 + 1  # state, /tf, tracking per tick; the command; /scene; /trails at 1 s
     with pytest.raises(ValueError, match="being converted"):
         convert(open_recording(old), old, "ros2")
+
+
+def test_a_velocity_command_is_recorded_as_cmd_vel(tmp_path: Path) -> None:
+    """The velocity verb the twin accepted, as the Twist on /<id>/cmd_vel; a refused one is not."""
+    path = tmp_path / "cmd.mcap"
+    with running_server(ServerConfig(scenario="table3", rate=0.0, paused=True)) as server:
+        recorder = record_server(server, path, profile="ros2")
+        assert server.submit("robot0", "velocity", {"vx": 0.1, "vy": -0.05, "wz": 0.2}).result(30)["ok"]
+        assert not server.submit("robot0", "velocity", {"vx": 99.0}).result(30)["ok"]
+        assert server.submit("robot0", "step", {"n": 5}).result(30)["ok"]
+    recorder.close()
+    bag = _bag(path)
+    ((_, twist),) = bag["/robot0/cmd_vel"]
+    assert (twist.linear.x, twist.linear.y, twist.linear.z) == (0.1, -0.05, 0.0)
+    assert (twist.angular.x, twist.angular.y, twist.angular.z) == (0.0, 0.0, 0.2)
