@@ -17,10 +17,11 @@ time (when it was written); the output's metadata then says ``epoch_ns``.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 from twin.io.foxglove import FoxgloveEncoder, encode, params_of
-from twin.io.recording import RecordingReader, RecordingWriter
+from twin.io.recording import Record, RecordingReader, RecordingWriter
 from twin.io.replay import Player, Tick
 from twin.io.rosbag import BagEncoder
 
@@ -49,26 +50,10 @@ def convert(rec: RecordingReader, out: str | Path, profile: str, *, epoch_ns: in
     if shift:
         meta["epoch_ns"] = str(shift)
     infos = [player.info(rid) for rid in ids]
-    ros2 = profile == "ros2"
-    with RecordingWriter(out, clock=rec.metadata.get("clock", "wall") if rec.metadata.get("clock") in ("wall", "sim")
-                         else "wall", metadata=meta, profile="ros2" if ros2 else "") as writer:
-        if ros2:
-            bag = BagEncoder(ids, [params_of(info) for info in infos])
-            commands = [r for r in rec.records(kinds=["command"])
-                        if isinstance(r.data, dict) and r.data.get("verb") == "velocity"
-                        and isinstance(r.data.get("reply"), dict) and r.data["reply"].get("ok")
-                        and isinstance(r.data.get("request"), dict)]
-            pending = iter(commands)
-            command = next(pending, None)
-            for tick in player.ticks():
-                while command is not None and command.log_time <= tick.log_time:
-                    topic, message = bag.cmd_vel(command.robot or ids[0], command.data["request"])
-                    writer.write(topic, message, command.log_time + shift)
-                    command = next(pending, None)
-                if len(tick.states) == len(ids):
-                    snap = player.snapshot(tick)
-                    for topic, message in bag.tick(tick.log_time + shift, snap.sample, tick.seq):
-                        writer.write(topic, message, tick.log_time + shift, tick.seq)
+    clock = rec.metadata.get("clock") if rec.metadata.get("clock") in ("wall", "sim") else "wall"
+    with RecordingWriter(out, clock=clock, metadata=meta, profile="ros2" if profile == "ros2" else "") as writer:
+        if profile == "ros2":
+            _write_bag(rec, player, writer, BagEncoder(ids, [params_of(info) for info in infos]), shift)
             return writer.count
         fox = FoxgloveEncoder.for_infos(infos)
         own = {"/tf", "/scene", "/trails", *(f"/{rid}/tracking" for rid in ids)}
@@ -94,3 +79,33 @@ def convert(rec: RecordingReader, out: str | Path, profile: str, *, epoch_ns: in
             writer.write(record.key, record.data, record.log_time + shift, record.sequence)
         flush()
         return writer.count
+
+
+def _accepted_velocities(rec: RecordingReader) -> list[Record]:
+    """The recorded ``velocity`` commands the twin accepted, in file order."""
+    return [r for r in rec.records(kinds=["command"])
+            if isinstance(r.data, dict) and r.data.get("verb") == "velocity" and isinstance(r.data.get("request"), dict)
+            and isinstance(r.data.get("reply"), dict) and r.data["reply"].get("ok")]
+
+
+def _write_bag(rec: RecordingReader, player: Player, writer: RecordingWriter, bag: BagEncoder, shift: int) -> None:
+    """Every complete tick as the bag's messages, the accepted velocity commands as cmd_vel
+    between the ticks they came between."""
+    ids = player.robot_ids
+    commands = iter(_accepted_velocities(rec))
+    command = next(commands, None)
+
+    def commands_until(log_time: float) -> None:
+        nonlocal command
+        while command is not None and command.log_time <= log_time:
+            topic, message = bag.cmd_vel(command.robot or ids[0], command.data["request"])
+            writer.write(topic, message, command.log_time + shift)
+            command = next(commands, None)
+
+    for tick in player.ticks():
+        commands_until(tick.log_time)
+        if len(tick.states) == len(ids):
+            snap = player.snapshot(tick)
+            for topic, message in bag.tick(tick.log_time + shift, snap.sample, tick.seq):
+                writer.write(topic, message, tick.log_time + shift, tick.seq)
+    commands_until(math.inf)
