@@ -108,7 +108,7 @@ def bench_accuracy(report: Report, quick: bool = False) -> None:
         report(f"table3 {duration:g} s, {substeps} substep(s): max position error", error, "m")
 
 
-SECTIONS = ("model", "fleet", "accuracy", "mujoco", "zenoh", "learning")
+SECTIONS = ("model", "fleet", "accuracy", "mujoco", "zenoh", "learning", "recording")
 
 
 def run(report: Report, quick: bool = False, sections: tuple[str, ...] = SECTIONS) -> None:
@@ -142,3 +142,7 @@ def run(report: Report, quick: bool = False, sections: tuple[str, ...] = SECTION
             report(f"learning benchmarks unavailable ({exc})", math.nan, "")
         else:
             learning.run(report, quick)
+    if "recording" in sections:
+        from twin.bench import recording
+
+        recording.run(report, quick)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import ipaddress
 import logging
 import math
 import os
@@ -32,13 +33,16 @@ from twin.sim.scenarios import SCENARIOS
 
 __all__ = [
     "LOG_LEVELS",
+    "RECORD_PROFILES",
     "SCENARIO_HELP",
     "SCENARIO_NAMES",
     "absolute_path",
+    "add_foxglove_options",
     "add_gain_options",
     "add_log_level",
     "add_machine_options",
     "add_model_options",
+    "add_record_profile",
     "add_secure_options",
     "check_viewer_address",
     "configure_logging",
@@ -52,6 +56,7 @@ __all__ = [
     "gains",
     "hosts",
     "input_file",
+    "ip_address",
     "load_machine",
     "load_params",
     "load_secure",
@@ -69,6 +74,7 @@ __all__ = [
     "scenario_name",
     "scenario_or_recording",
     "staged_progress",
+    "start_foxglove",
     "timed_file",
     "viewer_token",
     "write_output",
@@ -162,6 +168,14 @@ def hosts(text: str) -> list[str]:
         if not re.fullmatch(r"[A-Za-z0-9]([A-Za-z0-9.-]{0,251}[A-Za-z0-9])?|[0-9A-Fa-f:.]+", name):
             raise argparse.ArgumentTypeError(f"not a host name or IP address: {name!r}")
     return names
+
+
+def ip_address(text: str) -> str:
+    """A converter to an IP address literal (an address to listen on: 127.0.0.1, ::1, 0.0.0.0)."""
+    try:
+        return str(ipaddress.ip_address(text.strip("[]")))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an IP address: {text!r}") from None
 
 
 def absolute_path(text: str) -> str:
@@ -406,6 +420,46 @@ def run_with_progress(sim, duration: float, desc: str, events: Sequence[tuple[fl
     steps = round(duration / sim.period)
     with progress(steps, desc) as bar:
         return run(sim, duration, progress=lambda k: bar.update(k - bar.n), events=events)
+
+
+RECORD_PROFILES = ("foxglove", "ros2")
+"""``--record-profile`` values (:data:`twin.io.recorder.PROFILES`, kept here so the CLI
+parses without importing the recorder)."""
+
+
+def add_record_profile(p: argparse.ArgumentParser) -> None:
+    """``--record-profile``: what a recording holds (docs/recording.md)."""
+    p.add_argument("--record-profile", choices=RECORD_PROFILES, default="foxglove",
+                   help="foxglove: the twin's JSON channels and Foxglove's /tf, /scene and plot channels (the "
+                        "default); ros2: a rosbag2 MCAP (ros2msg schemas, CDR) of the standard ROS 2 messages")
+
+
+def add_foxglove_options(p: argparse.ArgumentParser) -> None:
+    """``--foxglove-port`` and ``--foxglove-host``: the live Foxglove socket (docs/recording.md)."""
+    f = p.add_argument_group("Foxglove")
+    f.add_argument("--foxglove-port", type=port, metavar="PORT",
+                   help="serve /tf, /scene, /trails and the plot channels live on Foxglove's websocket protocol on "
+                        "this port (connect the Foxglove app to ws://HOST:PORT)")
+    f.add_argument("--foxglove-host", type=ip_address, default="127.0.0.1", metavar="ADDRESS",
+                   help="the address the Foxglove server listens on (default: 127.0.0.1, loopback only)")
+
+
+def start_foxglove(twin: Any, args: argparse.Namespace, command: str) -> Any:
+    """The live Foxglove socket on ``twin`` (:class:`twin.io.foxglove_live.FoxgloveLive`) with
+    ``--foxglove-port``, else None; a port that cannot be taken is a CommandError."""
+    if args.foxglove_port is None:
+        return None
+    from twin.io.foxglove_live import FoxgloveError, FoxgloveLive
+
+    try:
+        live = FoxgloveLive(twin, args.foxglove_host, args.foxglove_port).start()
+    except FoxgloveError as exc:
+        raise CommandError(str(exc)) from None
+    print(f"omnitwin {command}: Foxglove on {live.url}", flush=True)
+    if not ipaddress.ip_address(args.foxglove_host).is_loopback:
+        logging.getLogger(f"twin.cli.{command}").warning(
+            "the Foxglove server listens on %s: anyone who can reach it sees the twin (read-only)", args.foxglove_host)
+    return live
 
 
 def write_output(path: Path | None, what: str, writer: Callable[..., object], *args: Any, **kwargs: Any) -> None:

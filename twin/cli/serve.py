@@ -14,9 +14,11 @@ from twin import protocol
 from twin.cli import CommandError, tune_for_real_time
 from twin.cli._common import (
     SCENARIO_HELP,
+    add_foxglove_options,
     add_gain_options,
     add_log_level,
     add_model_options,
+    add_record_profile,
     add_secure_options,
     check_viewer_address,
     configure_logging,
@@ -35,6 +37,7 @@ from twin.cli._common import (
     robot_id,
     robot_ids,
     scenario_name,
+    start_foxglove,
     viewer_token,
 )
 from twin.hardware.board import BoardParams
@@ -131,6 +134,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "only the viewer's own")
     p.add_argument("--record", type=output_file(".mcap"), metavar="MCAP",
                    help="record every tick's states and every command with its reply to this MCAP file")
+    add_record_profile(p)
+    add_foxglove_options(p)
     p.add_argument("--estimate", action="store_true",
                    help="estimate each robot's parameters online (RLS, docs/learning.md) and publish the estimate and "
                         "the twin-vs-machine residual on omnitwin/<id>/estimate (recorded with --record)")
@@ -253,12 +258,12 @@ def serve(args: argparse.Namespace) -> int:
         from twin.io.recorder import record_server
 
         try:
-            recorder = record_server(server, args.record)
+            recorder = record_server(server, args.record, profile=args.record_profile)
         except OSError as exc:
             raise CommandError(f"cannot write recording {args.record}: {exc}") from None
     stop = threading.Event()
     previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
-    viewer = None
+    viewer = live = None
     estimation = None
     started = None
     try:
@@ -285,6 +290,7 @@ def serve(args: argparse.Namespace) -> int:
         hints(server, args)
         _warn_if_open(server)
         viewer = _start_viewer(server, args, None if estimation is None else estimation.latest)
+        live = start_foxglove(server, args, "serve")
         tune_for_real_time()
         while not stop.is_set() and not server.wait(0.1):
             pass
@@ -294,6 +300,8 @@ def serve(args: argparse.Namespace) -> int:
         return 0
     finally:
         t0 = time.monotonic()
+        if live is not None:
+            live.stop()
         if viewer is not None:
             viewer.stop()
         if estimation is not None:
