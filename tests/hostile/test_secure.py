@@ -331,3 +331,12 @@ def test_an_external_controller_drives_through_its_bridge_with_their_roles(certs
         finally:
             bridge.terminate()
             bridge.wait(15)
+
+
+def test_an_observer_is_told_its_role_may_not_send_commands(certs):
+    """The error an observer's refused command gets names the role, not a missing server."""
+    with running_server(ServerConfig(scenario="table3", secure=certs)) as server:
+        with TwinClient(server.config.listen[0], secure=certs, role="observer", timeout=3) as observer:
+            with pytest.raises(TwinClientError, match="may not let role 'observer' send this"):
+                observer.pause()
+            assert observer.info()["robot"] == "robot0"

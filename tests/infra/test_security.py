@@ -153,3 +153,17 @@ def test_docs_hold_the_rules_as_shipped():
 
     text = (Path(__file__).resolve().parents[2] / "docs" / "security.md").read_text()
     assert security.rules_markdown() in text
+
+
+def test_a_new_ca_issues_every_role_of_the_folder_again(certs, tmp_path):
+    """``init --force`` leaves no certificate signed by the old CA (robot1's roles included,
+    though only the default robot0 is named)."""
+    folder = tmp_path / "renewed"
+    shutil.copytree(certs, folder)
+    security.init(folder, force=True)
+    ca = _certificate(folder / "ca.pem")
+    assert ca != _certificate(certs / "ca.pem")
+    for role in security.roles_in(folder):
+        assert _certificate(folder / f"{role}.pem").issuer == ca.subject
+        load_identity(folder, role)
+    assert "bridge-robot1" in security.roles_in(folder)

@@ -199,7 +199,8 @@ def init(directory: str | Path, robots: Sequence[str] = ("robot0",), hosts: Sequ
     The server's and the router's certificates are valid for ``hosts`` (names and IP
     addresses the others connect to them by); every certificate for ``days`` days (the CA for
     ten years). Keys are ECDSA P-256, written with mode 0600. Refuses to overwrite an existing
-    CA unless ``force``. Returns the files written.
+    CA unless ``force``; with it, every role that has a certificate in ``directory`` is issued
+    again with the new CA as well, so none is left signed by the old one. Returns the files written.
     """
     from cryptography import x509
     from cryptography.hazmat.primitives import hashes
@@ -211,6 +212,8 @@ def init(directory: str | Path, robots: Sequence[str] = ("robot0",), hosts: Sequ
     if (folder / "ca.pem").exists() and not force:
         raise SecurityError(f"{folder / 'ca.pem'} exists: a new CA would make every certificate signed by it "
                             "useless; pass --force to replace it")
+    if (folder / "ca.pem").exists():  # replacing the CA: every role already here is issued again too
+        roles += [r for r in roles_in(folder) if r not in roles]
     folder.mkdir(parents=True, exist_ok=True)
     now = datetime.datetime.now(datetime.UTC)
     ca_key = ec.generate_private_key(ec.SECP256R1())

@@ -463,8 +463,8 @@ def open_recording(path: str | Path, *, recover: bool = False) -> RecordingReade
             raise RecordingError(
                 f"{path} is truncated: its records stop after {info['end']} of {size} bytes "
                 f"({info['count']} messages readable) with no MCAP footer; the recorder did not "
-                "close it (killed, or the disk filled). Read the complete part with recover=True "
-                "(omnitwin replay --recover).")
+                "close it (killed, or the disk filled). Read the complete part with --recover "
+                "(omnitwin replay, export or convert), or recover=True.")
     channels = sorted(info["channels"].values(), key=lambda c: c.id)
     schemas = {}
     for ch in channels:

@@ -343,6 +343,10 @@ class TwinClient:
                     raise TwinClientError(f"{key}: {exc}") from None
         if answers:
             raise TwinClientError(f"no reply on {key} within {timeout:g} s ({answers[0].error})")
+        if self.identity is not None and self.identity.role not in ("operator", "server") and "/cmd/" in key:
+            raise TwinClientError(f"no twin answers on {key}: the secure profile's rules may not let role "
+                                  f"{self.identity.role!r} send this (commands need 'operator'), or no server serves "
+                                  f"{self.robot!r}")
         raise TwinClientError(f"no twin answers on {key}; is `omnitwin serve` running and serving {self.robot!r}?")
 
     def _ask(self, key: str, data: bytes | None, timeout: float) -> list[Any]:
