@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from tests.waiting import wait_for
-from twin.viewer.teleop import DIRECTIONS, HOLD_HZ, KEY_DEADMAN, KEYS, ground_point
+from twin.viewer.teleop import DIRECTIONS, HOLD_HZ, KEY_DEADMAN, KEYS, PAD_DEADMAN, ground_point
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -75,13 +75,13 @@ def test_a_pad_button_held_sends_velocity_commands_and_the_robot_moves(twin):
         hold[0](USER).result(10)
     velocity = [c for c in seen if c[1] == "velocity"]
     assert len(velocity) == 3 and all(c[0] == "robot0" and c[3]["ok"] for c in velocity)
-    assert velocity[-1][2] == {"vx": 0.3, "vy": 0.0, "wz": 0.0}  # the slider's speed, no deadman (rate 1)
+    assert velocity[-1][2] == {"vx": 0.3, "vy": 0.0, "wz": 0.0, "deadman": PAD_DEADMAN}  # the slider's speed
     assert server.submit("robot0", "step", {"n": 100}).result(30)["ok"]
     state = server.latest()
     assert state.motion == ("velocity",)
     phi = state.sample.q[0, 2]
     forward = math.cos(phi) * state.sample.xv[0, 0] + math.sin(phi) * state.sample.xv[0, 1]
-    assert state.deadman == (True,) and forward < 0.3  # released 2 s ago: the deadman stopped it
+    assert state.deadman == (True,) and forward < 0.3  # released 2 s ago: the deadman stops it
     assert math.dist(state.sample.q[0, :2], (0.0, 0.0)) > 0.05
     for name, (vx, vy, wz) in DIRECTIONS.items():
         assert teleop.velocity(name) == {"vx": vx * 0.3, "vy": vy * 0.3, "wz": wz * teleop.turn_rate.value}

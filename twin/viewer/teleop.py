@@ -7,8 +7,9 @@ drive gets no pad, and its events change nothing.
 
 - The pad: a button per direction (forward, back, left, right in the platform frame, turn
   left and right) sends a ``velocity`` command when pressed and :data:`HOLD_HZ` times a second
-  while held (viser's ``on_hold``), at the speed and turn rate of the two sliders; released, the
-  deadman brings the robot to rest. Stop sends a zero velocity.
+  while held (viser's ``on_hold``), at the speed and turn rate of the two sliders; each command
+  holds for :data:`PAD_DEADMAN`, so released, the robot starts to stop within that time and
+  comes to rest smoothly. Stop sends a zero velocity at once.
 - Keys: viser exposes key presses only as command-palette hotkeys (``gui.add_command(...,
   hotkey=...)``; it has no key-up event), so W/S (forward, back), A/D (left, right), Q/E (turn
   left, right) and X (stop) each send one ``velocity`` command per key event; the browser's
@@ -30,12 +31,17 @@ import numpy as np
 import viser
 
 from twin.model.limits import SPEED_MAX, TURN_RATE_MAX, WORKSPACE
-from twin.model.velocity import DEADMAN, DEADMAN_MAX
+from twin.model.velocity import DEADMAN_MAX, DEADMAN_MIN
 
-__all__ = ["DIRECTIONS", "HOLD_HZ", "KEYS", "KEY_DEADMAN", "Teleop", "ground_point"]
+__all__ = ["DIRECTIONS", "HOLD_HZ", "KEYS", "KEY_DEADMAN", "PAD_DEADMAN", "Teleop", "ground_point"]
 
 HOLD_HZ = 10.0
 """Velocity commands per second while a pad button is held."""
+PAD_DEADMAN = 1.0
+"""How long [s of simulated time, at rate 1] one pad command holds: ten hold periods, because a
+browser busy drawing delays its timers (headless Chromium on SwiftShader, on 2 loaded cores,
+left gaps of over half a second between hold messages); the server's 0.5 s default would let
+the robot stutter while the button is held."""
 KEY_DEADMAN = 0.8
 """How long [s of simulated time] one key press's command holds (a browser repeats a held key
 after about 0.5 s, then about 30 times a second)."""
@@ -82,7 +88,7 @@ class Teleop:
         self.buttons: dict[str, Any] = {}
         for name, icon in _ICONS.items():
             button = gui.add_button(name.capitalize(), icon=icon, hint=f"hold to drive {name}")
-            button.on_hold(lambda event, name=name: self.drive(event, name), callback_hz=HOLD_HZ)
+            button.on_hold(lambda event, name=name: self.drive(event, name, PAD_DEADMAN), callback_hz=HOLD_HZ)
             self.buttons[name] = button
         self.stop = gui.add_button("Stop", icon=viser.Icon.PLAYER_STOP, hint="a zero velocity now")
         self.stop.on_click(lambda event: self.drive(event, None))
@@ -105,14 +111,12 @@ class Teleop:
 
     def drive(self, event: Any, name: str | None, deadman: float | None = None) -> Future | None:
         """Send the velocity of pad direction ``name`` (None: stop). The command holds for
-        ``deadman`` [s] (default: the server's), and for at least three hold periods of wall
-        time at the twin's rate, so a held button never lets it run out."""
+        ``deadman`` [s] (default: the server's) at rate 1, scaled by the twin's real-time factor
+        (simulated seconds): the same wall time at every rate."""
         payload: dict[str, Any] = self.velocity(name)
-        rate = self.rate()
-        hold = 3.0 / HOLD_HZ * rate if rate > 0 else 0.0
-        wanted = max(deadman or 0.0, hold)
-        if wanted > DEADMAN:
-            payload["deadman"] = min(wanted, DEADMAN_MAX)
+        if deadman is not None:
+            rate = self.rate()
+            payload["deadman"] = min(max(deadman * (rate if rate > 0 else 1.0), DEADMAN_MIN), DEADMAN_MAX)
         return self.send(event, "velocity", payload)
 
     def go_to(self, event: Any) -> Future | None:
