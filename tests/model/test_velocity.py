@@ -134,3 +134,29 @@ def test_a_new_command_continues_the_reference_without_a_jump():
     for a, b in zip(first.sample(t), second.sample(t)):
         assert np.abs(a - b).max() < 1e-13
     assert np.abs(first.state_at(t).acceleration).max() > 0.1  # the case is not a trivial one
+
+
+def test_the_merged_table_is_each_axis_shaped_on_its_own():
+    """The reference evaluates the three axes merged on their common breakpoints; each axis must
+    be what shaping it alone gives (shape to the command, cut at the stop, shape to rest),
+    evaluated by :class:`Profile` (200 random starts, commands and deadmen)."""
+    rng = np.random.default_rng(1)
+    shaping = Shaping()
+    worst = 0.0
+    for _ in range(200):
+        start = BodyState(rng.normal(size=3), rng.normal(size=3) * 0.2,
+                          np.clip(rng.normal(size=3) * 0.3, -0.5, 0.5))
+        command = tuple(rng.normal(size=3) * 0.3)
+        deadman = float(rng.uniform(0.02, 2.0))
+        ref = VelocityReference.make(1.0, start, command, 1.0 + deadman, shaping)
+        t = np.linspace(1.0, 1.0 + deadman + 4.0, 3001)
+        body = ref._body(t)
+        for axis in range(3):
+            limits = shaping.acceleration[axis], shaping.jerk[axis]
+            v0, a0 = start.velocity[axis], start.acceleration[axis]
+            go = Profile.from_pieces(1.0, v0, a0, shape(v0, a0, command[axis], *limits))
+            _, v_stop, a_stop = (float(x) for x in go.at(1.0 + deadman))
+            alone = Profile.from_pieces(1.0, v0, a0, go.until(1.0 + deadman) + shape(v_stop, a_stop, 0.0, *limits))
+            for merged, own in zip(body, alone.at(t)):
+                worst = max(worst, float(np.abs(merged[:, axis] - own).max()))
+    assert worst < 1e-12

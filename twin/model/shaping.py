@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Profile", "shape"]
+__all__ = ["Profile", "advance", "shape"]
 
 
 @dataclass(frozen=True)
@@ -95,6 +95,22 @@ class Profile:
         if t > last:
             out.append((t - last, 0.0))
         return out
+
+
+def advance(v: float, a: float, pieces: list[tuple[float, float]], duration: float) -> tuple[float, float, float]:
+    """(displacement, velocity, acceleration) after ``duration`` [s] along ``pieces`` (duration,
+    jerk) from velocity ``v`` and acceleration ``a``; past the last piece the acceleration is held."""
+    d = 0.0
+    for length, jerk in (*pieces, (math.inf, 0.0)):
+        tau = min(length, duration)
+        if tau > 0.0:
+            d += v * tau + a * tau * tau / 2 + jerk * tau ** 3 / 6
+            v += a * tau + jerk * tau * tau / 2
+            a += jerk * tau
+            duration -= tau
+        if duration <= 0.0:
+            break
+    return d, v, a
 
 
 def shape(v0: float, a0: float, target: float, acceleration: float, jerk: float) -> list[tuple[float, float]]:

@@ -37,7 +37,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from twin.model.shaping import Profile, shape
+from twin.model.shaping import advance, shape
 from twin.model.trajectory import Trajectory
 
 __all__ = ["ACCELERATION", "DEADMAN", "DEADMAN_MAX", "DEADMAN_MIN", "JERK", "QUADRATURE_STEP", "TIME_TOLERANCE",
@@ -72,6 +72,59 @@ def check_deadman(value: float) -> float:
             DEADMAN_MIN <= value <= DEADMAN_MAX):
         raise ValueError(f"deadman must be between {DEADMAN_MIN:g} and {DEADMAN_MAX:g} s, got {value!r}")
     return float(value)
+
+
+def _ends(pieces: list[tuple[float, float]]) -> list[float]:
+    """When each of ``pieces`` (duration, jerk) ends, from their start [s] (those of :func:`_live`)."""
+    ends, t = [], 0.0
+    for duration, _ in _live(pieces):
+        t += duration
+        ends.append(t)
+    return ends
+
+
+def _live(pieces: list[tuple[float, float]]) -> list[tuple[float, float]]:
+    """``pieces`` without those shorter than :data:`TIME_TOLERANCE` (rounding leftovers of
+    :func:`shape`, 1e-17 s long, that change nothing)."""
+    return [p for p in pieces if p[0] > TIME_TOLERANCE]
+
+
+def _walk(pieces: list[tuple[float, float]], v: float, a: float, times: list[float]
+          ) -> list[tuple[float, float, float, float]]:
+    """(displacement, velocity, acceleration, jerk from there on) at each of ``times`` [s from
+    the start, ascending] along ``pieces`` (duration, jerk) from velocity ``v``, acceleration
+    ``a``; past the last piece the motion is at rest (it ends there, as :func:`shape` makes it)."""
+    live = _live(pieces)
+    k, spent, d, now, out = 0, 0.0, 0.0, 0.0, []
+    for t in times:
+        left = t - now
+        while left > 0.0 and k < len(live):
+            length, jerk = live[k]
+            tau = min(length - spent, left)
+            d += v * tau + a * tau * tau / 2 + jerk * tau ** 3 / 6
+            v += a * tau + jerk * tau * tau / 2
+            a += jerk * tau
+            left -= tau
+            spent += tau
+            if spent >= length - TIME_TOLERANCE:
+                k, spent = k + 1, 0.0
+        now = t
+        if k >= len(live):
+            v, a = 0.0, 0.0  # at rest, exactly (the sums leave about 1e-16)
+        out.append((d, v, a, live[k][1] if k < len(live) else 0.0))
+    return out
+
+
+def _until(pieces: list[tuple[float, float]], duration: float) -> list[tuple[float, float]]:
+    """``pieces`` cut at ``duration`` [s] from their start, held (jerk 0) beyond their end."""
+    out, t = [], 0.0
+    for length, jerk in pieces:
+        if length > 0.0 and t < duration:
+            out.append((min(length, duration - t), jerk))
+            t += length
+    if duration > t:
+        out.append((duration - t, 0.0))
+    return out
 
 
 @dataclass(frozen=True)
@@ -115,8 +168,10 @@ class VelocityReference(Trajectory):
     """Desired motion of velocity mode (module docstring): from ``start`` at time ``t0`` [s],
     the body velocity shaped to ``command`` (vx, vy, wz), then to rest from ``stop`` [s] on.
 
-    Made with :meth:`make`; ``profiles`` holds one :class:`~twin.model.shaping.Profile` per body
-    axis. Sampled like every trajectory (:meth:`sample`), in the world frame.
+    Made with :meth:`make`; ``table`` holds the three axes' shaped motions (pieces of constant
+    jerk, :mod:`twin.model.shaping`) merged on their common breakpoints: starts (K,), then
+    displacement from t0, velocity, acceleration and jerk at each start, each (K, 3). Sampled
+    like every trajectory (:meth:`sample`), in the world frame.
     """
 
     name: ClassVar[str] = "velocity"
@@ -124,7 +179,7 @@ class VelocityReference(Trajectory):
     stop: float = 0.5
     command: tuple = (0.0, 0.0, 0.0)
     start: BodyState = field(default_factory=lambda: BodyState(np.zeros(3), np.zeros(3), np.zeros(3)))
-    profiles: tuple = ()
+    table: tuple = ()
 
     @classmethod
     def make(cls, t0: float, start: BodyState, command: tuple[float, float, float], stop: float,
@@ -133,35 +188,43 @@ class VelocityReference(Trajectory):
         rad/s], shaped to rest from ``stop`` >= t0 [s] on, with ``shaping``'s limits."""
         if not stop >= t0:
             raise ValueError(f"stop ({stop!r}) must not come before t0 ({t0!r})")
-        profiles = []
+        axes = []  # per axis: its pieces (duration, jerk) from t0, and its velocity and acceleration at t0
         for axis in range(3):
             limits = shaping.acceleration[axis], shaping.jerk[axis]
             v0, a0 = float(start.velocity[axis]), float(start.acceleration[axis])
-            target = float(command[axis])
-            go = Profile.from_pieces(t0, v0, a0, shape(v0, a0, target, *limits), settle=target)
-            _, v_stop, a_stop = (float(x) for x in go.at(stop))
-            pieces = go.until(stop) + shape(v_stop, a_stop, 0.0, *limits)
-            profiles.append(Profile.from_pieces(t0, v0, a0, pieces, settle=0.0))
+            go = shape(v0, a0, float(command[axis]), *limits)
+            _, v_stop, a_stop = advance(v0, a0, go, stop - t0)
+            if stop - t0 >= sum(d for d, _ in go):  # the command was reached: it holds exactly
+                v_stop, a_stop = float(command[axis]), 0.0
+            axes.append((_until(go, stop - t0) + shape(v_stop, a_stop, 0.0, *limits), v0, a0))
+        breaks = sorted({t0, *(t0 + b for pieces, _, _ in axes for b in _ends(pieces))})
+        rows = [_walk(pieces, v0, a0, [b - t0 for b in breaks]) for pieces, v0, a0 in axes]
+        columns = np.array(rows).transpose(2, 1, 0)  # (4 [d, v, a, j], K, 3 axes)
         return cls(t0=float(t0), stop=float(stop), command=tuple(float(c) for c in command), start=start,
-                   profiles=tuple(profiles))
+                   table=(np.array(breaks), *columns))
 
     @property
     def rest(self) -> float:
         """When every axis is at rest after the stop [s]: the pose holds from then on."""
-        return max(p.end for p in self.profiles)
+        return float(self.table[0][-1])
 
     def _body(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Displacement, velocity, acceleration of the body axes at ``t``: each t.shape + (3,)."""
-        parts = [p.at(t) for p in self.profiles]
-        return tuple(np.stack([part[i] for part in parts], axis=-1) for i in range(3))  # type: ignore[return-value]
+        starts, d, v, a, j = self.table
+        k = np.maximum(np.searchsorted(starts, t, side="right") - 1, 0)
+        tau = np.maximum(t - starts[k], 0.0)[..., None]
+        vk, ak, jk = v[k], a[k], j[k]
+        half = tau * tau / 2
+        return d[k] + vk * tau + ak * half + jk * (half * tau / 3), vk + ak * tau + jk * half, ak + jk * tau
 
     def _positions(self, t: np.ndarray) -> np.ndarray:
         """x_d, y_d at times ``t`` (flat, within [t0, rest]): the quadrature of R(phi_d) v_b from t0."""
         top = float(t.max(initial=self.t0))
-        breaks = np.concatenate([p.starts for p in self.profiles])
-        pieces = max(1, math.ceil((top - self.t0) / QUADRATURE_STEP))
-        grid = np.unique(np.concatenate([[self.t0], t, breaks[(breaks > self.t0) & (breaks < top)],
-                                         np.linspace(self.t0, top, pieces + 1)]))
+        breaks = self.table[0]
+        grid = np.unique(np.concatenate([[self.t0], t, breaks[(breaks > self.t0) & (breaks < top)]]))
+        if len(grid) > 1 and float(np.diff(grid).max()) > QUADRATURE_STEP:  # pieces too long: a finer grid
+            pieces = math.ceil((top - self.t0) / QUADRATURE_STEP)
+            grid = np.unique(np.concatenate([grid, np.linspace(self.t0, top, pieces + 1)]))
         a, b = grid[:-1], grid[1:]
         nodes = (a + b)[:, None] / 2 + (b - a)[:, None] / 2 * _NODES  # (M, 8)
         d, v, _ = self._body(nodes)
@@ -187,6 +250,8 @@ class VelocityReference(Trajectory):
 
     def state_at(self, t: float) -> BodyState:
         """The reference at time ``t`` [s] as a :class:`BodyState`: where a new command continues from."""
+        if t <= self.t0:  # a second command at the same instant
+            return self.start
         d, v, a = (x.reshape(3) for x in self._body(np.array(max(t, self.t0))))
         xy = self._positions(np.array([min(max(t, self.t0), self.rest)]))[0]
         return BodyState(np.array([xy[0], xy[1], self.start.pose[2] + d[2]]), v, a)
