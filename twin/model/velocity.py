@@ -236,12 +236,25 @@ class VelocityReference(Trajectory):
         return self.start.pose[:2] + cumulative[np.searchsorted(grid, t)]
 
     def _evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        t = np.maximum(t, self.t0)
+        t = np.clip(t, self.t0, self.rest)  # before t0 as at t0; from the rest on, the rest pose, still
+        moving = t < self.rest
+        if moving.all():
+            return self._evaluate_moving(t)
+        # the moving part and the rest pose, in one evaluation (a simulator's block is mostly at rest)
+        pos, vel, acc = self._evaluate_moving(np.append(t[moving], self.rest))
+        position = np.empty((*t.shape, 3))
+        position[...] = pos[-1]
+        velocity, acceleration = np.zeros((*t.shape, 3)), np.zeros((*t.shape, 3))
+        position[moving], velocity[moving], acceleration[moving] = pos[:-1], vel[:-1], acc[:-1]
+        return position, velocity, acceleration
+
+    def _evaluate_moving(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Position, velocity, acceleration at times ``t`` within [t0, rest]."""
         d, v, a = self._body(t)
         phi = self.start.pose[2] + d[..., 2]
         c, s = np.cos(phi), np.sin(phi)
         wz = v[..., 2]
-        xy = self._positions(np.minimum(t, self.rest).ravel()).reshape(*t.shape, 2)
+        xy = self._positions(t.ravel()).reshape(*t.shape, 2)
         ax, ay = a[..., 0] - wz * v[..., 1], a[..., 1] + wz * v[..., 0]  # a_b + wz J v_b
         position = np.concatenate([xy, phi[..., None]], axis=-1)
         velocity = np.stack([c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1], wz], axis=-1)
