@@ -65,7 +65,7 @@ def forward_speed(state) -> float:
 
 
 def test_holding_forward_drives_the_robot_at_the_pad_speed_and_releasing_it_stops_it(page, teleop_twin):
-    server, viewer, endpoint, commands = teleop_twin
+    _, _, endpoint, commands = teleop_twin
     with TwinClient(connect=endpoint, robot="robot0", timeout=WAIT) as client:
         stream = client.subscribe(maxlen=100_000)
         page.get_by_role("tab", name="Drive").click()
@@ -114,7 +114,7 @@ def test_holding_forward_drives_the_robot_at_the_pad_speed_and_releasing_it_stop
 
 
 def test_a_click_on_the_ground_sends_a_move_to_the_point_under_the_cursor(page, teleop_twin):
-    server, viewer, endpoint, commands = teleop_twin
+    server, viewer, _, commands = teleop_twin
     page.get_by_role("tab", name="Drive").click()
     page.get_by_text("Click to go").click()
     wait_for(lambda: viewer.panel.teleop.click_to_go.value, timeout=WAIT, what="Click to go ticked")

@@ -54,6 +54,9 @@ def test_a_read_only_viewer_shows_the_twin_and_no_controls(chromium, twin_with):
         page.get_by_text(re.compile(r"t = +\d+\.\d\d s")).first.wait_for()  # the status line lives
         page.get_by_text("Tracking error (Eq 33)").first.wait_for()  # and the plots
         assert not _has_controls(page) and page.get_by_role("button", name="Pause").count() == 0
+        assert page.get_by_role("tab", name="Drive").count() == 0  # no teleop pad
+        assert page.get_by_role("button", name="Forward").count() == 0
+        assert not viewer.server.scene._scene_pointer_cb  # no click-to-go: the page is not even asked for clicks
         assert viewer.panels == {} and server.info("robot0")["clock"] == "running"
     finally:
         page.close()
@@ -82,6 +85,7 @@ def test_the_token_unlocks_one_browser_and_the_others_stay_read_only(chromium, t
 
         wait_for(unlocked, timeout=WAIT, interval=0.5, what="the controls of the first browser")
         assert len(viewer.panels) == 1
+        assert first.get_by_role("tab", name="Drive").count() == 1  # the teleop pad comes with the controls
         first.get_by_role("tab", name="Run").click()
         first.get_by_role("button", name="Pause").click()
         wait_for(lambda: server.info("robot0")["clock"] == "paused", timeout=WAIT, what="paused from the first browser")
@@ -89,6 +93,7 @@ def test_the_token_unlocks_one_browser_and_the_others_stay_read_only(chromium, t
         wait_for(lambda: server.info("robot0")["clock"] == "running", timeout=WAIT, what="running again")
         # The second browser was never unlocked: still the form, no controls of its own.
         assert not _has_controls(second) and second.get_by_text("Enter the viewer's token").count() > 0
+        assert second.get_by_role("tab", name="Drive").count() == 0  # a locked browser has no pad
     finally:
         first.close()
         second.close()

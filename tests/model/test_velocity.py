@@ -4,14 +4,78 @@ reference made from three of them (twin.model.shaping, twin.model.velocity)."""
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import pytest
 
-from twin.model.shaping import Profile, shape
+from twin.model.shaping import advance, shape
 from twin.model.velocity import BodyState, Shaping, VelocityReference, check_deadman
 
 pytestmark = pytest.mark.timeout(60)
+
+
+@dataclass(frozen=True)
+class Profile:
+    """The tests' own evaluation of pieces of constant jerk (independent of the reference's
+    merged table): a velocity from time ``starts[0]`` on.
+
+    Piece k starts at ``starts[k]`` [s] with velocity ``v[k]``, acceleration ``a[k]`` and holds
+    jerk ``j[k]`` until the next piece starts; the last piece lasts for ever. Arrays of shape
+    (K,); ``d[k]`` is the displacement from ``starts[0]`` to ``starts[k]`` (the integral of the
+    velocity).
+    """
+
+    starts: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    j: np.ndarray
+    d: np.ndarray
+
+    @classmethod
+    def from_pieces(cls, t0: float, v0: float, a0: float, pieces: list[tuple[float, float]]) -> Profile:
+        """The profile starting at ``t0`` [s] with velocity ``v0`` and acceleration ``a0`` whose
+        pieces are (duration [s], jerk) in order (zero-length ones dropped); after them the
+        last velocity holds (the acceleration is then 0 if the pieces end at rest)."""
+        starts, v, a, j, d = [t0], [v0], [a0], [], [0.0]
+        for duration, jerk in pieces:
+            if duration <= 0.0:
+                continue
+            j.append(jerk)
+            tau = duration
+            v.append(v[-1] + a[-1] * tau + jerk * tau * tau / 2)
+            d.append(d[-1] + v[-2] * tau + a[-1] * tau * tau / 2 + jerk * tau ** 3 / 6)
+            a.append(a[-1] + jerk * tau)
+            starts.append(starts[-1] + tau)
+        j.append(0.0)
+        return cls(*(np.array(x, dtype=float) for x in (starts, v, a, j, d)))
+
+    @property
+    def end(self) -> float:
+        """When the last piece starts [s]: from then on the velocity is constant (if it ends at rest)."""
+        return float(self.starts[-1])
+
+    def at(self, t: float | np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(displacement from ``starts[0]``, velocity, acceleration) at time(s) ``t`` [s], each of
+        ``t``'s shape; before ``starts[0]`` as at ``starts[0]``."""
+        t = np.asarray(t, dtype=float)
+        k = np.maximum(np.searchsorted(self.starts, t, side="right") - 1, 0)
+        tau = np.maximum(t - self.starts[k], 0.0)
+        v, a, j = self.v[k], self.a[k], self.j[k]
+        half = tau * tau / 2
+        return self.d[k] + v * tau + a * half + j * half * tau / 3, v + a * tau + j * half, a + j * tau
+
+    def until(self, t: float) -> list[tuple[float, float]]:
+        """Its pieces (duration, jerk) cut at time ``t`` [s] (what it does from its start until ``t``)."""
+        out = []
+        for k in range(len(self.j) - 1):
+            start, stop = self.starts[k], min(self.starts[k + 1], t)
+            if stop > start:
+                out.append((float(stop - start), float(self.j[k])))
+        last = float(self.starts[-1])
+        if t > last:
+            out.append((t - last, 0.0))
+        return out
 
 A, J = 0.5, 2.0
 
@@ -42,6 +106,9 @@ def test_a_shaped_velocity_reaches_its_target_at_rest_within_the_limits(v0, a0, 
     # the displacement is the velocity's integral (trapezoid on the dense grid)
     integral = np.concatenate([[0.0], np.cumsum((v[1:] + v[:-1]) / 2 * step)])
     assert np.abs(d - integral).max() < 1e-6
+    # and advance() follows the same pieces to the same end
+    end = profile.end + 1.0
+    assert np.allclose(advance(v0, a0, pieces, end), (d[-1], v[-1], a[-1]), atol=1e-12)
 
 
 def test_the_shaping_is_time_optimal_for_a_rest_to_rest_change():

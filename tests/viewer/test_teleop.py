@@ -91,7 +91,7 @@ def test_a_pad_button_held_sends_velocity_commands_and_the_robot_moves(twin):
 
 
 def test_keys_send_one_command_per_press_with_the_key_deadman(twin):
-    server, viewer, seen = twin
+    _, viewer, seen = twin
     teleop = viewer.panel.teleop
     assert [c._impl.props.hotkey for c in teleop.keys] == [*KEYS, "X"]
     press = {c._impl.props.hotkey: c for c in teleop.keys}
@@ -115,7 +115,7 @@ def test_click_to_go_sends_a_move_to_the_ground_point_from_the_robots_pose(twin)
     teleop.click_to_go.value = True
     viewer._clicked(click)
     wait_for(lambda: [c for c in seen if c[1] == "trajectory"], what="the click's move")
-    robot, verb, payload, reply = next(c for c in seen if c[1] == "trajectory")
+    _, _, payload, reply = next(c for c in seen if c[1] == "trajectory")
     q = viewer._latest.sample.q[0]
     assert payload == {"name": "move", "frame": "world", "x0": q[0], "y0": q[1], "phi0": q[2],
                        "x1": 0.5, "y1": pytest.approx(0.25, abs=1e-15), "phi1": q[2]}
