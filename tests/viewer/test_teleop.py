@@ -83,6 +83,8 @@ def test_a_pad_button_held_sends_velocity_commands_and_the_robot_moves(twin):
     forward = math.cos(phi) * state.sample.xv[0, 0] + math.sin(phi) * state.sample.xv[0, 1]
     assert state.deadman == (True,) and forward < 0.3  # released 2 s ago: the deadman stops it
     assert math.dist(state.sample.q[0, :2], (0.0, 0.0)) > 0.05
+    wait_for(lambda: "velocity mode (no command: stopping)" in viewer.status.text.content,
+             what=lambda: f"the status line to say so (shows {viewer.status.text.content!r})")
     for name, (vx, vy, wz) in DIRECTIONS.items():
         assert teleop.velocity(name) == {"vx": vx * 0.3, "vy": vy * 0.3, "wz": wz * teleop.turn_rate.value}
     teleop.stop._impl.update_cb[0](SimpleNamespace(client_id=7, client=None, target=teleop.stop))

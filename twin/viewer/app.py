@@ -337,7 +337,9 @@ class Viewer:
                     if snapshot is not None and now - last_status >= 0.25:
                         self.status.show(self.twin.robot_ids[self.selected], float(snapshot.t),
                                          bool(snapshot.running), str(snapshot.mode), int(snapshot.overruns),
-                                         getattr(snapshot, "rate", None), self._bridge_note(snapshot))
+                                         getattr(snapshot, "rate", None),
+                                         " · ".join(filter(None, (self._motion_note(snapshot),
+                                                                  self._bridge_note(snapshot)))))
                         last_status = now
                 self.server.flush()
             except Exception as exc:  # keep showing: report each distinct failure once
@@ -346,6 +348,14 @@ class Viewer:
                     self._errors.add(key)
                     print(f"omnitwin viewer: {key}", file=sys.stderr)
                     traceback.print_exc(file=sys.stderr)
+
+    def _motion_note(self, snapshot: Any) -> str:
+        """The selected robot in velocity mode: say so, and when its deadman has run out."""
+        motion = getattr(snapshot, "motion", ())
+        if not motion or motion[self.selected] != "velocity":
+            return ""
+        deadman = getattr(snapshot, "deadman", ())
+        return "velocity mode" + (" (no command: stopping)" if deadman and deadman[self.selected] else "")
 
     def _bridge_note(self, snapshot: Any) -> str:
         """The selected robot's bridge status in hardware mode, else nothing."""
