@@ -149,6 +149,15 @@ def test_a_zenoh_config_file_sets_the_endpoints(tmp_path: Path):
         assert served.stop() == 0
 
 
+def test_deadman_reaches_the_server_config():
+    from twin.cli import build_parser
+    from twin.cli.serve import _config
+
+    args = build_parser().parse_args(["serve", "--no-viewer", "--deadman", "1.5"])
+    assert _config(args).deadman == 1.5
+    assert _config(build_parser().parse_args(["serve", "--no-viewer"])).deadman == 0.5
+
+
 @pytest.mark.parametrize(
     ("args", "message"),
     [
@@ -158,6 +167,8 @@ def test_a_zenoh_config_file_sets_the_endpoints(tmp_path: Path):
         (["--kp", "1", "-1", "1"], "--kp: must be more than 0, got -1"),
         (["--zenoh-config", "/nonexistent/zenoh.json5"], "--zenoh-config: no such file"),
         (["--listen", "tcp/127.0.0.1:notaport"], "invalid Zenoh endpoint"),
+        (["--deadman", "0"], "--deadman: must be at least 0.02, got 0"),
+        (["--deadman", "61"], "--deadman: must be at most 60, got 61"),
     ],
 )
 def test_bad_arguments_get_a_one_line_error(args, message):
