@@ -79,8 +79,9 @@ def test_the_token_unlocks_one_browser_and_the_others_stay_read_only(chromium, t
         token.fill(TOKEN)
 
         def unlocked() -> bool:  # after a wrong token the form makes the browser wait a second
-            if not _has_controls(first):
-                first.get_by_role("button", name="Unlock controls").click()
+            unlock = first.get_by_role("button", name="Unlock controls")
+            if not _has_controls(first) and unlock.count():  # the form goes before the panel is all drawn
+                unlock.click()
             return _has_controls(first)
 
         wait_for(unlocked, timeout=WAIT, interval=0.5, what="the controls of the first browser")
