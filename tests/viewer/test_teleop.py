@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from tests.waiting import wait_for
-from twin.viewer.teleop import DIRECTIONS, HOLD_HZ, KEY_DEADMAN, KEYS, ground_point
+from twin.viewer.teleop import DIRECTIONS, HOLD_HZ, KEY_DEADMAN, KEYS, PAD_DEADMAN, ground_point
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -75,14 +75,16 @@ def test_a_pad_button_held_sends_velocity_commands_and_the_robot_moves(twin):
         hold[0](USER).result(10)
     velocity = [c for c in seen if c[1] == "velocity"]
     assert len(velocity) == 3 and all(c[0] == "robot0" and c[3]["ok"] for c in velocity)
-    assert velocity[-1][2] == {"vx": 0.3, "vy": 0.0, "wz": 0.0}  # the slider's speed, no deadman (rate 1)
+    assert velocity[-1][2] == {"vx": 0.3, "vy": 0.0, "wz": 0.0, "deadman": PAD_DEADMAN}  # the slider's speed
     assert server.submit("robot0", "step", {"n": 100}).result(30)["ok"]
     state = server.latest()
     assert state.motion == ("velocity",)
     phi = state.sample.q[0, 2]
     forward = math.cos(phi) * state.sample.xv[0, 0] + math.sin(phi) * state.sample.xv[0, 1]
-    assert state.deadman == (True,) and forward < 0.3  # released 2 s ago: the deadman stopped it
+    assert state.deadman == (True,) and forward < 0.3  # released 2 s ago: the deadman stops it
     assert math.dist(state.sample.q[0, :2], (0.0, 0.0)) > 0.05
+    wait_for(lambda: "velocity mode (no command: stopping)" in viewer.status.text.content,
+             what=lambda: f"the status line to say so (shows {viewer.status.text.content!r})")
     for name, (vx, vy, wz) in DIRECTIONS.items():
         assert teleop.velocity(name) == {"vx": vx * 0.3, "vy": vy * 0.3, "wz": wz * teleop.turn_rate.value}
     teleop.stop._impl.update_cb[0](SimpleNamespace(client_id=7, client=None, target=teleop.stop))
@@ -91,7 +93,7 @@ def test_a_pad_button_held_sends_velocity_commands_and_the_robot_moves(twin):
 
 
 def test_keys_send_one_command_per_press_with_the_key_deadman(twin):
-    server, viewer, seen = twin
+    _, viewer, seen = twin
     teleop = viewer.panel.teleop
     assert [c._impl.props.hotkey for c in teleop.keys] == [*KEYS, "X"]
     press = {c._impl.props.hotkey: c for c in teleop.keys}
@@ -115,7 +117,7 @@ def test_click_to_go_sends_a_move_to_the_ground_point_from_the_robots_pose(twin)
     teleop.click_to_go.value = True
     viewer._clicked(click)
     wait_for(lambda: [c for c in seen if c[1] == "trajectory"], what="the click's move")
-    robot, verb, payload, reply = next(c for c in seen if c[1] == "trajectory")
+    _, _, payload, reply = next(c for c in seen if c[1] == "trajectory")
     q = viewer._latest.sample.q[0]
     assert payload == {"name": "move", "frame": "world", "x0": q[0], "y0": q[1], "phi0": q[2],
                        "x1": 0.5, "y1": pytest.approx(0.25, abs=1e-15), "phi1": q[2]}
