@@ -102,3 +102,21 @@ def test_a_twist_beyond_the_bounds_is_refused_and_never_applied():
             wait_for(lambda: len(refusals) == 3, timeout=10, what="three refused Twists")
             assert all("vx" in r["error"] or "wz" in r["error"] for r in refusals), refusals
             assert client.info()["motion"] == "trajectory" and node.commands == 3
+
+
+def test_a_burst_of_twists_is_thinned_to_the_newest():
+    """A paused twin takes one command at a time: 50 Twists sent at once reach it as far fewer
+    velocity commands, and the last one applied is the last one sent."""
+    with running_server(ServerConfig(scenario="table3", rate=0.0, paused=True, ros=RosConfig())) as server:
+        node = server.ros
+        applied: list[dict] = []
+        server.add_command_observer(lambda rid, verb, payload, reply: applied.append(reply)
+                                    if verb == "velocity" else None)
+        with TwinClient(connect=server.config.listen[0], robot="robot0", timeout=30) as client:
+            teleop = Teleop(client.session)
+            for i in range(50):
+                teleop.send(0.01 * (i + 1), 0.0, 0.0)
+            wait_for(lambda: node.commands == 50, timeout=10, what="the 50 Twists taken")
+            wait_for(lambda: not node._in_flight and applied and applied[-1]["velocity"][0] == 0.5, timeout=10,
+                     what=lambda: f"the newest Twist applied last (applied: {[a.get('velocity') for a in applied]})")
+        assert len(applied) < 50 and all(a["ok"] for a in applied)

@@ -7,8 +7,11 @@ local: an advanced publisher's cache answers a late subscriber), all robots shar
 ``clock`` the twin publishes ``/clock`` (its simulated time; every stamp is then simulated time,
 else the tick's wall time). It subscribes to ``/<id>/cmd_vel``: each Twist becomes a ``velocity``
 command on the twin's usual command path (``twin.submit``), so it is checked, bounded and
-refused exactly like one from Zenoh; a Twist that does not decode, or carries an attachment
-that is not rmw_zenoh's, is dropped and counted (``bad_messages``), and never reaches the twin.
+refused exactly like one from Zenoh; while one robot's command waits for the loop, later
+Twists only replace the one to send next (each velocity command re-plans the reference, so a
+stream faster than the loop is thinned to the newest). A Twist that does not decode, or carries
+an attachment that is not rmw_zenoh's, is dropped and counted (``bad_messages``), and never
+reaches the twin.
 
 Publishing runs on a thread of its own with a bounded backlog (the oldest ticks dropped and
 counted in ``dropped``) that spends at most :data:`MAX_SHARE` of the wall time publishing, so
@@ -20,6 +23,7 @@ from __future__ import annotations
 
 import logging
 import math
+import threading
 import time
 from collections.abc import Callable
 from typing import Any
@@ -96,7 +100,10 @@ class RosNode:
         self.params = {rid: RobotParams.from_dict(twin.info(rid).get("plant", {}).get("params", {}))
                        for rid in self.robot_ids}
         self.bad_messages = 0
-        self.commands = 0
+        self.commands = 0  # Twists taken (a burst of them is submitted as its newest)
+        self._lock = threading.Lock()
+        self._in_flight: set[str] = set()  # robots with a velocity command waiting for the loop
+        self._next: dict[str, dict[str, float]] = {}  # the newest Twist of each, to send once it is answered
         self._declared = Declarations(session)
         self._publishers: dict[tuple[str, str], _Publisher] = {}
         self._descriptions: dict[str, bytes] = {}
@@ -172,15 +179,30 @@ class RosNode:
                 log.warning("ros: /%s/cmd_vel: dropped a message that is not a Twist: %s", rid, exc)
                 return
             self.commands += 1
-            self.submit(rid, "velocity", {"vx": vx, "vy": vy, "wz": wz}).add_done_callback(
-                lambda fut: self._refused(rid, fut))
+            self._drive(rid, {"vx": vx, "vy": vy, "wz": wz})
 
         return on_twist
 
-    def _refused(self, rid: str, fut: Any) -> None:
+    def _drive(self, rid: str, payload: dict[str, float]) -> None:
+        """Submit the velocity, unless one of this robot's is still waiting for the loop: then it
+        replaces what is to be sent once that one is answered (a velocity command costs the loop
+        a re-planned reference, so a Twist stream faster than the loop is thinned to the newest)."""
+        with self._lock:
+            if rid in self._in_flight:
+                self._next[rid] = payload
+                return
+            self._in_flight.add(rid)
+        self.submit(rid, "velocity", payload).add_done_callback(lambda fut: self._answered(rid, fut))
+
+    def _answered(self, rid: str, fut: Any) -> None:
         reply = fut.result()
         if not reply.get("ok", False):
             log.warning("ros: /%s/cmd_vel refused: %s", rid, reply.get("error"))
+        with self._lock:
+            self._in_flight.discard(rid)
+            payload = self._next.pop(rid, None)
+        if payload is not None:
+            self._drive(rid, payload)
 
     # -- out ---------------------------------------------------------------------------------
 
