@@ -124,16 +124,7 @@ class Machine(ParameterSet):
 
     def __post_init__(self) -> None:
         for f in fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ParameterError(f.name, f"must be a number, got {value!r}")
-            if not math.isfinite(value):
-                raise ParameterError(f.name, f"must be finite, got {value!r}")
-            lo, hi = MACHINE_RANGES[f.name]
-            if not lo <= value <= hi:
-                unit = _DESCRIPTIONS[f.name].rsplit("[", 1)[-1].rstrip("]")
-                raise ParameterError(f.name, f"must be between {lo:g} and {hi:g} {unit}, got {value!r}")
-            object.__setattr__(self, f.name, float(value))
+            self._check_number(f.name, *MACHINE_RANGES[f.name])
         if self.payload_mass == 0.0 and (self.payload_inertia or self.payload_x or self.payload_y):
             raise ParameterError("payload_mass", "a payload's inertia and offset need its mass (got 0 kg)")
 

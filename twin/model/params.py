@@ -86,6 +86,21 @@ class ParameterSet:
     _KIND: ClassVar[str]
     _DESCRIPTIONS: ClassVar[dict[str, str]]
 
+    def _check_number(self, name: str, lo: float, hi: float, positive: bool = False) -> None:
+        """Field ``name`` made a float within [``lo``, ``hi``] (and above 0 with ``positive``), or
+        :class:`ParameterError` naming it, with the unit of its description."""
+        value = getattr(self, name)
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ParameterError(name, f"must be a number, got {value!r}")
+        if not math.isfinite(value):
+            raise ParameterError(name, f"must be finite, got {value!r}")
+        if positive and value <= 0.0:
+            raise ParameterError(name, f"must be positive, got {value!r}")
+        if not lo <= value <= hi:
+            raise ParameterError(name, f"must be between {lo:g} and {hi:g} {_unit(self._DESCRIPTIONS[name])}, "
+                                       f"got {value!r}")
+        object.__setattr__(self, name, float(value))
+
     @classmethod
     def names(cls) -> tuple[str, ...]:
         """The field names, in order."""
@@ -165,18 +180,7 @@ class RobotParams(ParameterSet):
 
     def __post_init__(self) -> None:
         for f in fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ParameterError(f.name, f"must be a number, got {value!r}")
-            if not math.isfinite(value):
-                raise ParameterError(f.name, f"must be finite, got {value!r}")
-            if value <= 0.0:
-                raise ParameterError(f.name, f"must be positive, got {value!r}")
-            lo, hi = RANGES[f.name]
-            if not lo <= value <= hi:
-                unit = _unit(_DESCRIPTIONS[f.name])
-                raise ParameterError(f.name, f"must be between {lo:g} and {hi:g} {unit}, got {value!r}")
-            object.__setattr__(self, f.name, float(value))
+            self._check_number(f.name, *RANGES[f.name], positive=True)
 
     _TABLE: ClassVar[str] = "robot"
     _KIND: ClassVar[str] = "parameter"
