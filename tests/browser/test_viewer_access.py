@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pytest
 import viser
+from playwright.sync_api import TimeoutError as PlaywrightTimeoutError
 
 from tests.browser.conftest import WAIT, free_port, open_viewer, start_twin
 from tests.waiting import wait_for
@@ -79,12 +80,16 @@ def test_the_token_unlocks_one_browser_and_the_others_stay_read_only(chromium, t
         token.fill(TOKEN)
 
         def unlocked() -> bool:  # after a wrong token the form makes the browser wait a second
-            unlock = first.get_by_role("button", name="Unlock controls")
-            if not _has_controls(first) and unlock.count():  # the form goes before the panel is all drawn
-                unlock.click()
-            return _has_controls(first)
+            if viewer.panels:  # the viewer gave this browser its controls
+                return True
+            try:  # the form may go between looking and clicking: then the next look sees the panel
+                first.get_by_role("button", name="Unlock controls").click(timeout=2000)
+            except PlaywrightTimeoutError:
+                pass
+            return bool(viewer.panels)
 
-        wait_for(unlocked, timeout=WAIT, interval=0.5, what="the controls of the first browser")
+        wait_for(unlocked, timeout=WAIT, interval=0.5, what="the controls given to the first browser")
+        wait_for(lambda: _has_controls(first), timeout=WAIT, what="the controls drawn in the first browser")
         assert len(viewer.panels) == 1
         assert first.get_by_role("tab", name="Drive").count() == 1  # the teleop pad comes with the controls
         first.get_by_role("tab", name="Run").click()
