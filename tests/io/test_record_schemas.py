@@ -49,5 +49,6 @@ def test_every_recorded_message_matches_its_channel_schema(tmp_path: Path) -> No
     kinds = {topic.split("/", 2)[2] for topic, _, _ in channels.values() if topic.startswith("omnitwin/")}
     assert {"state", "info", "cmd/pause", "cmd/gains", "cmd/fly", "cmd/gains/extra", "cmd/step"} <= kinds
     assert {"/robot0/tracking"} <= {topic for topic, _, _ in channels.values()}
-    assert other == {"/tf", "/scene"}  # no /trails: the twin moved for 3 ticks, a trail is drawn each second
+    # the Foxglove channels (decoded in test_foxglove.py); /trails once the twin has moved for a second
+    assert {"/tf", "/scene"} <= other <= {"/tf", "/scene", "/trails"}
     assert checked >= 14  # 12 commands, their infos and states

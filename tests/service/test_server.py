@@ -66,8 +66,10 @@ def test_state_arrives_at_the_period_on_a_plain_zenoh_subscriber():
     assert [s.seq for s in states] == list(range(states[0].seq, states[0].seq + len(states)))
     assert all(abs(s.t - s.k * T) < 1e-12 for s in states)
     walls = np.array([s.wall for s in states])  # when the server's loop took each tick
-    ticks = (walls - walls[0]) / T - np.arange(len(walls))
-    assert np.median(np.abs(ticks)) < 0.1  # one tick per period of the wall clock, on a fixed grid
+    ticks = (walls - walls[0]) / T - np.arange(len(walls))  # each tick's offset from the first's grid [periods]
+    # one tick per period of the wall clock, on a fixed grid: a constant offset (the first tick of
+    # this window may itself sit off the grid), not a drift
+    assert np.median(np.abs(ticks - np.median(ticks))) < 0.1
     assert all(s.running and s.clock == "running" and s.mode == "ideal" and s.dropped == 0 for s in states)
     for raw in (received[0][2], received[-1][2]):
         jsonschema.validate(json.loads(raw), protocol.STATE_SCHEMA)
