@@ -8,6 +8,7 @@ import dataclasses
 import socket
 import subprocess
 import sys
+import threading
 from collections.abc import Callable, Iterator
 from typing import Any
 
@@ -50,6 +51,21 @@ def running_server(config: ServerConfig | None = None, attempts: int = 5, **chan
         return
 
 
+def _drain(proc: subprocess.Popen) -> None:
+    """Keep reading ``proc``'s output on a thread of its own (into ``proc.lines``): a pipe nobody
+    reads fills up, and a process blocked on writing to it would neither run on nor stop."""
+    proc.lines = []  # type: ignore[attr-defined]
+
+    def read() -> None:
+        try:
+            for line in proc.stdout:  # type: ignore[union-attr]
+                proc.lines.append(line)  # type: ignore[attr-defined]
+        except (ValueError, OSError):  # the test closed the pipe
+            pass
+
+    threading.Thread(target=read, name="drain", daemon=True).start()
+
+
 def start_process(argv: Callable[[int], list[str]], ready: str = "listening on",
                   attempts: int = 5) -> tuple[subprocess.Popen, int]:
     """``python -m twin *argv(port)`` on a free loopback port, retried while the port is taken.
@@ -66,6 +82,7 @@ def start_process(argv: Callable[[int], list[str]], ready: str = "listening on",
         seen = ""
         for line in proc.stdout:
             if ready in line:
+                _drain(proc)
                 return proc, port
             seen += line
             if "already in use" in line:

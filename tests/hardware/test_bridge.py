@@ -7,6 +7,7 @@ import contextlib
 import json
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -182,16 +183,18 @@ def test_supervisor_late_then_lost_brakes_and_recovers():
 def bridge_process(endpoint: str, *args: str) -> Iterator[subprocess.Popen]:
     """``omnitwin bridge`` (for robot0 unless ``--robot`` is given) as a subprocess, stopped with SIGTERM."""
     robot = [] if "--robot" in args else ["--robot", "robot0"]
-    proc = subprocess.Popen([sys.executable, "-m", "twin", "bridge", *robot, "--connect", endpoint, *args],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        yield proc
-    finally:
-        if proc.poll() is None:
-            proc.terminate()
-            proc.wait(10)
-        proc.stdout.close()
-        proc.stderr.close()
+    # Its output goes to files, not pipes: a pipe nobody reads fills up, and a bridge blocked on
+    # writing its log would not stop when told.
+    with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err:
+        proc = subprocess.Popen([sys.executable, "-m", "twin", "bridge", *robot, "--connect", endpoint, *args],
+                                stdout=out, stderr=err, text=True)
+        proc.read_stderr = lambda: (err.seek(0), err.read())[1]  # type: ignore[attr-defined]
+        try:
+            yield proc
+        finally:
+            if proc.poll() is None:
+                proc.terminate()
+                proc.wait(10)
 
 
 def _hardware_server(**changes) -> contextlib.AbstractContextManager:
@@ -351,7 +354,7 @@ def test_the_watchdog_zeroes_the_voltages_when_the_controller_falls_silent():
             server.submit("robot0", "pause").result(5)
             bridge.terminate()
             assert bridge.wait(10) == 0
-            log = bridge.stderr.read()
+            log = bridge.read_stderr()
     at = {s.k: s for s in rec.snaps}  # the snapshot at instant k reports the period that ended there
     status = {k: s.bridge[0] for k, s in at.items()}
     speed = {k: float(np.hypot(*s.sample.xv[0, :2])) for k, s in at.items()}

@@ -269,9 +269,9 @@ def test_serve_record_holds_every_tick_and_every_command(tmp_path: Path) -> None
             assert ask("omnitwin/r1/info")["robot"] == "r1"
     finally:
         proc.send_signal(signal.SIGTERM)
-        out = proc.communicate(timeout=20)[0]
-    assert proc.returncode == 0, out
-    assert "recorded" in out
+        proc.wait(20)
+    wait_for(lambda: any("recorded" in line for line in proc.lines), what="serve's last line read")
+    assert proc.returncode == 0, "".join(proc.lines)
 
     with open(path, "rb") as fh:
         messages = [(ch.topic, msg.sequence, json.loads(msg.data))

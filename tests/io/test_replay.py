@@ -173,7 +173,7 @@ def test_replay_stops_cleanly_on_sigterm(recorded: Path) -> None:
             wait_for(lambda: query(z, "omnitwin/robot0/info")["replay"]["played"] > 10, what="ten ticks played")
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(30) == 0
-        assert proc.stdout is not None and "played" in proc.stdout.read()
+        wait_for(lambda: any("played" in line for line in proc.lines), what="the replay's last line read")
     finally:
         if proc.poll() is None:
             proc.kill()
