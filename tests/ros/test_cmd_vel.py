@@ -120,3 +120,30 @@ def test_a_burst_of_twists_is_thinned_to_the_newest():
             wait_for(lambda: not node._in_flight and applied and applied[-1]["velocity"][0] == 0.5, timeout=10,
                      what=lambda: f"the newest Twist applied last (applied: {[a.get('velocity') for a in applied]})")
         assert len(applied) < 50 and all(a["ok"] for a in applied)
+
+
+def test_a_withdrawn_twist_does_not_stop_the_next_ones():
+    """A velocity command the loop never took (withdrawn at its deadline) leaves the robot's
+    cmd_vel open: the next Twist is still submitted."""
+    import concurrent.futures
+
+    from twin.ros.node import RosNode
+
+    submitted: list[tuple[str, dict]] = []
+    futures: list[concurrent.futures.Future] = []
+
+    def submit(rid: str, verb: str, payload: dict) -> concurrent.futures.Future:
+        submitted.append((rid, payload))
+        futures.append(concurrent.futures.Future())
+        return futures[-1]
+
+    with running_server(ServerConfig(scenario="table3", rate=0.0, paused=True)) as server:
+        node = RosNode(server, server.session, RosConfig(), submit=submit)
+        node._drive("robot0", {"vx": 0.1, "vy": 0.0, "wz": 0.0})
+        node._drive("robot0", {"vx": 0.2, "vy": 0.0, "wz": 0.0})  # waits behind the first
+        assert len(submitted) == 1
+        futures[0].cancel()  # withdrawn: its done-callback runs now
+        assert [p["vx"] for _, p in submitted] == [0.1, 0.2] and "robot0" in node._in_flight
+        futures[1].set_result({"ok": True})
+        node._drive("robot0", {"vx": 0.3, "vy": 0.0, "wz": 0.0})
+        assert [p["vx"] for _, p in submitted] == [0.1, 0.2, 0.3]

@@ -195,8 +195,9 @@ class RosNode:
         self.submit(rid, "velocity", payload).add_done_callback(lambda fut: self._answered(rid, fut))
 
     def _answered(self, rid: str, fut: Any) -> None:
-        reply = fut.result()
-        if not reply.get("ok", False):
+        if fut.cancelled():  # withdrawn at its deadline, never applied
+            log.warning("ros: /%s/cmd_vel not applied: the loop did not take it in time", rid)
+        elif not (reply := fut.result()).get("ok", False):
             log.warning("ros: /%s/cmd_vel refused: %s", rid, reply.get("error"))
         with self._lock:
             self._in_flight.discard(rid)
