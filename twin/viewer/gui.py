@@ -300,8 +300,9 @@ class ControlPanel:
         client = getattr(event, "client", None)
         if not self._allowed(event):  # nothing sent; the control goes back to the twin's value
             if group is not None:
-                self._refused.add(group)
-                self._edited.pop(group, None)
+                with self._lock:
+                    self._refused.add(group)
+                    self._edited.pop(group, None)
             self._refresh_wanted = True
             return None
         try:
@@ -327,21 +328,26 @@ class ControlPanel:
 
     def _refuse(self, client: Any, verb: str, message: str, group: str | None) -> None:
         message = message.removeprefix(f"{verb}: ")
-        self.last_error = f"{verb}: {message}"
-        self.refusal.content = f"**{verb} refused**: {message}"
-        self.refusal.visible = True
-        self._refused_verb = verb
-        if group is not None:
-            self._refused.add(group)
-            self._edited.pop(group, None)
+        # Under the lock: the reply comes on the twin's thread, and a refusal marked between
+        # ``_apply_info`` writing the controls and pruning the refused groups would be pruned
+        # unwritten, leaving the refused value in the control for good.
+        with self._lock:
+            self.last_error = f"{verb}: {message}"
+            self.refusal.content = f"**{verb} refused**: {message}"
+            self.refusal.visible = True
+            self._refused_verb = verb
+            if group is not None:
+                self._refused.add(group)
+                self._edited.pop(group, None)
         if client is not None:
             client.add_notification(f"{verb} refused", message, color="red", auto_close_seconds=8.0)
 
     def _accepted(self, verb: str) -> None:
         """A command of ``verb`` was applied: a refusal of the same verb shown before is over."""
-        if self._refused_verb == verb:
-            self.refusal.visible = False
-            self._refused_verb = None
+        with self._lock:
+            if self._refused_verb == verb:
+                self.refusal.visible = False
+                self._refused_verb = None
 
     def _edit(self, event: Any, group: str, verb: str, payload: dict[str, Any]) -> None:
         """A control the user changed: send it and keep it from being overwritten for a moment."""
