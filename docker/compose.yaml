@@ -1,24 +1,28 @@
 # The twin on a Zenoh network, secure profile: a Zenoh router, the twin server and the
 # hardware bridge, every link TLS with mutual authentication, access rules by role.
 #
-#   docker compose -f docker/compose.yaml up --build
+#   docker compose -f docker/compose.yaml up --build      (Compose v2)
+#   docker-compose -f docker/compose.yaml up --build      (Compose v1, 1.29)
+# The project is named omnitwin by docker/.env (both versions read it; v1 refuses a top-level
+# `name:`). The host ports and the image can be set: OMNITWIN_ZENOH_PORT (7447),
+# OMNITWIN_VIEWER_PORT (8080), OMNITWIN_IMAGE (omnitwin:latest). No zenohd image at hand
+# (offline)? docker/zenoh-router.Dockerfile makes a stand-in for eclipse/zenoh from this
+# image's own router, `omnitwin router`, which takes zenohd's options (docs/deploy.md).
 #
 # The one-shot `certs` service makes a certificate authority and a certificate per role
 # (omnitwin secure init) in the `certs` volume once, writes the router's Zenoh config, and
 # hands each service only its own certificate and key (the CA's key stays in `certs`).
 # Your programs join through the router, tls/127.0.0.1:7447 on this host, with a role's
 # certificate: copy one out, e.g. the observer's and operator's (docs/deploy.md),
-#   docker compose -f docker/compose.yaml cp certs:/certs ./certs
+#   docker compose -f docker/compose.yaml cp certs:/certs ./certs     (v1: docker cp omnitwin_certs_1:/certs ./certs)
 #   omnitwin ls --connect tls/127.0.0.1:7447 --secure ./certs
 # The viewer, http://127.0.0.1:8080, is read-only (add --viewer-token-file to the twin's
 # command to unlock it per browser). Peers do not relay for one another through a router
 # (Zenoh >= 1.9), so the bridge also links to the twin directly. docs/security.md says who
 # may do what; docs/deploy.md shards a fleet over several machines.
-name: omnitwin
-
 services:
   certs:
-    image: omnitwin:latest
+    image: ${OMNITWIN_IMAGE:-omnitwin:latest}
     entrypoint: ["sh", "-ec"]
     command:
       - |
@@ -40,7 +44,7 @@ services:
     volumes:
       - router-certs:/certs:ro
     ports:
-      - "127.0.0.1:7447:7447"
+      - "127.0.0.1:${OMNITWIN_ZENOH_PORT:-7447}:7447"
     depends_on:
       certs:
         condition: service_completed_successfully
@@ -50,20 +54,22 @@ services:
     build:
       context: ..
       dockerfile: docker/Dockerfile
-    image: omnitwin:latest
-    command: ["--secure", "/certs", "--listen", "tls/0.0.0.0:7447", "--connect", "tls/router:7447",
+    image: ${OMNITWIN_IMAGE:-omnitwin:latest}
+    command: ["--secure", "/certs", "--connect", "tls/router:7447",
               "--robot-ids", "robot0", "--mode", "hardware", "--viewer-host", "0.0.0.0", "--viewer-port", "8080"]
+    environment:
+      OMNITWIN_LISTEN: tls/0.0.0.0:7447  # serve listens there; the health check connects there
     volumes:
       - twin-certs:/certs:ro
     ports:
-      - "127.0.0.1:8080:8080"
+      - "127.0.0.1:${OMNITWIN_VIEWER_PORT:-8080}:8080"
     depends_on:
       certs:
         condition: service_completed_successfully
       router:
         condition: service_started
     healthcheck:
-      test: ["CMD", "omnitwin", "health", "--connect", "tls/127.0.0.1:7447", "--secure", "/certs", "--timeout", "5"]
+      test: ["CMD", "omnitwin", "health", "--secure", "/certs", "--timeout", "5"]
       interval: 15s
       timeout: 10s
       start_period: 20s
@@ -71,7 +77,7 @@ services:
     restart: unless-stopped
 
   bridge:
-    image: omnitwin:latest
+    image: ${OMNITWIN_IMAGE:-omnitwin:latest}
     entrypoint: ["omnitwin", "bridge"]
     command: ["--robot", "robot0", "--secure", "/certs", "--connect", "tls/router:7447", "--connect", "tls/twin:7447"]
     volumes:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import os
 import socket
 import subprocess
 import sys
@@ -51,10 +52,11 @@ def running_server(config: ServerConfig | None = None, attempts: int = 5, **chan
         return
 
 
-def _drain(proc: subprocess.Popen) -> None:
-    """Keep reading ``proc``'s output on a thread of its own (into ``proc.lines``): a pipe nobody
-    reads fills up, and a process blocked on writing to it would neither run on nor stop."""
-    proc.lines = []  # type: ignore[attr-defined]
+def _drain(proc: subprocess.Popen, lines: list[str]) -> None:
+    """Keep reading ``proc``'s output on a thread of its own into ``proc.lines`` (which starts
+    as ``lines``, those read so far): a pipe nobody reads fills up, and a process blocked on
+    writing to it would neither run on nor stop."""
+    proc.lines = lines  # type: ignore[attr-defined]
 
     def read() -> None:
         try:
@@ -67,29 +69,33 @@ def _drain(proc: subprocess.Popen) -> None:
 
 
 def start_process(argv: Callable[[int], list[str]], ready: str = "listening on",
-                  attempts: int = 5) -> tuple[subprocess.Popen, int]:
-    """``python -m twin *argv(port)`` on a free loopback port, retried while the port is taken.
+                  attempts: int = 5, env: Callable[[int], dict[str, str]] | None = None,
+                  ) -> tuple[subprocess.Popen, int]:
+    """``python -m twin *argv(port)`` on a free loopback port, retried while the port is taken
+    (with ``env(port)`` added to the environment, if given).
 
     Reads its output (stdout piped, stderr merged) up to the line that holds ``ready``, and
-    returns the process and the port; lines before it (a log line, say) are passed over.
+    returns the process and the port; ``proc.lines`` holds the output, those lines included,
+    and what follows as it comes.
     AssertionError if it fails to start for another reason.
     """
     for _ in range(attempts):
         port = free_port()
         proc = subprocess.Popen([sys.executable, "-m", "twin", *argv(port)], stdout=subprocess.PIPE,
-                                stderr=subprocess.STDOUT, text=True)
+                                stderr=subprocess.STDOUT, text=True,
+                                env=None if env is None else {**os.environ, **env(port)})
         assert proc.stdout is not None
-        seen = ""
+        seen: list[str] = []
         for line in proc.stdout:
+            seen.append(line)
             if ready in line:
-                _drain(proc)
+                _drain(proc, seen)
                 return proc, port
-            seen += line
             if "already in use" in line:
                 break
         proc.kill()
         proc.wait(10)
-        rest = seen + proc.stdout.read()
+        rest = "".join(seen) + proc.stdout.read()
         if "already in use" not in rest:
             raise AssertionError(f"omnitwin {argv(port)[0]} did not start: {rest}")
     raise AssertionError(f"no free port for omnitwin {argv(0)[0]}")

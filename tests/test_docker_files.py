@@ -1,15 +1,17 @@
-"""docker/: what can be checked without Docker (which cannot run on this machine).
+"""docker/: what can be checked without a container runtime (docker/smoke.sh builds and runs it).
 
 The Dockerfile and compose.yaml parse; every omnitwin command line they hold parses with
 omnitwin's own argument parser; the image runs as a non-root user with ``omnitwin serve`` as
-its entry point and a health check on the info queryable; and those very commands, run
-directly here (on loopback instead of 0.0.0.0), start a twin that the health check calls
-healthy, and unhealthy once it is gone.
+its entry point and a health check on the info queryable that follows the endpoint in its
+environment; its dependencies are pinned; and those very commands, run directly here (on
+loopback instead of 0.0.0.0), start a twin that the health check calls healthy, and
+unhealthy once it is gone, and the compose topology through its router.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import shlex
 import signal
 import subprocess
@@ -23,7 +25,8 @@ from tests.serving import free_port, start_process
 from tests.waiting import wait_for
 from twin.cli import build_parser
 
-DOCKER = Path(__file__).resolve().parents[1] / "docker"
+ROOT = Path(__file__).resolve().parents[1]
+DOCKER = ROOT / "docker"
 
 
 def dockerfile() -> list[tuple[str, str]]:
@@ -54,6 +57,17 @@ def instruction(name: str) -> list[str]:
     return [rest for word, rest in dockerfile() if word == name]
 
 
+def image_env() -> dict[str, str]:
+    """The image's environment (its ENV instructions, ``KEY=VALUE`` form)."""
+    env = {}
+    for rest in instruction("ENV"):
+        for item in shlex.split(rest):
+            key, sep, value = item.partition("=")
+            assert sep, f"ENV in KEY=VALUE form: {rest}"
+            env[key] = value
+    return env
+
+
 def compose() -> dict:
     return yaml.safe_load((DOCKER / "compose.yaml").read_text())
 
@@ -69,11 +83,16 @@ def test_dockerfile_instructions() -> None:
     known = {"FROM", "ENV", "RUN", "WORKDIR", "COPY", "USER", "EXPOSE", "HEALTHCHECK", "ENTRYPOINT", "CMD", "ARG",
              "LABEL"}
     assert set(words) <= known, set(words) - known
-    assert words[0] == "FROM" and instruction("FROM")[0].startswith("python:3.11")
+    # no syntax directive (BuildKit would pull a frontend image: no offline builds); the base is
+    # an argument (a stand-in offline) that defaults to Python 3.11 on a named Debian release
+    assert not (DOCKER / "Dockerfile").read_text().lower().startswith("# syntax")
+    assert words[:2] == ["ARG", "FROM"] and instruction("FROM") == ["${BASE}"]
+    assert instruction("ARG")[0] == "BASE=python:3.11-slim-bookworm"
     # the package is installed from the repository's own files
     copies = " ".join(instruction("COPY"))
     assert "pyproject.toml" in copies and "twin" in copies
-    assert any("pip install ." in run for run in instruction("RUN"))
+    assert any("pip install --constraint constraints.txt ." in run for run in instruction("RUN"))
+    assert "docker/constraints.txt" in copies
     # non-root from the last USER on, and that user is made in the image
     user = instruction("USER")[-1]
     assert user not in ("root", "0")
@@ -86,20 +105,47 @@ def test_entrypoint_is_serve_and_its_commands_parse() -> None:
     cmd = exec_form(instruction("CMD")[-1])
     assert entry == ["omnitwin", "serve"]
     args = parses(entry + cmd)
-    assert args.command == "serve" and args.no_viewer and args.listen == ["tcp/0.0.0.0:7447"]
+    # where it listens is the environment's, so a CMD of the user's keeps it, and so does the check
+    assert args.command == "serve" and args.no_viewer and args.listen is None
+    assert image_env()["OMNITWIN_LISTEN"] == "tcp/0.0.0.0:7447"
     health = instruction("HEALTHCHECK")[-1]
     options, _, command = health.partition("CMD ")
     assert "--interval=" in options and "--timeout=" in options
-    check = exec_form(command)
-    assert parses(check).command == "health"
-    assert "tcp/127.0.0.1:7447" in check
+    check = parses(exec_form(command))
+    assert check.command == "health" and check.connect is None  # connects where OMNITWIN_LISTEN says
 
 
 def test_dockerignore_keeps_the_context_small() -> None:
-    lines = (DOCKER / "Dockerfile.dockerignore").read_text().splitlines()
+    """One .dockerignore, at the root, where every builder reads it (BuildKit would prefer a
+    docker/Dockerfile.dockerignore, which the legacy builder, podman and Compose v1 ignore)."""
+    assert not (DOCKER / "Dockerfile.dockerignore").exists()
+    lines = (ROOT / ".dockerignore").read_text().splitlines()
     patterns = [line.strip() for line in lines if line.strip() and not line.startswith("#")]
     assert patterns[0] == "**", "everything is left out first"
-    assert {"!pyproject.toml", "!README.md", "!twin/**"} <= set(patterns)
+    copied = {word for rest in instruction("COPY") for word in shlex.split(rest)[:-1]}
+    assert copied == {"pyproject.toml", "README.md", "docker/constraints.txt", "twin"}
+    assert {"!pyproject.toml", "!README.md", "!twin/**", "!docker/constraints.txt"} <= set(patterns)
+
+
+def test_the_images_dependencies_are_pinned_within_the_projects_ranges() -> None:
+    import tomllib
+
+    from packaging.requirements import Requirement
+    from packaging.utils import canonicalize_name
+    from packaging.version import Version
+
+    pins = {}
+    for line in (DOCKER / "constraints.txt").read_text().splitlines():
+        if line.strip() and not line.startswith("#"):
+            name, sep, version = line.strip().partition("==")
+            assert sep, f"an exact pin (NAME==VERSION): {line}"
+            pins[canonicalize_name(name)] = Version(version)
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    for text in project["dependencies"]:
+        req = Requirement(text)
+        name = canonicalize_name(req.name)
+        assert name in pins, f"{req.name} is not pinned in docker/constraints.txt"
+        assert req.specifier.contains(pins[name]), f"docker/constraints.txt pins {req.name} {pins[name]}: not {req}"
 
 
 def omnitwin_lines(script: str) -> list[list[str]]:
@@ -131,12 +177,16 @@ def test_compose_services_and_their_commands(tmp_path) -> None:
     router = services["router"]
     assert router["image"].startswith("eclipse/zenoh:")
     assert router["command"][:2] == ["-c", "/certs/router.json5"] and "none" in router["command"]
+    (stack.volumes["router-certs"] / "router.json5").write_text("{}")  # what certs writes there
+    standin = parses(stack.map("router", ["omnitwin", "router", *router["command"]]))  # zenohd's stand-in takes it
+    assert standin.rest_http_port == "none" and standin.config == stack.volumes["router-certs"] / "router.json5"
     assert router["volumes"] == ["router-certs:/certs:ro"]
     twin = services["twin"]
     assert twin["build"] == {"context": "..", "dockerfile": "docker/Dockerfile"}
     assert (DOCKER / ".." / twin["build"]["dockerfile"]).resolve() == (DOCKER / "Dockerfile").resolve()
     entry = exec_form(instruction("ENTRYPOINT")[-1])
     assert "tls/router:7447" in twin["command"] and "/certs" in twin["command"]
+    assert twin["environment"] == {"OMNITWIN_LISTEN": "tls/0.0.0.0:7447"}  # its health check follows it
     serve = parses(stack.map("twin", entry + twin["command"]))
     assert serve.secure == stack.volumes["twin-certs"] and serve.robot_ids == ["robot0"]
     assert twin["volumes"] == ["twin-certs:/certs:ro"]
@@ -160,19 +210,26 @@ def local(argv: list[str], port: int) -> list[str]:
 
 @pytest.mark.timeout(120)
 def test_the_images_commands_run_directly() -> None:
-    """The entry point with the image's CMD starts a twin; the image's health check, run the
-    same way, says healthy (exit 0); once the twin is stopped it says unhealthy (exit 1)."""
+    """The entry point with the image's CMD and environment starts a twin; the image's health
+    check, run with the same environment, says healthy (exit 0); once the twin is stopped it
+    says unhealthy (exit 1)."""
     entry = exec_form(instruction("ENTRYPOINT")[-1])
     cmd = exec_form(instruction("CMD")[-1])
     check = exec_form(instruction("HEALTHCHECK")[-1].partition("CMD ")[2])
-    assert "tcp/127.0.0.1:7447" in local(entry + cmd, 7447)  # the image's command, moved to a local port
-    proc, port = start_process(lambda port: local(entry + cmd, port)[1:])
+    listen = image_env()["OMNITWIN_LISTEN"]
+    assert local([listen], 7447) == ["tcp/127.0.0.1:7447"]  # the image's endpoint, moved to a local port
+
+    def env(port: int) -> dict[str, str]:
+        return {"OMNITWIN_LISTEN": local([listen], port)[0]}
+
+    proc, port = start_process(lambda port: (entry + cmd)[1:], env=env)
     try:
-        health = [sys.executable, "-m", "twin", *local(check, port)[1:]]
+        health = [sys.executable, "-m", "twin", *check[1:]]
         tries: list[subprocess.CompletedProcess] = []
 
         def healthy() -> subprocess.CompletedProcess | None:
-            tries.append(subprocess.run(health, capture_output=True, text=True, timeout=30))
+            tries.append(subprocess.run(health, capture_output=True, text=True, timeout=30,
+                                        env={**os.environ, **env(port)}))
             return tries[-1] if tries[-1].returncode == 0 else None
 
         result = wait_for(healthy, timeout=60, interval=0.0,  # each try is a process that takes a second
@@ -181,7 +238,7 @@ def test_the_images_commands_run_directly() -> None:
     finally:
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(15) == 0
-    result = subprocess.run(health, capture_output=True, text=True, timeout=30)
+    result = subprocess.run(health, capture_output=True, text=True, timeout=30, env={**os.environ, **env(port)})
     assert result.returncode == 1 and result.stdout.startswith("unhealthy: "), shlex.join(health)
 
 
@@ -204,6 +261,11 @@ class Stack:
             name, mount = volume.split(":")[:2]
             found[mount] = self.volumes[name]
         return found
+
+    def env(self, service: str) -> dict[str, str]:
+        """The environment ``service`` runs in, its values mapped here, over this process's."""
+        own = self.spec["services"][service].get("environment", {})
+        return {**os.environ, **{key: self.map(service, [str(value)])[0] for key, value in own.items()}}
 
     def argv(self, service: str, argv: list[str]) -> list[str]:
         """``argv`` as ``service`` runs it, mapped here (omnitwin run by this Python)."""
@@ -230,11 +292,11 @@ class Stack:
         return [one(a) for a in argv]
 
 
-def healthy_within(argv: list[str], timeout: float = 60) -> str:
+def healthy_within(argv: list[str], timeout: float = 60, env: dict[str, str] | None = None) -> str:
     tries: list[subprocess.CompletedProcess] = []
 
     def healthy() -> subprocess.CompletedProcess | None:
-        tries.append(subprocess.run(argv, capture_output=True, text=True, timeout=30))
+        tries.append(subprocess.run(argv, capture_output=True, text=True, timeout=30, env=env))
         return tries[-1] if tries[-1].returncode == 0 else None
 
     result = wait_for(healthy, timeout=timeout, interval=0.0,  # each try is a process that takes a second
@@ -245,12 +307,11 @@ def healthy_within(argv: list[str], timeout: float = 60) -> str:
 @pytest.mark.timeout(180)
 def test_the_secure_compose_stack_runs_directly(tmp_path) -> None:
     """The certs service's script makes the certificates, the router's config and each service's
-    own folder; Zenoh's router mode runs that config from the router's folder; the twin and
-    the bridge start with their commands and folders; both health checks say healthy; and a
-    program on the host joins through the router with a role's certificate (as the file's
-    header says), while a session without one is not let in."""
-    import zenoh
-
+    own folder; the router's command runs that config from the router's folder (``omnitwin
+    router``, the stand-in for zenohd); the twin and the bridge start with their commands,
+    environments and folders; both health checks say healthy; and a program on the host joins
+    through the router with a role's certificate (as the file's header says), while a session
+    without one is not let in."""
     stack = Stack(tmp_path)
     services = stack.spec["services"]
     script = "\n".join(shlex.join(stack.argv("certs", shlex.split(line)))
@@ -266,14 +327,21 @@ def test_the_secure_compose_stack_runs_directly(tmp_path) -> None:
     for field in ("root_ca_certificate", "listen_certificate", "listen_private_key"):  # the router's own mount
         tls[field] = str(stack.mounts("router")["/certs"] / Path(tls[field]).name)
     assert config["listen"]["endpoints"] == [f"tls/127.0.0.1:{stack.ports['router']}"]
-    router = zenoh.open(zenoh.Config.from_json5(json.dumps(config)))
+    (router_dir / "router.json5").write_text(json.dumps(config))
     processes: list[subprocess.Popen] = []
+    names = ["router", "twin", "bridge"]
     try:
+        processes.append(subprocess.Popen(stack.argv("router", ["omnitwin", "router", *services["router"]["command"]]),
+                                          text=True, stdout=(tmp_path / "router.log").open("w"),
+                                          stderr=subprocess.STDOUT))
+        wait_for(lambda: "routing on" in (tmp_path / "router.log").read_text() or processes[0].poll() is not None,
+                 timeout=60, what="the router up")
+        assert processes[0].poll() is None, (tmp_path / "router.log").read_text()
         entry = exec_form(instruction("ENTRYPOINT")[-1])
-        twin = subprocess.Popen(stack.argv("twin", entry + services["twin"]["command"]), text=True,
-                                stdout=(tmp_path / "twin.log").open("w"), stderr=subprocess.STDOUT)
-        processes.append(twin)
-        print(healthy_within(stack.argv("twin", services["twin"]["healthcheck"]["test"][1:])))
+        processes.append(subprocess.Popen(stack.argv("twin", entry + services["twin"]["command"]), text=True,
+                                          env=stack.env("twin"), stdout=(tmp_path / "twin.log").open("w"),
+                                          stderr=subprocess.STDOUT))
+        print(healthy_within(stack.argv("twin", services["twin"]["healthcheck"]["test"][1:]), env=stack.env("twin")))
         bridge = services["bridge"]
         processes.append(subprocess.Popen(stack.argv("bridge", bridge["entrypoint"] + bridge["command"]), text=True,
                                           stdout=(tmp_path / "bridge.log").open("w"), stderr=subprocess.STDOUT))
@@ -290,5 +358,4 @@ def test_the_secure_compose_stack_runs_directly(tmp_path) -> None:
         for proc in reversed(processes):
             proc.send_signal(signal.SIGTERM)
         codes = [proc.wait(15) for proc in processes]
-        router.close()
-    assert codes == [0, 0], [(tmp_path / f"{n}.log").read_text() for n in ("twin", "bridge")]
+    assert codes == [0] * len(names), [(tmp_path / f"{n}.log").read_text() for n in names]

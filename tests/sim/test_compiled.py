@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 import tempfile
 from pathlib import Path
 
@@ -147,6 +148,29 @@ def test_the_cache_is_named_after_the_sources(monkeypatch, tmp_path):
     monkeypatch.setenv("OMNITWIN_CACHE_DIR", str(blocked / "cache"))  # cannot be made: fall back to the temp dir
     fallback = compiled.cache_dir()
     assert fallback.name.startswith("numba-") and fallback.parent.parent == Path(tempfile.gettempdir())
+
+
+def test_a_cache_that_cannot_be_written_seeds_one_that_can(monkeypatch, tmp_path):
+    """A read-only root or another user's cache: its kernels are copied to the first writable
+    candidate (the temporary directory); none writable: None (compiled in memory).
+
+    Writability is what :func:`compiled._writable` finds; as root every directory is writable,
+    so the test says which are not (docker/smoke.sh runs the real read-only root)."""
+    seed_base, temp = tmp_path / "image-cache", tmp_path / "tmp"
+    monkeypatch.setenv("OMNITWIN_CACHE_DIR", str(seed_base))
+    monkeypatch.setattr(tempfile, "tempdir", str(temp))
+    name = compiled.cache_dir().name
+    (seed_base / name / "sub").mkdir(parents=True, exist_ok=True)
+    (seed_base / name / "sub" / "kernel.nbi").write_bytes(b"index")
+    (seed_base / name / "sub" / "kernel.nbc").write_bytes(b"code")
+    writable = compiled._writable
+    monkeypatch.setattr(compiled, "_writable", lambda path: not path.is_relative_to(seed_base) and writable(path))
+    copy = compiled.cache_dir()
+    assert copy == temp / f"omnitwin-{os.getuid()}" / name
+    assert (copy / "sub" / "kernel.nbi").read_bytes() == b"index"
+    assert (copy / "sub" / "kernel.nbc").read_bytes() == b"code"
+    monkeypatch.setattr(compiled, "_writable", lambda path: False)
+    assert compiled.cache_dir() is None
 
 
 def test_kernels_agree_with_the_models_on_random_states():

@@ -15,6 +15,8 @@ import logging
 import math
 import os
 import re
+import signal
+import threading
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -32,6 +34,7 @@ from twin.protocol import ProtocolError, check_robot_id
 from twin.sim.scenarios import SCENARIOS
 
 __all__ = [
+    "LISTEN_ENV",
     "LOG_LEVELS",
     "RECORD_PROFILES",
     "SCENARIO_HELP",
@@ -49,6 +52,7 @@ __all__ = [
     "count",
     "default_connect",
     "endpoint",
+    "env_listen",
     "existing_folder",
     "figure_file",
     "folder",
@@ -60,6 +64,7 @@ __all__ = [
     "load_machine",
     "load_params",
     "load_secure",
+    "local_endpoint",
     "non_negative",
     "number",
     "origin",
@@ -75,6 +80,7 @@ __all__ = [
     "scenario_or_recording",
     "staged_progress",
     "start_foxglove",
+    "stop_signals",
     "timed_file",
     "viewer_token",
     "write_output",
@@ -222,13 +228,63 @@ def load_secure(args: argparse.Namespace, default_role: str) -> Any:
         raise CommandError(str(exc)) from None
 
 
+LISTEN_ENV = "OMNITWIN_LISTEN"
+"""The environment variable naming the endpoints ``serve`` listens on when no ``--listen`` (or
+``--zenoh-config``) says otherwise, comma-separated; the tools that connect to the twin on
+the same machine (``health``, ``ls``, ``bridge``) connect there by default. The container
+image sets it, so that its health check follows the endpoint the twin is served on."""
+
+
+def env_listen() -> list[str] | None:
+    """The endpoints of :data:`LISTEN_ENV`, each checked, or None if it is unset or empty."""
+    text = os.environ.get(LISTEN_ENV, "").strip()
+    if not text:
+        return None
+    try:
+        return [check_endpoint(part.strip()) for part in text.split(",") if part.strip()]
+    except SessionError as exc:
+        raise CommandError(f"{LISTEN_ENV}: {exc}") from None
+
+
+_WILDCARD = re.compile(r"^(?P<proto>[a-z]+)/(?P<host>0\.0\.0\.0|\[::\])(?P<rest>:.*)$")
+
+
+def local_endpoint(listen: str) -> str:
+    """Where a process on this machine reaches an endpoint listened on: the wildcard address
+    (``0.0.0.0``, ``[::]``) becomes loopback; any other endpoint is itself."""
+    m = _WILDCARD.match(listen)
+    if m is None:
+        return listen
+    return f"{m['proto']}/{'127.0.0.1' if m['host'] == '0.0.0.0' else '[::1]'}{m['rest']}"
+
+
 def default_connect(args: argparse.Namespace) -> list[str]:
-    """``--connect`` as given, or the server's default endpoint (TLS with ``--secure``)."""
+    """``--connect`` as given; else the twin's endpoints on this machine from :data:`LISTEN_ENV`;
+    else the server's default endpoint (TLS with ``--secure``)."""
     from twin.infra import DEFAULT_ENDPOINT, SECURE_ENDPOINT
 
     if args.connect:
         return list(args.connect)
+    listen = env_listen()
+    if listen:
+        return [local_endpoint(ep) for ep in listen]
     return [SECURE_ENDPOINT if getattr(args, "secure", None) is not None else DEFAULT_ENDPOINT]
+
+
+def stop_signals() -> tuple[threading.Event, Callable[[], None]]:
+    """An event set by SIGINT or SIGTERM, and the function that puts back the handlers before.
+
+    A long-running command waits on the event and, on every way out, calls the function after
+    it has closed what it opened: a signal during the clean-up only sets the event again.
+    """
+    stop = threading.Event()
+    previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
+
+    def restore() -> None:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+    return stop, restore
 
 
 def robot_ids(text: str) -> list[str]:

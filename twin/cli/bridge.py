@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import signal
-import threading
 
 from twin.cli import CommandError
 from twin.cli._common import (
@@ -19,6 +17,7 @@ from twin.cli._common import (
     load_secure,
     positive,
     robot_id,
+    stop_signals,
 )
 from twin.model.params import ParameterError
 
@@ -75,8 +74,7 @@ def bridge(args: argparse.Namespace) -> int:
         bridge_ = Bridge(config)
     except (ProtocolError, ParameterError) as exc:
         raise CommandError(str(exc)) from None
-    done = threading.Event()
-    previous = {sig: signal.signal(sig, lambda *_: done.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
+    done, restore_signals = stop_signals()
     try:
         with bridge_:
             while not done.wait(0.5) and bridge_.running:
@@ -86,6 +84,5 @@ def bridge(args: argparse.Namespace) -> int:
     except (BridgeError, SessionError) as exc:
         raise CommandError(str(exc)) from None
     finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+        restore_signals()
     return 0

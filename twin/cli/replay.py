@@ -6,7 +6,6 @@ import argparse
 import contextlib
 import os
 import select
-import signal
 import sys
 import threading
 from collections.abc import Iterator
@@ -28,6 +27,7 @@ from twin.cli._common import (
     port,
     robot_ids,
     start_foxglove,
+    stop_signals,
 )
 from twin.infra import DEFAULT_ENDPOINT, SECURE_ENDPOINT
 
@@ -142,8 +142,7 @@ def replay(args: argparse.Namespace) -> int:
             if session is not None:
                 session.close()
             raise CommandError(f"cannot write recording {args.record}: {exc}") from None
-    stop = threading.Event()
-    previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
+    stop, restore_signals = stop_signals()
     viewer = live = None
     try:
         if session is not None:
@@ -184,5 +183,4 @@ def replay(args: argparse.Namespace) -> int:
             viewer.stop()
         if session is not None:
             session.close()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+        restore_signals()

@@ -5,14 +5,13 @@ from __future__ import annotations
 import argparse
 import ipaddress
 import logging
-import signal
-import threading
 import time
 from typing import Any
 
 from twin import protocol
 from twin.cli import CommandError, tune_for_real_time
 from twin.cli._common import (
+    LISTEN_ENV,
     SCENARIO_HELP,
     add_foxglove_options,
     add_gain_options,
@@ -24,6 +23,7 @@ from twin.cli._common import (
     configure_logging,
     count,
     endpoint,
+    env_listen,
     gains,
     input_file,
     load_machine,
@@ -38,6 +38,7 @@ from twin.cli._common import (
     robot_ids,
     scenario_name,
     start_foxglove,
+    stop_signals,
     viewer_token,
 )
 from twin.hardware.board import BoardParams
@@ -146,7 +147,13 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _config(args: argparse.Namespace) -> ServerConfig:
     """The server's config from the options; its own checks say what is wrong (a CommandError)."""
     rate = (0.0 if args.lockstep else 1.0) if args.rate is None else args.rate
-    listen = args.listen or ([] if args.zenoh_config else None)  # None: the config's default (TLS if secure)
+    # None: the config's default (TLS if secure)
+    listen = args.listen or ([] if args.zenoh_config else env_listen())
+    env = env_listen()
+    if env is not None and listen != env:
+        log.warning("%s is %s but the twin listens on %s: a health check that follows %s (the container's) "
+                    "will fail; set the endpoint there instead", LISTEN_ENV, ",".join(env),
+                    ",".join(listen) if listen else f"the endpoints of {args.zenoh_config}", LISTEN_ENV)
     try:
         hardware = None
         if args.mode == "hardware" or args.external_controller or args.board is not None:
@@ -261,8 +268,7 @@ def serve(args: argparse.Namespace) -> int:
             recorder = record_server(server, args.record, profile=args.record_profile)
         except OSError as exc:
             raise CommandError(f"cannot write recording {args.record}: {exc}") from None
-    stop = threading.Event()
-    previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
+    stop, restore_signals = stop_signals()
     viewer = live = None
     estimation = None
     started = None
@@ -311,8 +317,7 @@ def serve(args: argparse.Namespace) -> int:
             recorder.close()
             print(f"omnitwin serve: recorded {recorder.writer.count} messages to {args.record}"
                   + (f" (recording failed: {recorder.error})" if recorder.error else ""), flush=True)
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+        restore_signals()
         if started is not None:
             log.info("stopped in %.2f s at t = %.2f s", time.monotonic() - t0,
                      server.latest().t if server.latest() is not None else 0.0)

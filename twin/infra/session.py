@@ -82,7 +82,7 @@ def make_config(
     identity: Identity | None = None,
     served: Sequence[str] | None = None,
 ) -> zenoh.Config:
-    """A ``mode`` (peer or client) config listening on ``listen`` and connecting to ``connect``.
+    """A ``mode`` (peer, client or router) config listening on ``listen`` and connecting to ``connect``.
 
     With ``identity`` (the secure profile, :mod:`twin.infra.security`), every endpoint must be
     TLS, links use the role's certificate with mutual authentication, and a server's (or a
@@ -100,8 +100,8 @@ def make_config(
     session), where a peer sees only the peers it is linked to directly: tools that look
     at a whole network through a router (``omnitwin ls``, ``omnitwin health``) use client mode.
     """
-    if mode not in ("peer", "client"):
-        raise SessionError(f"Zenoh mode must be 'peer' or 'client', got {mode!r}")
+    if mode not in ("peer", "client", "router"):
+        raise SessionError(f"Zenoh mode must be 'peer', 'client' or 'router', got {mode!r}")
     if config_file is not None:
         path = Path(config_file)
         if not path.is_file():

@@ -18,10 +18,11 @@ is the same arithmetic in the same order, loop by loop over robots instead of ar
 Model constants travel as a NumPy record array (:func:`constants`), one record when every
 robot shares its parameters or one per robot. Compiled code is cached on disk, in a
 directory named after the hash of the sources it is built from (``OMNITWIN_CACHE_DIR``, else
-``$XDG_CACHE_HOME/omnitwin`` or ``~/.cache/omnitwin``), so an edited model is never served
-from a stale cache; the first use on a new machine compiles for some tens of seconds (30 s of CPU time here),
-later processes load in well under a second. ``python -m twin.sim.compiled`` (run by scripts/setup.sh) compiles
-ahead of time.
+``$XDG_CACHE_HOME/omnitwin`` or ``~/.cache/omnitwin``; the temporary directory where those
+cannot be written, see :func:`cache_dir`), so an edited model is never served from a stale
+cache; the first use on a new machine compiles for some tens of seconds (30 s of CPU time
+here), later processes load in well under a second. ``python -m twin.sim.compiled`` (run by
+scripts/setup.sh) compiles ahead of time.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ import hashlib
 import logging
 import math
 import os
+import shutil
 import tempfile
 import time
 from dataclasses import fields
@@ -109,23 +111,67 @@ for _fn in (
     register_jitable(_fn)
 
 
-def cache_dir() -> Path:
-    """Where compiled kernels are kept: a directory per hash of the sources they come from."""
+def cache_dir() -> Path | None:
+    """Where compiled kernels are kept: a directory per hash of the sources they come from, or
+    None when no candidate can be written (then every process compiles them in memory).
+
+    Candidates, in order: ``$OMNITWIN_CACHE_DIR`` (else ``$XDG_CACHE_HOME/omnitwin`` or
+    ``~/.cache/omnitwin``), then ``omnitwin-<uid>`` in the temporary directory. Numba keeps a
+    cache only where it can write, so a candidate that holds kernels but cannot be written (a
+    read-only root, a cache built for another user) seeds the first writable one: its files are
+    copied there, and the process loads them instead of compiling.
+    """
     digest = hashlib.sha256()
     for module in (_kinematics, _control, _dynamics, _paper, _exact):
         digest.update(Path(module.__file__).read_bytes())
     digest.update(Path(__file__).read_bytes())
     digest.update(f"{numba.__version__} {np.__version__}".encode())
+    name = f"numba-{digest.hexdigest()[:16]}"
+    seed = None
+    for base in _cache_bases():
+        path = base / name
+        if _writable(path):
+            if seed is not None and not _holds_kernels(path):
+                try:
+                    shutil.copytree(seed, path, dirs_exist_ok=True)
+                except OSError as exc:  # a partial copy is only a cache that compiles what it lacks
+                    _log.warning("could not copy the compiled kernels from %s to %s: %s", seed, path, exc)
+            return path
+        if seed is None and _holds_kernels(path):
+            seed = path
+    return None
+
+
+def _holds_kernels(path: Path) -> bool:
+    try:
+        return path.is_dir() and any(path.rglob("*.nbi"))
+    except OSError:  # not ours to read
+        return False
+
+
+def _cache_bases() -> list[Path]:
     if os.environ.get("OMNITWIN_CACHE_DIR"):
-        base = Path(os.environ["OMNITWIN_CACHE_DIR"])
+        bases = [Path(os.environ["OMNITWIN_CACHE_DIR"])]
     else:
-        base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "omnitwin"
-    path = base / f"numba-{digest.hexdigest()[:16]}"
+        try:
+            bases = [Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "omnitwin"]
+        except RuntimeError:  # no home directory known
+            bases = []
+    try:
+        bases.append(Path(tempfile.gettempdir()) / f"omnitwin-{os.getuid()}")
+    except FileNotFoundError:  # no writable temporary directory either (a read-only root)
+        pass
+    return bases
+
+
+def _writable(path: Path) -> bool:
+    """True if ``path`` is (or can be made) a directory this process can create files in."""
     try:
         path.mkdir(parents=True, exist_ok=True)
-    except OSError:  # a read-only home: the temporary directory, rather than compiling every time
-        path = Path(tempfile.gettempdir()) / f"omnitwin-{os.getuid()}" / path.name
-    return path
+        tempfile.TemporaryFile(dir=path).close()
+    except OSError:
+        return False
+    return True
 
 
 @register_jitable
@@ -244,12 +290,19 @@ RECORD = 23
 """Values :func:`periods` records per robot and instant: y (12), w (4), u (4), e (3)."""
 
 
+_CACHE = cache_dir()  # found once, for the decorators below
+if _CACHE is None:
+    _log.warning("no writable directory for the simulator's compiled kernels (a read-only file system?): "
+                 "they compile in memory at every start; set OMNITWIN_CACHE_DIR, or mount a tmpfs on /tmp")
+
+
 def _jit(fn, parallel=False):
-    return numba.njit(cache=True, error_model="numpy", nogil=True, parallel=parallel)(fn)
+    return numba.njit(cache=_CACHE is not None, error_model="numpy", nogil=True, parallel=parallel)(fn)
 
 
 _saved_cache_dir = numba.config.CACHE_DIR
-numba.config.CACHE_DIR = str(cache_dir())  # read once, by the decorators below
+if _CACHE is not None:
+    numba.config.CACHE_DIR = str(_CACHE)  # read by the decorators below
 try:
     @_jit
     def integrate(plant, Ks, Y, U, h, n, F, first, limit):
@@ -308,9 +361,8 @@ def ensure_ready() -> None:
     """:func:`warm_up` once per process, so that no step pays for loading or compiling."""
     global _ready
     if not _ready:
-        if not any(cache_dir().rglob("*.nbi")):
-            _log.info("compiling the simulator's kernels for this machine, once (some seconds); cache in %s",
-                      cache_dir())
+        if _CACHE is not None and not _holds_kernels(_CACHE):
+            _log.info("compiling the simulator's kernels for this machine, once (some seconds); cache in %s", _CACHE)
         warm_up()
         _ready = True
 
@@ -334,4 +386,4 @@ def warm_up() -> float:
 
 
 if __name__ == "__main__":
-    print(f"twin.sim.compiled: kernels ready in {warm_up():.1f} s (cache {cache_dir()})")
+    print(f"twin.sim.compiled: kernels ready in {warm_up():.1f} s (cache {_CACHE or 'none: compiled in memory'})")
