@@ -11,6 +11,7 @@ machine. Operations between two constants of the model (a handful per call) are 
 
 from __future__ import annotations
 
+import argparse
 import collections
 import math
 import time
@@ -120,4 +121,5 @@ def _line(count: collections.Counter) -> str:
 
 
 if __name__ == "__main__":
+    argparse.ArgumentParser(description=__doc__.splitlines()[0]).parse_args()
     main()

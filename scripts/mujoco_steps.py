@@ -9,6 +9,8 @@ MuJoCo's defaults (pyramidal cone, impratio 1), and prints the largest position 
 
 from __future__ import annotations
 
+import argparse
+
 import numpy as np
 
 from twin import sim
@@ -40,4 +42,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
+    argparse.ArgumentParser(description=__doc__.splitlines()[0]).parse_args()
     main()

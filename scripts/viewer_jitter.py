@@ -14,9 +14,9 @@ from T (p50, p99, max, in ms), and the overruns. Numbers only; nothing is assert
 
 from __future__ import annotations
 
+import argparse
 import os
 import platform
-import sys
 import tempfile
 import threading
 import time
@@ -172,4 +172,9 @@ def main(seconds: float, scene_rate: float) -> None:
 
 
 if __name__ == "__main__":
-    main(float(sys.argv[1]) if len(sys.argv) > 1 else 20.0, float(sys.argv[2]) if len(sys.argv) > 2 else 25.0)
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("seconds", nargs="?", type=float, default=20.0, help="seconds per phase (default: 20)")
+    parser.add_argument("scene_rate", nargs="?", type=float, default=25.0, metavar="scene_rate_hz",
+                        help="the viewer's scene updates per second (default: 25)")
+    args = parser.parse_args()
+    main(args.seconds, args.scene_rate)

@@ -8,7 +8,7 @@ Serves table3 at four times real time until t = 50 s, pauses, shows the frames a
 
 from __future__ import annotations
 
-import sys
+import argparse
 import tempfile
 import time
 from pathlib import Path
@@ -55,4 +55,7 @@ def main(out: Path) -> None:
 
 
 if __name__ == "__main__":
-    main(Path(sys.argv[1]) if len(sys.argv) > 1 else REPO / "docs" / "viewer.png")
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("out", nargs="?", type=Path, default=REPO / "docs" / "viewer.png",
+                        help="the PNG to write (default: docs/viewer.png)")
+    main(parser.parse_args().out)

@@ -179,6 +179,17 @@ def test_replay_stops_cleanly_on_sigterm(recorded: Path) -> None:
             proc.kill()
 
 
+@pytest.mark.timeout(60)
+def test_replay_says_when_nothing_answers_where_it_connects(recorded: Path) -> None:
+    nobody = endpoint(free_port())
+    proc, _ = start_replay(recorded, "--loop", "--connect", nobody)
+    try:
+        assert any(f"nothing answers at {nobody} yet" in line for line in proc.lines), proc.lines
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(30) == 0
+
+
 def test_step_from_another_thread_waits_for_its_ticks(recorded: Path) -> None:
     player = Player(open_recording(recorded), speed=0, paused=True)
     with player:

@@ -81,6 +81,33 @@ def test_subscriptions_by_callback_and_by_stream(server):
         empty.get(timeout=0.05)
 
 
+def test_closing_a_stream_ends_it_at_once():
+    """Buffered states are dropped, a get waiting is woken with the error, iteration stops, and a
+    state arriving after the close is not taken."""
+    stream = StateStream(4)
+    stream._push("a state")
+    stream._push("another")
+    errors: list[Exception] = []
+    waiting = StateStream(4)
+
+    def wait() -> None:
+        try:
+            waiting.get(timeout=60)
+        except TwinClientError as exc:
+            errors.append(exc)
+
+    thread = threading.Thread(target=wait)
+    thread.start()
+    stream.close()
+    waiting.close()
+    thread.join(30)
+    assert not thread.is_alive() and "closed" in str(errors[0])
+    with pytest.raises(TwinClientError, match="closed"):
+        stream.get(timeout=1)
+    stream._push("late")
+    assert list(stream) == [] and stream.drain() == []
+
+
 def test_the_stream_buffer_drops_its_oldest_beyond_maxlen(server):
     with TwinClient(connect=server.config.listen[0]) as client:
         stream = client.subscribe(maxlen=3)

@@ -83,6 +83,7 @@ __all__ = [
     "stop_signals",
     "timed_file",
     "viewer_token",
+    "warn_if_unlinked",
     "write_output",
 ]
 
@@ -498,6 +499,17 @@ def add_foxglove_options(p: argparse.ArgumentParser) -> None:
                         "this port (connect the Foxglove app to ws://HOST:PORT)")
     f.add_argument("--foxglove-host", type=ip_address, default="127.0.0.1", metavar="ADDRESS",
                    help="the address the Foxglove server listens on (default: 127.0.0.1, loopback only)")
+
+
+def warn_if_unlinked(session: Any, connect: Sequence[str] | None, command: str) -> None:
+    """Say so when a session told to ``connect`` is linked to nothing yet (Zenoh keeps trying in
+    the background, silently)."""
+    if not connect or session is None:
+        return
+    info = session.info
+    if not list(info.peers_zid()) and not list(info.routers_zid()):
+        logging.getLogger(f"twin.cli.{command}").warning(
+            "nothing answers at %s yet; Zenoh keeps trying to connect in the background", ", ".join(connect))
 
 
 def start_foxglove(twin: Any, args: argparse.Namespace, command: str) -> Any:

@@ -28,6 +28,7 @@ from twin.cli._common import (
     robot_ids,
     start_foxglove,
     stop_signals,
+    warn_if_unlinked,
 )
 from twin.infra import DEFAULT_ENDPOINT, SECURE_ENDPOINT
 
@@ -147,6 +148,7 @@ def replay(args: argparse.Namespace) -> int:
     try:
         if session is not None:
             player.serve(session)
+            warn_if_unlinked(session, args.connect, "replay")
         live = start_foxglove(player, args, "replay")
         if not args.no_viewer:
             from twin.viewer import Viewer, ViewerConfig, ViewerError

@@ -40,6 +40,7 @@ from twin.cli._common import (
     start_foxglove,
     stop_signals,
     viewer_token,
+    warn_if_unlinked,
 )
 from twin.hardware.board import BoardParams
 from twin.infra import DEFAULT_ENDPOINT, SECURE_ENDPOINT, SecurityError
@@ -242,11 +243,7 @@ def hints(server: Any, args: argparse.Namespace) -> None:
         print(f"omnitwin serve: hardware mode: waiting for the board; start `omnitwin bridge --robot {robots}`"
               + (f" --connect {listen}" if listen not in (None, DEFAULT_ENDPOINT, SECURE_ENDPOINT) else "")
               + (f" --secure {args.secure}" if args.secure is not None else ""), flush=True)
-    if args.connect and server.session is not None:
-        info = server.session.info
-        if not list(info.peers_zid()) and not list(info.routers_zid()):
-            log.warning("nothing answers at %s yet; Zenoh keeps trying to connect in the background",
-                        ", ".join(args.connect))
+    warn_if_unlinked(server.session, args.connect, "serve")
 
 
 def serve(args: argparse.Namespace) -> int:

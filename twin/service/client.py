@@ -69,7 +69,8 @@ class Subscription:
 
 class StateStream(Subscription):
     """States as they arrive, buffered (the oldest dropped beyond ``maxlen``); iterate over it
-    or call :meth:`get`."""
+    or call :meth:`get`. :meth:`close` ends it at once: what is buffered is dropped, a
+    :meth:`get` waiting or to come raises, and iteration stops."""
 
     def __init__(self, maxlen: int) -> None:
         super().__init__()
@@ -80,6 +81,8 @@ class StateStream(Subscription):
 
     def _push(self, state: State) -> None:
         with self._cond:
+            if self._closed:  # a state in flight as the stream was closed
+                return
             if len(self._buffer) == self._buffer.maxlen:
                 self.dropped += 1
             self._buffer.append(state)
@@ -90,7 +93,7 @@ class StateStream(Subscription):
         with self._cond:
             if not self._cond.wait_for(lambda: self._buffer or self._closed, timeout):
                 raise TwinClientError(f"no state received within {timeout:g} s")
-            if not self._buffer:
+            if self._closed:
                 raise TwinClientError("the state stream is closed")
             return self._buffer.popleft()
 
@@ -112,6 +115,7 @@ class StateStream(Subscription):
         super().close()
         with self._cond:
             self._closed = True
+            self._buffer.clear()
             self._cond.notify_all()
 
 
