@@ -5,23 +5,23 @@
 ``/scene``, ``/trails``, ``/<id>/tracking``) with foxglove-sdk's websocket server, so the Foxglove app
 connects to ``ws://HOST:PORT`` (subprotocol ``foxglove.sdk.v1``) and shows the robot move.
 
-The twin's loop only appends its snapshot to a bounded queue and returns; a thread of this
-module's own encodes and hands the messages to the sdk's server, which keeps a bounded
-backlog per client and drops a slow client's oldest messages, so neither a slow client nor
-a slow encoder can hold the loop up. ``dropped`` counts snapshots the encoder had no time
-for (the queue was full). A client subscribing to ``/scene`` gets the meshes at the next tick.
+The twin's loop only appends its snapshot to a bounded queue (:class:`twin.infra.backlog.Backlog`)
+and returns; a thread of that queue's own encodes and hands the messages to the sdk's server,
+which keeps a bounded backlog per client and drops a slow client's oldest messages, so neither
+a slow client nor a slow encoder can hold the loop up. ``dropped`` counts snapshots the encoder
+had no time for (the queue was full). A client subscribing to ``/scene`` gets the meshes at
+the next tick.
 """
 
 from __future__ import annotations
 
-import collections
 import logging
-import threading
 from typing import Any
 
 import foxglove
 from foxglove.websocket import ChannelView, Client, ServerListener
 
+from twin.infra.backlog import Backlog
 from twin.io.foxglove import SCENE_TOPIC, TF_TOPIC, TRAILS_TOPIC, FoxgloveEncoder, encode, tracking_topic
 
 __all__ = ["FoxgloveError", "FoxgloveLive"]
@@ -64,16 +64,18 @@ class FoxgloveLive:
         self.backlog = backlog
         self.encoder = FoxgloveEncoder.for_infos([twin.info(rid) for rid in twin.robot_ids])
         self._listener = _Listener(self.encoder)
-        self._queue: collections.deque[Any] = collections.deque(maxlen=queue)
-        self._wake = threading.Event()
-        self._stopping = False
-        self._thread: threading.Thread | None = None
+        self._backlog: Backlog[Any] = Backlog(queue, self._consume, "omnitwin-foxglove")
+        self._observing = False
         self._server: Any = None
         self._channels: dict[str, foxglove.Channel] = {}
         self._context = foxglove.Context()
-        self.dropped = 0
         self.sent = 0
         self.error: BaseException | None = None
+
+    @property
+    def dropped(self) -> int:
+        """Snapshots the encoder had no time for (the oldest waiting, dropped for a new one)."""
+        return self._backlog.dropped
 
     @property
     def port(self) -> int:
@@ -108,9 +110,9 @@ class FoxgloveLive:
         else:
             for topic, message in self._prototypes():
                 self._channel(topic, message)
-        self._thread = threading.Thread(target=self._run, name="omnitwin-foxglove", daemon=True)
-        self._thread.start()
+        self._backlog.start()
         self.twin.add_observer(self.observe)
+        self._observing = True
         return self
 
     def _prototypes(self) -> list[tuple[str, Any]]:
@@ -122,22 +124,15 @@ class FoxgloveLive:
 
     def observe(self, snapshot: Any) -> None:
         """The twin's observer: queue the snapshot (the oldest waiting one is dropped if full)."""
-        if len(self._queue) == self._queue.maxlen:
-            self.dropped += 1
-        self._queue.append(snapshot)
-        self._wake.set()
+        self._backlog.push(snapshot)
 
-    def _run(self) -> None:
-        while not self._stopping:
-            self._wake.wait(0.5)
-            self._wake.clear()
-            while self._queue and not self._stopping:
-                try:
-                    self._publish(self._queue.popleft())
-                except Exception as exc:  # keep the twin alive; report once
-                    if self.error is None:
-                        log.error("the Foxglove server's encoder failed: %s", exc)
-                    self.error = exc
+    def _consume(self, snapshot: Any) -> None:
+        try:
+            self._publish(snapshot)
+        except Exception as exc:  # keep the twin alive; report once
+            if self.error is None:
+                log.error("the Foxglove server's encoder failed: %s", exc)
+            self.error = exc
 
     def _publish(self, snapshot: Any) -> None:
         log_time = round(snapshot.wall * 1e9)
@@ -148,16 +143,13 @@ class FoxgloveLive:
     def stop(self, timeout: float = 5.0) -> None:
         """Stop observing, the encoder and the server. Idempotent."""
         remove = getattr(self.twin, "remove_observer", None)
-        if remove is not None and self._thread is not None:
+        if remove is not None and self._observing:
             try:
                 remove(self.observe)
             except (KeyError, ValueError):
                 pass
-        self._stopping = True
-        self._wake.set()
-        if self._thread is not None:
-            self._thread.join(timeout)
-            self._thread = None
+        self._observing = False
+        self._backlog.close(timeout=timeout)
         if self._server is not None:
             self._server.stop()
             self._server = None

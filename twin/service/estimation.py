@@ -15,7 +15,6 @@ rather than queued without end. ``latest(robot)`` is the last message.
 from __future__ import annotations
 
 import logging
-import queue
 import threading
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -24,6 +23,7 @@ import numpy as np
 
 from twin import protocol
 from twin.infra import Declarations
+from twin.infra.backlog import Backlog
 from twin.learn.regressor import PARAMETERS, platform_frame
 from twin.learn.rls import FORGETTING_TIME, RecursiveEstimator
 from twin.model.params import RobotParams
@@ -32,8 +32,9 @@ __all__ = ["OnlineEstimation"]
 
 log = logging.getLogger(__name__)
 QUEUE_SIZE = 1000
-"""Ticks queued for the estimators at most; more are dropped (counted in ``dropped``): a period
-whose ends are not both seen is not used, so a dropped tick costs two periods."""
+"""Ticks queued for the estimators at most; beyond it the oldest is dropped (counted in
+``dropped``): a period whose ends are not both seen is not used, so a dropped tick costs two
+periods."""
 
 
 class OnlineEstimation:
@@ -60,13 +61,15 @@ class OnlineEstimation:
         self._latest: dict[str, protocol.EstimateMessage] = {}
         self._diverged_at: list[float | None] = [None] * len(self.ids)
         self._previous: Any = None
-        self.dropped = 0  # ticks not used because the estimators were behind
-        self._queue: queue.Queue = queue.Queue(maxsize=QUEUE_SIZE)
+        self._backlog: Backlog[Any] = Backlog(QUEUE_SIZE, self._consume, "omnitwin-estimation")
         self._declared: Declarations | None = None
         self._publishers: list[Any] = []
-        self._thread = threading.Thread(target=self._run, name="omnitwin-estimation", daemon=True)
         self._lock = threading.Lock()
-        self._stopping = threading.Event()
+
+    @property
+    def dropped(self) -> int:
+        """Ticks not used because the estimators were behind."""
+        return self._backlog.dropped
 
     def start(self) -> OnlineEstimation:
         """Declare the publishers on the server's session and start watching its ticks."""
@@ -74,44 +77,31 @@ class OnlineEstimation:
         if session is not None:
             self._declared = Declarations(session)
             self._publishers = [self._declared.publisher(protocol.estimate_key(rid)) for rid in self.ids]
-        self._thread.start()
-        self.server.add_observer(self._observe)
+        self._backlog.start()
+        self.server.add_observer(self._backlog.push)  # the loop only queues the tick
         return self
-
-    def _observe(self, snapshot: Any) -> None:
-        """The server's observer: queue the tick and return at once (drop it when the queue is full)."""
-        try:
-            self._queue.put_nowait(snapshot)
-        except queue.Full:
-            self.dropped += 1
 
     def latest(self, robot: str) -> protocol.EstimateMessage | None:
         """The robot's last estimate message (None before its first period)."""
         with self._lock:
             return self._latest.get(robot)
 
-    def close(self, timeout: float | None = 5.0) -> None:
+    def close(self, timeout: float = 5.0) -> None:
         """Stop watching, drop what is still queued, undeclare the publishers."""
-        self.server.remove_observer(self._observe)
-        self._stopping.set()
-        if self._thread.is_alive():
-            self._thread.join(timeout)
+        self.server.remove_observer(self._backlog.push)
+        self._backlog.close(timeout=timeout)
         if self._declared is not None:
             self._declared.close()
             self._declared = None
 
-    def _run(self) -> None:
-        while not self._stopping.is_set():
-            try:
-                snapshot = self._queue.get(timeout=0.1)
-            except queue.Empty:
-                continue
-            try:
-                self._update(snapshot)
-            except Exception as exc:  # report it, keep the server running
-                self.error = exc
-                log.exception("online estimation failed; it stops")
-                return
+    def _consume(self, snapshot: Any) -> None:
+        if self.error is not None:
+            return
+        try:
+            self._update(snapshot)
+        except Exception as exc:  # report it, keep the server running
+            self.error = exc
+            log.exception("online estimation failed; it stops")
 
     def _update(self, snap: Any) -> None:
         prev, self._previous = self._previous, snap
