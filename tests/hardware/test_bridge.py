@@ -29,6 +29,7 @@ from twin.hardware.plant_link import Supervisor
 from twin.infra import open_session
 from twin.model.params import RobotParams
 from twin.protocol import CountsMessage, DacMessage, ProtocolError, TorqueMessage
+from twin.service.client import TwinClient
 from twin.service.config import ServerConfig
 from twin.service.hardware_mode import HardwareConfig
 from twin.service.snapshot import Snapshot
@@ -174,6 +175,12 @@ def test_supervisor_late_then_lost_brakes_and_recovers():
     assert np.allclose(brake, [-board.brake_limit, board.brake_limit, -board.brake_gain * 0.1, 0.0])
     assert sup.update(ok, False, w)[0] < 0 and sup.status == "lost"  # no token: the torque is not trusted
     assert sup.update(ok, True, w)[0] == 0.1 and sup.status == "ok" and not sup.fault
+    assert not sup.saturated
+    at_rail = TorqueMessage(1, "b", (0.0,) * 4, "ok", (board.dac_range, 0.0, 0.0, 0.0), (True, False, False, False))
+    sup.update(at_rail, True, w)
+    assert sup.saturated and sup.status == "ok"
+    sup.update(None, True, w)
+    assert not sup.saturated  # no message, nothing known of the D/A
 
 
 # -- the bridge process and the server's hardware mode, on real Zenoh -----------------------------
@@ -253,6 +260,30 @@ def test_table3_in_hardware_mode_tracks_the_path_deterministically():
     assert np.abs(e).max(axis=0)[:2].max() < 0.025  # on a path of 0.5 m radius
     assert diff.max() < 0.01  # within 1 cm / 10 mrad of full state feedback
     assert diff.max() > 1e-5  # and not the ideal run: the encoders' quantization is there
+
+
+@pytest.mark.timeout(180)
+def test_a_dac_at_its_rail_is_flagged_in_the_state():
+    """figure8 through the board: Eq 40's running sum of torques grows beyond what the wheels'
+    speeds need (the robot's mass loads the wheels) and reaches the D/A's rail within seconds;
+    from then on part of the controller's torque is not delivered, and the state says so, on
+    the robot's state message too, while table3 in the first seconds does not."""
+    with _hardware_server(scenario="figure8", duration=12.0) as server, \
+            bridge_process(server.config.listen[0]):
+        wait_for(lambda: _bridge_ready(server), 60, what="the bridge")
+        rec = Recorder(server)
+        with TwinClient(connect=server.config.listen[0]) as client:
+            said: list[int] = []
+            client.subscribe(lambda state: state.saturated and said.append(state.k))
+            server.submit("robot0", "resume").result(5)
+            assert server.wait(120)
+            flagged = [s.k for s in rec.snaps if s.saturated[0]]
+            assert flagged, "figure8 never brought a D/A channel to its rail"
+            wait_for(lambda: said, what="a state message saying saturated")
+            assert set(said) <= set(flagged)
+        assert not any(s.saturated[0] for s in rec.snaps if s.k < 50)  # the first second: far from the rails
+        print(f"\nfigure8 in hardware mode: a D/A channel at its rail from k = {flagged[0]}, "
+              f"in {len(flagged)} of {len(rec.snaps)} periods")
 
 
 @pytest.mark.timeout(150)

@@ -73,6 +73,9 @@ def test_dac_saturates_and_flags():
     assert sat.tolist() == [False, False, True, True]
     out, sat = hw.dac(np.array([np.nan, np.inf, 1.0, 0.0]), board)
     assert out[:2].tolist() == [0.0, 0.0] and sat.tolist() == [True, True, False, False]
+    # exactly on a rail (where the prototype's anti-windup holds its sum) is at the rail too
+    out, sat = hw.dac(np.array([-8.0, 8.0 - board.lsb, -8.0 + board.lsb, 8.0 - 2 * board.lsb]), board)
+    assert out[0] == -8.0 and sat.tolist() == [True, True, False, False]
 
 
 def test_a_voltage_held_at_the_rail_delivers_no_torque():
@@ -86,6 +89,10 @@ def test_a_voltage_held_at_the_rail_delivers_no_torque():
     assert drive.saturated.all()
     # Anti-windup: the first reversed torque gets through at once.
     assert np.all(drive.output(restorative.update(np.full(4, -0.1))) == pytest.approx(-0.1, abs=1e-3))
+    assert not drive.saturated.any()
+    # and the lower rail, where the sum is held at exactly -8 V, the same
+    delivered = np.array([drive.output(restorative.update(np.full(4, -0.2))) for _ in range(80)])
+    assert np.all(delivered[-5:] == 0.0) and drive.saturated.all()
 
 
 def test_drive_curve_flattens_beyond_4_volts():

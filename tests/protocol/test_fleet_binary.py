@@ -47,7 +47,7 @@ def test_the_layout_is_the_documented_one():
     assert list(rows) == expected.ravel().tolist()
 
 
-def test_it_decodes_to_the_json_messages_values_to_the_bit_in_a_third_of_the_bytes():
+def test_it_decodes_to_the_json_messages_values_to_the_bit_its_arrays_in_under_half_the_bytes():
     text, raw = _both()
     from_json, from_binary = protocol.decode_fleet_state(text), protocol.decode_fleet_state(raw)
     for name in protocol.STATE_ARRAYS:
@@ -56,7 +56,12 @@ def test_it_decodes_to_the_json_messages_values_to_the_bit_in_a_third_of_the_byt
         assert from_binary.state(rid) == from_json.state(rid)
     assert from_binary.robots == tuple(IDS) and from_binary.bridge == ("ok", "late", "lost")
     assert from_binary.seq == 7 and from_binary.lockstep is True
-    assert len(raw) < len(text) / 2
+    # the scalars are the same JSON in both (the binary's header); the arrays are what shrinks
+    (length,) = struct.unpack_from("<I", raw, 8)
+    head = json.loads(raw[12:12 + length])
+    assert {k: v for k, v in json.loads(text).items() if k not in protocol.STATE_ARRAYS} == head
+    binary_arrays, json_arrays = len(raw) - 12 - length, len(text) - length
+    assert binary_arrays <= 3 * 32 * 8 + 7 and binary_arrays < json_arrays / 2, (binary_arrays, json_arrays)
 
 
 def _broken(raw: bytes, offset: int, value: bytes) -> bytes:

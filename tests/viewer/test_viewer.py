@@ -422,6 +422,18 @@ def test_omnitwin_serve_starts_the_viewer_and_prints_its_url():
 
 
 @pytest.mark.timeout(150)
+def test_the_status_note_says_when_a_dac_is_at_its_rail():
+    from types import SimpleNamespace
+
+    from twin.viewer import Viewer
+
+    viewer = SimpleNamespace(selected=1)
+    snap = SimpleNamespace(bridge=("ok", "ok"), fault=(False, False), saturated=(False, True))
+    assert Viewer._bridge_note(viewer, snap) == "bridge ok, D/A at its rail: part of the torque not delivered"
+    viewer.selected = 0
+    assert Viewer._bridge_note(viewer, snap) == "bridge ok"
+
+
 def test_the_panel_shows_hardware_mode_and_the_bridge():
     """A server in hardware mode with a real bridge (twin.bridge on loopback Zenoh): the panel
     says so, and the status line carries the bridge's state."""

@@ -247,17 +247,19 @@ def _wheel_inertia(robot: RobotParams) -> np.ndarray:
 
 
 def dac(v: np.ndarray, board: BoardParams) -> tuple[np.ndarray, np.ndarray]:
-    """The D/A converter: voltages (..., 4) [V] -> (output [V], saturated (bool)).
+    """The D/A converter: voltages (..., 4) [V] -> (output [V], at a rail (bool)).
 
     Bipolar, 2^bits codes from -range to range - LSB (0 V is a code); a voltage outside is
-    clipped to the nearest rail and flagged; NaN is treated as 0 V and flagged.
+    clipped to the nearest rail. A channel whose output is a rail (the lowest or the highest
+    code: clipped, or commanded exactly there, as the prototype's anti-windup leaves its sum)
+    is flagged, since it cannot move further that way; NaN is treated as 0 V and flagged.
     """
     v = np.asarray(v, dtype=float)
     bad = ~np.isfinite(v)
     v = np.where(bad, 0.0, v)
     top = 2**board.dac_bits - 1
     code = np.rint((v + board.dac_range) / board.lsb)
-    saturated = bad | (code < 0) | (code > top)
+    saturated = bad | (code <= 0) | (code >= top)
     return np.clip(code, 0, top) * board.lsb - board.dac_range, saturated
 
 

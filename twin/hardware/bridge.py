@@ -158,7 +158,7 @@ class BridgeCore:
         seq, self.pending = self.pending, None
         self.status = status
         return TorqueMessage(seq, self.boot, tuple(np.asarray(u, dtype=float).tolist()), status,
-                             tuple(self.board.last_voltage.tolist()))
+                             tuple(self.board.last_voltage.tolist()), tuple(self.board.saturated.tolist()))
 
 
 # -- the bridge process --------------------------------------------------------------------------

@@ -109,7 +109,9 @@ class Supervisor:
     - ``lost``: the token is gone, or ``lost_after`` periods in a row were missed: a fault; the
       drives brake the wheels to rest with the bounded torque of :func:`twin.hardware.brake_torque`.
 
-    ``missed`` counts missed deadlines, ``faults`` the times the bridge was lost.
+    ``missed`` counts missed deadlines, ``faults`` the times the bridge was lost, and
+    ``saturated`` says whether a D/A channel was at its rail over the period (so part of the
+    controller's torque was not delivered; only a message in time says so).
     """
 
     def __init__(self, board: BoardParams | None = None, lost_after: int = 5) -> None:
@@ -120,6 +122,7 @@ class Supervisor:
         self.status = "none"  # no period yet
         self.missed = 0
         self.faults = 0
+        self.saturated = False
         self._in_a_row = 0
 
     @property
@@ -130,7 +133,9 @@ class Supervisor:
         if msg is not None and alive:
             self._in_a_row = 0
             self.status = msg.status
+            self.saturated = any(msg.saturated)
             return np.array(msg.u)
+        self.saturated = False
         self.missed += 1
         self._in_a_row += 1
         if not alive or self._in_a_row >= self.lost_after:

@@ -107,4 +107,7 @@ class TorqueMessage(_Message, frozen=True):
                  Meta(description="wheel torques [u_r1, u_l1, u_r2, u_l2] N m, held over the period")]
     status: Annotated[_Status, Meta(description="ok, hold (no command: no torque) or watchdog")]
     voltage: Annotated[tuple[_Volts, _Volts, _Volts, _Volts], Meta(description="the D/A output over the period [V]")]
+    saturated: Annotated[tuple[bool, bool, bool, bool],
+                         Meta(description="which D/A channels were at a rail over the period: the torque that "
+                                          "would have pushed them further was not delivered")] = (False,) * 4
     schema: _Schema = SCHEMA_VERSION

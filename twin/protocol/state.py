@@ -105,6 +105,9 @@ SCALARS: dict[str, _Scalar] = {
     "fault_reason": _Scalar(Annotated[str, Meta(max_length=256)], "why the robot is faulted ('' when it is not)", "",
                             True),
     "missed": _Scalar(_Count, "hardware mode: periods the bridge missed its deadline, since start", 0, True),
+    "saturated": _Scalar(bool, "hardware mode: a D/A channel was at its rail over the period that ended here, so "
+                               "part of the controller's torque was not delivered (Eq 40's running sum has reached "
+                               "the board's range)", False, True),
     "motion": _Scalar(Literal[MOTIONS],
                       "what the robot's reference comes from: 'trajectory' (the trajectory command's) or 'velocity' "
                       "(velocity commands, shaped; docs/protocol.md 'Velocity mode')", "trajectory", True),

@@ -149,11 +149,13 @@ class HardwareMode:
             time.sleep(min(0.005, max(0.0, deadline - time.monotonic())))
 
     def status(self) -> dict[str, tuple]:
-        """Per robot: ``bridge`` status, ``fault``, ``missed`` deadlines (what the state carries)."""
+        """Per robot: ``bridge`` status, ``fault``, ``missed`` deadlines, ``saturated`` D/A (what the
+        state carries)."""
         return {
             "bridge": tuple(s.status for s in self.supervisors),
             "fault": tuple(s.fault for s in self.supervisors),
             "missed": tuple(s.missed for s in self.supervisors),
+            "saturated": tuple(s.saturated for s in self.supervisors),
         }
 
     def info(self, i: int) -> dict[str, Any]:

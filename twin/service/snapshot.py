@@ -32,11 +32,12 @@ class Snapshot:
     per snapshot, paused ticks included), ``t = k * period`` [s], ``wall`` is ``time.time()``
     [s], ``late`` how late the tick started after its deadline [s]. Per robot: ``resets``
     since start; in hardware mode ``bridge`` (what the bridge did for the period that ended
-    here) and ``missed`` deadlines, and the sample's ``u`` is the torque the bridge's drives
-    held over that period. ``fault`` says which robots are stopped (diverged, or their bridge
-    lost) and ``fault_reason`` why; ``motion`` whether each robot follows a trajectory or
-    velocity commands, and ``deadman`` which ones in velocity mode are being brought to rest
-    for want of a command. ``replay`` marks a tick played back from a recording.
+    here), ``missed`` deadlines and ``saturated`` (a D/A channel at its rail over that period),
+    and the sample's ``u`` is the torque the bridge's drives held over that period. ``fault``
+    says which robots are stopped (diverged, or their bridge lost) and ``fault_reason`` why;
+    ``motion`` whether each robot follows a trajectory or velocity commands, and ``deadman``
+    which ones in velocity mode are being brought to rest for want of a command. ``replay``
+    marks a tick played back from a recording.
     """
 
     seq: int
@@ -59,6 +60,7 @@ class Snapshot:
     fault: tuple[bool, ...] = ()
     fault_reason: tuple[str, ...] = ()
     missed: tuple[int, ...] = ()
+    saturated: tuple[bool, ...] = ()
     motion: tuple[str, ...] = ()
     deadman: tuple[bool, ...] = ()
     replay: bool = False
@@ -84,7 +86,7 @@ def _state_fields(snap: Snapshot, dropped: int) -> dict[str, Any]:
                                  "fault_reason": snap.fault_reason or ("",) * n,
                                  "motion": snap.motion or ("trajectory",) * n, "deadman": snap.deadman or (False,) * n}
     if snap.bridge:
-        per_robot.update(bridge=snap.bridge, missed=snap.missed)
+        per_robot.update(bridge=snap.bridge, missed=snap.missed, saturated=snap.saturated or (False,) * n)
     return dict(
         arrays={name: getattr(s, name) for name in TICK_ARRAYS},
         seq=snap.seq, k=snap.k, t=snap.t, wall=snap.wall, period=snap.period, running=snap.running,
@@ -118,4 +120,5 @@ def snapshot_from_states(robot_ids: Sequence[str], states: Mapping[str, Mapping[
         lockstep=bool(first.get("lockstep", False)), resets=per_robot("resets", 0),
         bridge=per_robot("bridge", "none") if hardware else (), fault=per_robot("fault", False),
         fault_reason=per_robot("fault_reason", ""), missed=per_robot("missed", 0) if hardware else (),
+        saturated=per_robot("saturated", False) if hardware else (),
         motion=per_robot("motion", "trajectory"), deadman=per_robot("deadman", False), replay=replay)

@@ -377,6 +377,9 @@ class Viewer:
         note = f"bridge {bridge[i]}"
         if fault and fault[i]:
             note += f" ({fault[i]})"
+        saturated = getattr(snapshot, "saturated", None)
+        if saturated and saturated[i]:
+            note += ", D/A at its rail: part of the torque not delivered"
         return note
 
     def _drain_plots(self) -> None:
