@@ -13,7 +13,7 @@ import pytest
 
 from tests.serving import endpoint, start_process
 from twin.cli import CommandError
-from twin.cli._common import env_listen, local_endpoint
+from twin.cli._common import env_listen, local_endpoint, loopback_endpoint
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -28,6 +28,14 @@ def test_a_wildcard_endpoint_is_reached_on_loopback():
     assert local_endpoint("tls/[::]:9000") == "tls/[::1]:9000"
     assert local_endpoint("tcp/10.0.0.1:7447") == "tcp/10.0.0.1:7447"
     assert local_endpoint("tcp/0.0.0.0.example:7447") == "tcp/0.0.0.0.example:7447"
+
+
+def test_which_endpoints_are_this_machine_only():
+    """What serve and router warn about when there is no secure profile: anything but loopback."""
+    assert all(map(loopback_endpoint, ["tcp/127.0.0.1:7447", "tcp/[::1]:7447", "tls/localhost:7447",
+                                       "tcp/127.0.0.2:7447"]))
+    assert not any(map(loopback_endpoint, ["tcp/0.0.0.0:7447", "tcp/[::]:7447", "tls/router:7447",
+                                           "tcp/10.0.0.1:7447"]))
 
 
 def test_the_environment_names_endpoints_or_is_refused_by_name(monkeypatch):

@@ -65,6 +65,7 @@ __all__ = [
     "load_params",
     "load_secure",
     "local_endpoint",
+    "loopback_endpoint",
     "non_negative",
     "number",
     "origin",
@@ -257,6 +258,17 @@ def local_endpoint(listen: str) -> str:
     if m is None:
         return listen
     return f"{m['proto']}/{'127.0.0.1' if m['host'] == '0.0.0.0' else '[::1]'}{m['rest']}"
+
+
+def loopback_endpoint(endpoint: str) -> bool:
+    """True if ``endpoint`` (``tcp/127.0.0.1:7447``) is on this machine's loopback only."""
+    host = endpoint.partition("/")[2].rpartition(":")[0].strip("[]")
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False  # a name: it may resolve anywhere
 
 
 def default_connect(args: argparse.Namespace) -> list[str]:

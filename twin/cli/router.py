@@ -8,9 +8,10 @@ so a ``zenohd`` command line (docker/compose.yaml's) runs unchanged; it has no p
 from __future__ import annotations
 
 import argparse
+import logging
 
 from twin.cli import CommandError
-from twin.cli._common import add_log_level, configure_logging, endpoint, input_file, stop_signals
+from twin.cli._common import add_log_level, configure_logging, endpoint, input_file, loopback_endpoint, stop_signals
 from twin.infra import DEFAULT_ENDPOINT
 
 
@@ -46,6 +47,12 @@ def router(args: argparse.Namespace) -> int:
         with session:
             where = ", ".join(listen) or f"the endpoints of {args.config}"
             print(f"omnitwin router: routing on {where} (zid {session.info.zid()})", flush=True)
+            exposed = [ep for ep in (args.listen or ()) if not loopback_endpoint(ep)]
+            if exposed and args.config is None:
+                logging.getLogger(__name__).warning(
+                    "listening on %s with no TLS and no access rules: anyone who can reach it may drive every robot "
+                    "it routes (for the secure profile: -c with `omnitwin secure config --role router`)",
+                    ", ".join(exposed))
             stop.wait()
     finally:
         restore_signals()

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import ipaddress
 import logging
 import time
 from typing import Any
@@ -28,6 +27,7 @@ from twin.cli._common import (
     input_file,
     load_machine,
     load_params,
+    loopback_endpoint,
     non_negative,
     number,
     origin,
@@ -217,20 +217,10 @@ def _warn_if_open(server: Any) -> None:
     """Once at start: a server reachable from other machines without the secure profile."""
     if server.config.secure is not None:
         return
-    exposed = [ep for ep in server.config.listen if not _loopback(ep)]
+    exposed = [ep for ep in server.config.listen if not loopback_endpoint(ep)]
     if exposed:
         log.warning("listening on %s without --secure: anyone who can reach it may drive the robot "
                     "(docs/security.md)", ", ".join(exposed))
-
-
-def _loopback(endpoint: str) -> bool:
-    host = endpoint.partition("/")[2].rpartition(":")[0].strip("[]")
-    if host == "localhost":
-        return True
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return False  # a name: it may resolve anywhere
 
 
 def hints(server: Any, args: argparse.Namespace) -> None:
