@@ -191,14 +191,22 @@ status=$(wait_healthy "$B" 180) || fail "container (read-only, uid 12345): $stat
 say "run: healthy after ${HEALTHY_S} s (read-only root, --tmpfs /tmp); also healthy with no tmpfs as uid 12345"
 
 listing=$(host_omnitwin ls --connect "tcp/127.0.0.1:$PORT_A" --json) || fail "omnitwin ls from the host: $listing"
-echo "$listing" | grep -q '"robot": "robot0"' || fail "omnitwin ls from the host does not list robot0: $listing"
+grep -q '"robot": "robot0"' <<<"$listing" || fail "omnitwin ls from the host does not list robot0: $listing"
 USER_ID=$(docker exec "$A" id -u)
 [ "$USER_ID" != 0 ] || fail "the container runs as root"
 [ "$(docker inspect -f '{{.HostConfig.ReadonlyRootfs}}' "$A")" = true ] || fail "the root file system is writable"
 if docker exec "$A" sh -c 'echo x > /probe' 2>/dev/null; then fail "the container could write its root file system"; fi
-docker logs "$A" 2>&1 | grep -q "compile in memory" && fail "with --tmpfs /tmp the kernels were compiled in memory, not copied"
-docker logs "$B" 2>&1 | grep -q "compile in memory" || fail "with no writable directory, the log does not say the kernels compile in memory"
-say "run: robot0 listed from the host on 127.0.0.1:$PORT_A; uid $USER_ID; root file system read-only"
+# (the logs read whole first: with pipefail, `docker logs | grep -q` fails when grep stops reading early)
+logs_a=$(docker logs "$A" 2>&1)
+logs_b=$(docker logs "$B" 2>&1)
+grep -q "compile in memory" <<<"$logs_a" && fail "with --tmpfs /tmp the kernels were compiled in memory, not copied"
+# copied, not compiled again: the copies keep the image's files' times (shutil.copy2), a compile would not
+docker exec "$A" sh -ec 'seed=$(ls -d /var/cache/omnitwin/numba-*); copy=/tmp/omnitwin-$(id -u)/${seed##*/}; n=0
+    for f in $(cd "$seed" && find . -name "*.nbi"); do
+        [ "$(stat -c %Y "$seed/$f")" = "$(stat -c %Y "$copy/$f")" ]; n=$((n + 1))
+    done; [ "$n" -gt 0 ]' || fail "with --tmpfs /tmp the image's compiled kernels were not the ones loaded"
+grep -q "compile in memory" <<<"$logs_b" || fail "with no writable directory, the log does not say the kernels compile in memory"
+say "run: robot0 listed from the host on 127.0.0.1:$PORT_A; uid $USER_ID; root file system read-only; the image's kernels copied to /tmp"
 start_ns=$(date +%s%N)
 docker stop -t 10 "$A" >/dev/null
 STOP_MS=$(( ($(date +%s%N) - start_ns) / 1000000 ))

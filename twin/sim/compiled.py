@@ -132,14 +132,26 @@ def cache_dir() -> Path | None:
         path = base / name
         if _writable(path):
             if seed is not None and not _holds_kernels(path):
-                try:
-                    shutil.copytree(seed, path, dirs_exist_ok=True)
-                except OSError as exc:  # a partial copy is only a cache that compiles what it lacks
-                    _log.warning("could not copy the compiled kernels from %s to %s: %s", seed, path, exc)
+                _seed(seed, path)
             return path
         if seed is None and _holds_kernels(path):
             seed = path
     return None
+
+
+def _seed(seed: Path, path: Path) -> None:
+    """Copy the kernels of ``seed`` into the empty directory ``path``, whole or not at all: into
+    a directory beside it, renamed onto it (a process starting at the same moment finds
+    either no kernels, and compiles, or all of them)."""
+    staging = Path(tempfile.mkdtemp(prefix=f".{path.name}-", dir=path.parent))
+    try:
+        shutil.copytree(seed, staging, dirs_exist_ok=True)
+        os.replace(staging, path)  # onto the empty directory; fails if another process filled it first
+    except OSError as exc:
+        if not _holds_kernels(path):
+            _log.warning("could not copy the compiled kernels from %s to %s: %s", seed, path, exc)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
 
 
 def _holds_kernels(path: Path) -> bool:
