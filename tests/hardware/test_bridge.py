@@ -3,6 +3,7 @@ bridge process on real Zenoh (loopback)."""
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import json
 import subprocess
@@ -260,6 +261,32 @@ def test_table3_in_hardware_mode_tracks_the_path_deterministically():
     assert np.abs(e).max(axis=0)[:2].max() < 0.025  # on a path of 0.5 m radius
     assert diff.max() < 0.01  # within 1 cm / 10 mrad of full state feedback
     assert diff.max() > 1e-5  # and not the ideal run: the encoders' quantization is there
+
+
+@pytest.mark.timeout(120)
+def test_the_clock_can_wait_for_the_bridges():
+    """wait_for_bridges: paused (ticks published, k held at 0) until the bridge is ready, then
+    running with the bridge from the first period, none braked for want of it; a clock command
+    before then takes the clock over."""
+    config = ServerConfig(scenario="table3", mode="hardware", lockstep=True, rate=0.0, duration=4.0,
+                          hardware=HardwareConfig(wait_for_bridges=True))
+    with running_server(config) as server:
+        rec = Recorder(server)
+        wait_for(lambda: server.latest() is not None and server.latest().seq > 10, what="ten paused ticks")
+        info = server.info("robot0")
+        assert server.latest().k == 0 and info["clock"] == "paused" and info["hardware"]["waiting_for_bridges"]
+        with bridge_process(server.config.listen[0]):
+            assert server.wait(60)
+        k, status, _, e, _ = rec.arrays()
+        assert k.tolist() == list(range(1, 201)) and set(status) == {"ok"}, collections.Counter(status)
+        assert not server.info("robot0")["hardware"]["waiting_for_bridges"]
+        ideal = sim.run(sim.build("table3"), 4.0).e[k]
+        assert np.abs(e - ideal).max() < 0.01  # as if the board had been there from the start
+    with running_server(config) as server:
+        assert server.submit("robot0", "resume").result(5)["clock"] == "running"
+        wait_for(lambda: server.latest().k > 5, what="the clock running without a bridge")
+        assert not server.info("robot0")["hardware"]["waiting_for_bridges"]
+        assert server.latest().bridge[0] == "lost"  # no bridge: braked, and said
 
 
 @pytest.mark.timeout(180)

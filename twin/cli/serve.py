@@ -121,6 +121,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "(default: 5)")
     h.add_argument("--bridge-timeout", type=positive, default=1.0, metavar="S",
                    help="wall seconds a lockstep period waits for the bridge (default: 1)")
+    h.add_argument("--wait-for-bridges", action="store_true",
+                   help="hold the clock until every robot's bridge is ready, so that no robot starts its "
+                        "trajectory behind (without it the clock runs and a robot with no bridge is braked)")
     v = p.add_argument_group("viewer")
     v.add_argument("--no-viewer", action="store_true", help="run headless, without the browser viewer")
     v.add_argument("--viewer-host", default="127.0.0.1", help="viewer address (default: 127.0.0.1)")
@@ -157,9 +160,10 @@ def _config(args: argparse.Namespace) -> ServerConfig:
                     ",".join(listen) if listen else f"the endpoints of {args.zenoh_config}", LISTEN_ENV)
     try:
         hardware = None
-        if args.mode == "hardware" or args.external_controller or args.board is not None:
+        if args.mode == "hardware" or args.external_controller or args.board is not None or args.wait_for_bridges:
             board = BoardParams() if args.board is None else BoardParams.from_toml(args.board)
-            hardware = HardwareConfig(board, args.external_controller, args.bridge_lost_after, args.bridge_timeout)
+            hardware = HardwareConfig(board, args.external_controller, args.bridge_lost_after, args.bridge_timeout,
+                                      args.wait_for_bridges)
         return ServerConfig(
             scenario=args.scenario, robots=args.robots, robot_ids=args.robot_ids, spacing=args.spacing,
             plant=args.plant, controller=args.controller, plant_params=load_params(args.params),
@@ -230,7 +234,9 @@ def hints(server: Any, args: argparse.Namespace) -> None:
         robots = ids[0] if len(ids) == 1 else "ID (one per robot: " + ", ".join(ids[:3]) + (", ..." if len(ids) > 3
                                                                                           else "") + ")"
         listen = server.config.listen[0] if server.config.listen else None
-        print(f"omnitwin serve: hardware mode: waiting for the board; start `omnitwin bridge --robot {robots}`"
+        clock = ("the clock waits for every robot's bridge" if args.wait_for_bridges and not args.paused else
+                 "a robot's wheels are braked until its bridge is up")
+        print(f"omnitwin serve: hardware mode: {clock}; start `omnitwin bridge --robot {robots}`"
               + (f" --connect {listen}" if listen not in (None, DEFAULT_ENDPOINT, SECURE_ENDPOINT) else "")
               + (f" --secure {args.secure}" if args.secure is not None else ""), flush=True)
     warn_if_unlinked(server.session, args.connect, "serve")

@@ -38,19 +38,25 @@ class HardwareConfig:
     range) and the brake it applies when a bridge is lost. ``external_controller``: the
     server runs no controller of its own; something else writes ``hw/dac``.
     ``lost_after``: missed periods in a row before a bridge counts as lost. ``timeout``: wall
-    seconds a lockstep period waits for the bridge.
+    seconds a lockstep period waits for the bridge. ``wait_for_bridges``: the clock starts
+    paused and runs once every robot's bridge is ready, so that no robot starts its trajectory
+    behind (on the prototype, the program starts once the board answers); a clock command
+    (pause, resume, step) before then takes over.
     """
 
     board: BoardParams = field(default_factory=BoardParams)
     external_controller: bool = False
     lost_after: int = 5
     timeout: float = 1.0
+    wait_for_bridges: bool = False
 
     def __post_init__(self) -> None:
         if not (isinstance(self.lost_after, int) and self.lost_after >= 1):
             raise ValueError(f"lost_after must be a positive number of periods, got {self.lost_after!r}")
         if not (isinstance(self.timeout, (int, float)) and self.timeout > 0):
             raise ValueError(f"timeout must be a positive number of seconds, got {self.timeout!r}")
+        if not isinstance(self.wait_for_bridges, bool):
+            raise ValueError(f"wait_for_bridges must be true or false, got {self.wait_for_bridges!r}")
 
 
 class HardwareMode:
@@ -97,6 +103,11 @@ class HardwareMode:
         kp, kv = np.atleast_2d(controller.gains.kp), np.atleast_2d(controller.gains.kv)
         return ResolvedAccelerationController(model, Gains(kp[min(i, len(kp) - 1)], kv[min(i, len(kv) - 1)]))
 
+    @property
+    def ready(self) -> bool:
+        """True once every robot's bridge is ready."""
+        return all(link.ready for link in self.links)
+
     def reset(self, i: int) -> None:
         """Robot i was just put elsewhere: one period without its bridge, then a fresh start."""
         self._skip[i] = True
@@ -106,7 +117,7 @@ class HardwareMode:
         k = simulation.k
         sample = simulation.observe()
         n = len(self.ids)
-        if self.lockstep and not all(link.ready for link in self.links):
+        if self.lockstep and not self.ready:
             self._await_ready(self.period)  # a bridge missing or just started: keep the wall clock meanwhile
         grace = self.config.timeout if self.lockstep else 0.5 * (wall_period or self.period)
         deadline = time.monotonic() + grace
@@ -164,7 +175,7 @@ class HardwareMode:
         return {
             "board": self.config.board.to_dict(), "external_controller": self.config.external_controller,
             "lockstep": self.lockstep, "lost_after": self.config.lost_after, "timeout": self.config.timeout,
-            "bridge_ready": self.links[i].ready,
+            "wait_for_bridges": self.config.wait_for_bridges, "bridge_ready": self.links[i].ready,
             "keys": {"dac": dac_key(rid), "counts": counts_key(rid), "torque": torque_key(rid),
                      "bridge_alive": bridge_alive_key(rid)},
         }

@@ -131,7 +131,11 @@ class TwinServer:
         self._versions = _versions()
         self._info = [self._fleet.robot_info(i) for i in range(len(self.robot_ids))]
         self._end_k = None if duration is None else round(duration / self.period)
-        self._clock = PAUSED if self.config.paused else RUNNING
+        hardware = self.config.hardware
+        # hardware mode, waiting for the bridges: paused until every robot's bridge is ready
+        self._awaiting_bridges = (self.mode == "hardware" and hardware is not None and hardware.wait_for_bridges
+                                  and not self.config.paused)
+        self._clock = PAUSED if self.config.paused or self._awaiting_bridges else RUNNING
         self._rate = float(self.config.rate)
         self._step_target: int | None = None
         self._step_future: concurrent.futures.Future | None = None
@@ -323,7 +327,8 @@ class TwinServer:
             "clock": self._clock, "mode": self.mode, "lockstep": self.config.lockstep,
             "k": 0 if latest is None else latest.k, "t": 0.0 if latest is None else latest.t,
             "overruns": self._overruns, "verbs": list(protocol.VERBS), **self._info[i],
-            **({"hardware": self._hardware.info(i)} if self._hardware is not None else {}), "keys": keys,
+            **({"hardware": {**self._hardware.info(i), "waiting_for_bridges": self._awaiting_bridges}}
+               if self._hardware is not None else {}), "keys": keys,
         }
 
     def add_observer(self, fn: Observer) -> None:
@@ -453,6 +458,10 @@ class TwinServer:
         """One tick: drain commands -> controller + plant step -> snapshot -> observers."""
         self._applied_since_tick, self._applying_since_tick = 0, 0.0
         self._drain_commands()
+        if self._awaiting_bridges and self._hardware is not None and self._hardware.ready:
+            self._awaiting_bridges = False
+            self._set_clock(RUNNING)
+            log.info("every robot's bridge is ready: the clock runs")
         if self._clock != PAUSED and self._seq > 0:
             self._step()
             self._after_step()
@@ -546,6 +555,8 @@ class TwinServer:
 
     def _apply(self, index: int, cmd: protocol.Command, fut: concurrent.futures.Future) -> dict[str, Any] | None:
         """Apply one command; the reply, or None when it comes later (a step)."""
+        if isinstance(cmd, (protocol.Pause, protocol.Resume, protocol.Step)):
+            self._awaiting_bridges = False  # the clock is the user's from now on
         if isinstance(cmd, protocol.Pause):
             self._set_clock(PAUSED)
         elif isinstance(cmd, protocol.Resume):
