@@ -434,6 +434,16 @@ def test_the_status_note_says_when_a_dac_is_at_its_rail():
     assert Viewer._bridge_note(viewer, snap) == "bridge ok"
 
 
+def test_the_mode_line_says_when_the_clock_waits_for_the_bridges():
+    from twin.viewer.gui import ControlPanel
+
+    info = {"mode": "hardware", "hardware": {"bridge_ready": False, "waiting_for_bridges": True}}
+    text = ControlPanel._describe_mode(info)
+    assert text.endswith("bridge not connected · the clock waits for every robot's bridge"), text
+    info["hardware"]["waiting_for_bridges"] = False
+    assert ControlPanel._describe_mode(info).endswith("bridge not connected")
+
+
 def test_the_panel_shows_hardware_mode_and_the_bridge():
     """A server in hardware mode with a real bridge (twin.bridge on loopback Zenoh): the panel
     says so, and the status line carries the bridge's state."""

@@ -495,7 +495,8 @@ class ControlPanel:
             ready = "ready" if hardware.get("bridge_ready") else "not connected"
             external = ", external controller" if hardware.get("external_controller") else ""
             lockstep = ", lockstep" if hardware.get("lockstep") else ""
-            text += f" · bridge {ready}{external}{lockstep}"
+            waiting = " · the clock waits for every robot's bridge" if hardware.get("waiting_for_bridges") else ""
+            text += f" · bridge {ready}{external}{lockstep}{waiting}"
         return text
 
 
