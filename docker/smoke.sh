@@ -13,17 +13,20 @@
 #    --keep-base keeps the stand-in's rootfs tarball in ~/.cache/omnitwin/smoke for next time.
 # 3. docker build (BuildKit if buildx is there, else the legacy builder), --network host.
 # 4. Two containers, each with a read-only root: one with --tmpfs /tmp (the documented way:
-#    the compiled kernels are copied there), one with none and another uid (they compile in
-#    memory). Checked from the host: the health check says healthy, `omnitwin ls` through the
-#    published loopback port lists robot0, the user is not root, the root cannot be written,
-#    and `docker stop` ends it, exit code 0, in under 2 s.
+#    the compiled kernels are copied there), one with none, another uid and another endpoint
+#    (OMNITWIN_LISTEN=tcp/0.0.0.0:9000: the health check must follow it; the kernels compile
+#    in memory). Checked from the host: the health checks say healthy, `omnitwin ls` through
+#    each published loopback port lists robot0, the user is not root, the root cannot be
+#    written, and `docker stop` ends it, exit code 0, in under 2 s.
 # 5. docker/compose.yaml (Compose v2, or v1 1.29): certs, router (eclipse/zenoh, or a stand-in
 #    from docker/zenoh-router.Dockerfile when it cannot be pulled), the twin in hardware mode
 #    and the bridge, secure profile; checked from the host through the router over TLS with
 #    the certs' observer identity (robot0 with its bridge), and refused without it.
 #
 # Prints one line per step and a one-line verdict; exit 0 if it passed, 1 if it failed, 77 if
-# no runtime could be had (skipped). Everything it made is removed on every way out.
+# no runtime could be had (skipped). Everything it made is removed on every way out. Needs
+# bash and python3 on the host (free ports, JSON), and the repository's .venv (else an
+# `omnitwin` on PATH, else the image itself on the host network) for the host's checks.
 set -euo pipefail
 
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
@@ -171,7 +174,8 @@ B="${PROJECT}b"
 CONTAINERS+=("$A" "$B")
 start=$SECONDS
 docker run -d --name "$A" --network "$NETWORK" -p "127.0.0.1:$PORT_A:7447" --read-only --tmpfs /tmp "$TAG" >/dev/null
-docker run -d --name "$B" --network "$NETWORK" -p "127.0.0.1:$PORT_B:7447" --read-only --user 12345 "$TAG" >/dev/null
+docker run -d --name "$B" --network "$NETWORK" -p "127.0.0.1:$PORT_B:9000" -e OMNITWIN_LISTEN=tcp/0.0.0.0:9000 \
+    --read-only --user 12345 "$TAG" >/dev/null
 
 wait_healthy() {  # container, seconds: the health status once it is not "starting"
     local status
@@ -187,11 +191,15 @@ wait_healthy() {  # container, seconds: the health status once it is not "starti
 }
 status=$(wait_healthy "$A" 180) || fail "container (read-only, --tmpfs /tmp): $status; $(docker logs "$A" 2>&1 | tail -n 5 | tr '\n' ' ')"
 HEALTHY_S=$((SECONDS - start))
-status=$(wait_healthy "$B" 180) || fail "container (read-only, uid 12345): $status; $(docker logs "$B" 2>&1 | tail -n 5 | tr '\n' ' ')"
-say "run: healthy after ${HEALTHY_S} s (read-only root, --tmpfs /tmp); also healthy with no tmpfs as uid 12345"
+status=$(wait_healthy "$B" 180) ||
+    fail "container (read-only, uid 12345, port 9000): $status; $(docker logs "$B" 2>&1 | tail -n 5 | tr '\n' ' ')"
+say "run: healthy after ${HEALTHY_S} s (read-only root, --tmpfs /tmp); also healthy with no tmpfs as uid 12345" \
+    "on OMNITWIN_LISTEN=tcp/0.0.0.0:9000"
 
 listing=$(host_omnitwin ls --connect "tcp/127.0.0.1:$PORT_A" --json) || fail "omnitwin ls from the host: $listing"
 grep -q '"robot": "robot0"' <<<"$listing" || fail "omnitwin ls from the host does not list robot0: $listing"
+listing=$(host_omnitwin ls --connect "tcp/127.0.0.1:$PORT_B" --json) || fail "omnitwin ls of the port-9000 twin: $listing"
+grep -q '"robot": "robot0"' <<<"$listing" || fail "the twin on port 9000 does not list robot0: $listing"
 USER_ID=$(docker exec "$A" id -u)
 [ "$USER_ID" != 0 ] || fail "the container runs as root"
 [ "$(docker inspect -f '{{.HostConfig.ReadonlyRootfs}}' "$A")" = true ] || fail "the root file system is writable"
