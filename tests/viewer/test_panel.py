@@ -7,12 +7,12 @@ control and calling its callback with an event from a client, as viser does.
 
 from __future__ import annotations
 
-import socket
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
+from tests.serving import free_port
 from tests.waiting import wait_for
 from twin.protocol.commands import DEFAULT_FRAME
 
@@ -20,12 +20,6 @@ USER = SimpleNamespace(client_id=7, client=None)
 """A GUI event from a browser (viser gives its client; None here: no notification to show).
 The panel under test lets every browser drive (``may_drive``): which may is the gatekeeper's
 business, tested in tests/viewer/test_access.py."""
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @pytest.fixture

@@ -6,25 +6,19 @@ that may not drive changes nothing. Events are played as viser hands them to cal
 from __future__ import annotations
 
 import math
-import socket
 import threading
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
+from tests.serving import free_port
 from tests.waiting import wait_for
 from twin.viewer.teleop import DIRECTIONS, HOLD_HZ, KEY_DEADMAN, KEYS, PAD_DEADMAN, ground_point
 
 pytestmark = pytest.mark.timeout(60)
 
 USER = SimpleNamespace(client_id=7, client=None)
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @pytest.fixture

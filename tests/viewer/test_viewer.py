@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 import queue
-import socket
 import threading
 import time
 
@@ -13,7 +12,7 @@ import pytest
 import viser
 import viser.transforms as vtf
 
-from tests.serving import running_server
+from tests.serving import free_port, running_server
 from tests.waiting import wait_for
 from twin import sim
 from twin.model import trajectory
@@ -21,12 +20,6 @@ from twin.model.params import RobotParams
 from twin.viewer.gui import payload_inertia
 from twin.viewer.plots import LivePlots, PlotHistory, relative_caster_angles
 from twin.viewer.scene import FleetGeometry, FleetScene, Trail, fleet_poses, quat_mul, quat_y, quat_z
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @pytest.fixture
