@@ -218,7 +218,7 @@ def test_a_bridge_touches_its_own_robot_only(certs, endpoint, spy):
         spy.mark(operator)
         assert spy.forged() == [protocol.counts_key("robot0")]
         bad = other.liveliness().declare_token(protocol.bridge_alive_key("robot0"))
-        spy.mark(operator)
+        spy.mark(other, protocol.counts_key("robot1"))  # after the token, on the same link
         assert protocol.bridge_alive_key("robot0") not in spy.tokens()
         bad.undeclare()
 
@@ -320,7 +320,7 @@ def test_an_external_controller_drives_through_its_bridge_with_their_roles(certs
     with running_server(config) as server:
         ep = server.config.listen[0]
         bridge = subprocess.Popen([sys.executable, "-m", "twin", "bridge", "--robot", "robot0", "--connect", ep,
-                                   "--secure", str(certs)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                                   "--secure", str(certs)], stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
         try:
             wait_for(lambda: server.info("robot0")["hardware"]["bridge_ready"], timeout=60, what="the bridge")
             run = _example("external_controller.py", "--connect", ep, "--secure", str(certs), "--duration", "4",

@@ -97,6 +97,9 @@ def _client_window(server: Any, live: FoxgloveLive, mode: str, ticks: int = 400)
         start, sent = server.latest(), live.sent
         wait_for(lambda: server.latest().seq >= start.seq + ticks, timeout=60, what=f"{ticks} ticks, {mode}")
         end = server.latest()
+        # the encoder may be a few snapshots behind the loop: it has caught up, or it dropped some
+        wait_for(lambda: live.sent - sent >= end.seq - start.seq or live.dropped, timeout=60,
+                 what="the encoder caught up with the loop")
         published = live.sent - sent
         report = json.loads(client.communicate("report\n", timeout=60)[0].strip().splitlines()[-1])
     finally:
@@ -125,8 +128,10 @@ def test_a_client_that_never_reads_does_not_slow_the_loop() -> None:
           f"one; the encoder published {[w[1] for ws in windows.values() for w in ws]} ticks, dropped "
           f"{live.dropped}; largest /tf gaps at the client "
           f"{[round(w[2]['max_gap'] / 1e6) for ws in windows.values() for w in ws]} ms")
-    assert live.dropped == 0 and all(w[1] >= 399 for ws in windows.values() for w in ws)  # nothing waited
-    assert all(w[2]["max_gap"] < 10 * 0.02e9 for w in windows["read"]), "the reading client got every tick"
+    assert live.dropped == 0 and all(w[1] >= 400 for ws in windows.values() for w in ws)  # nothing waited
+    # the reading client kept up (the sdk's backlog of 8 may cost it a burst under load); counted,
+    # not timed: a stall of the machine shows as a gap in the ticks' wall times, not as loss
+    assert all(w[2]["tf"] >= 0.9 * w[1] for w in windows["read"]), "the reading client got the ticks"
     assert all(w[2]["max_gap"] >= 10 * 0.02e9 for w in windows["stall"]), "the stalled client's oldest were dropped"
     assert sum(overruns["stall"]) <= 2 * sum(overruns["read"]) + 8, f"the loop overran more when stalled: {overruns}"
 

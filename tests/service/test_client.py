@@ -98,6 +98,7 @@ def test_closing_a_stream_ends_it_at_once():
 
     thread = threading.Thread(target=wait)
     thread.start()
+    wait_for(lambda: waiting._cond._waiters, what="the get waiting")  # blocked in get, not yet called
     stream.close()
     waiting.close()
     thread.join(30)

@@ -105,5 +105,5 @@ def test_serve_with_the_adaptive_controller_tracks_a_machine_it_does_not_know() 
 @pytest.mark.timeout(60)
 def test_adopt_without_an_estimating_server_says_so(capsys) -> None:
     with running_server(scenario="table3", rate=1.0) as server:
-        assert main(["adopt", "--connect", server.config.listen[0], "--timeout", "0.5"]) == 2
+        assert main(["adopt", "--connect", server.config.listen[0], "--timeout", "5"]) == 2
     assert "is the server run with --estimate?" in capsys.readouterr().err

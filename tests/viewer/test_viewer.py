@@ -414,7 +414,6 @@ def test_omnitwin_serve_starts_the_viewer_and_prints_its_url():
         assert proc.wait(timeout=15) == 0
 
 
-@pytest.mark.timeout(150)
 def test_the_status_note_says_when_a_dac_is_at_its_rail():
     from types import SimpleNamespace
 
@@ -437,6 +436,7 @@ def test_the_mode_line_says_when_the_clock_waits_for_the_bridges():
     assert ControlPanel._describe_mode(info).endswith("bridge not connected")
 
 
+@pytest.mark.timeout(150)
 def test_the_panel_shows_hardware_mode_and_the_bridge():
     """A server in hardware mode with a real bridge (twin.bridge on loopback Zenoh): the panel
     says so, and the status line carries the bridge's state."""

@@ -63,7 +63,9 @@ class Gatekeeper:
         self.on_unlock = on_unlock
         self._drivers: set[int] = set()
         self._refused: set[int] = set()
-        self._failures: dict[int, tuple[int, float]] = {}  # client: (wrong tokens in a row, when the last came)
+        # wrong tokens in a row and when the last came, for the whole viewer: a browser that
+        # reconnects gets a new client id, so a count per client would not hold a script back
+        self._failures: tuple[int, float] = (0, -math.inf)
         self._warned = False
         self.refusals = 0  # browsers refused for their origin, since start
 
@@ -96,7 +98,6 @@ class Gatekeeper:
     def on_disconnect(self, client: viser.ClientHandle) -> None:
         for group in (self._drivers, self._refused):
             group.discard(client.client_id)
-        self._failures.pop(client.client_id, None)
 
     def _origin_verdict(self, client_id: int) -> bool | str:
         """True when the browser's page may talk to this viewer, else why not."""
@@ -136,7 +137,7 @@ class Gatekeeper:
 
     def _check(self, client: Any, typed: str, form: tuple[Any, ...]) -> None:
         cid = client.client_id
-        failures, last = self._failures.get(cid, (0, -math.inf))
+        failures, last = self._failures
         wait = min(MAX_BACKOFF, 2.0 ** (failures - 1)) - (time.monotonic() - last) if failures else 0.0
         if wait > 0:
             client.add_notification("wait", f"too many wrong tokens: try again in {math.ceil(wait)} s",
@@ -144,11 +145,11 @@ class Gatekeeper:
             return
         assert self.token is not None
         if not hmac.compare_digest(typed.encode(), self.token.encode()):
-            self._failures[cid] = (failures + 1, time.monotonic())
+            self._failures = (failures + 1, time.monotonic())
             log.warning("viewer: wrong token from browser %s", cid)
             client.add_notification("wrong token", "the controls stay locked", color="red", auto_close_seconds=5.0)
             return
-        self._failures.pop(cid, None)
+        self._failures = (0, -math.inf)
         for handle in form:
             handle.remove()
         self._drivers.add(cid)
