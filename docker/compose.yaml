@@ -56,7 +56,10 @@ services:
       dockerfile: docker/Dockerfile
     image: ${OMNITWIN_IMAGE:-omnitwin:latest}
     command: ["--secure", "/certs", "--connect", "tls/router:7447",
-              "--robot-ids", "robot0", "--mode", "hardware", "--viewer-host", "0.0.0.0", "--viewer-port", "8080"]
+              "--robot-ids", "robot0", "--mode", "hardware", "--viewer-host", "0.0.0.0", "--viewer-port", "8080",
+              # the page a host browser opens is on the published port, which may not be 8080
+              "--viewer-origin", "http://127.0.0.1:${OMNITWIN_VIEWER_PORT:-8080}",
+              "--viewer-origin", "http://localhost:${OMNITWIN_VIEWER_PORT:-8080}"]
     environment:
       OMNITWIN_LISTEN: tls/0.0.0.0:7447  # serve listens there; the health check connects there
     volumes:

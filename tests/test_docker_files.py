@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shlex
 import signal
 import subprocess
@@ -277,6 +278,7 @@ class Stack:
         mounts = sorted(self.mounts(service).items(), key=lambda m: -len(m[0]))  # /secure/twin before /secure
 
         def one(arg: str) -> str:
+            arg = re.sub(r"\$\{[A-Z_]+:-([^}]*)\}", r"\1", arg)  # compose's ${VAR:-default}, unset here
             arg = arg.replace("router:7447", f"127.0.0.1:{self.ports['router']}")
             arg = arg.replace("twin:7447", f"127.0.0.1:{self.ports['twin']}")
             arg = arg.replace("0.0.0.0:7447", f"127.0.0.1:{own}").replace("127.0.0.1:7447", f"127.0.0.1:{own}")

@@ -128,11 +128,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     v.add_argument("--no-viewer", action="store_true", help="run headless, without the browser viewer")
     v.add_argument("--viewer-host", default="127.0.0.1", help="viewer address (default: 127.0.0.1)")
     v.add_argument("--viewer-port", type=port, default=8080, help="viewer port (default: 8080)")
-    v.add_argument("--viewer-read-only", action="store_true",
-                   help="show the scene and plots with no controls (the default with --secure and no token)")
-    v.add_argument("--viewer-token", type=viewer_token, metavar="TOKEN",
-                   help="a browser unlocks the controls for its own session by entering TOKEN in the panel")
-    v.add_argument("--viewer-token-file", type=input_file, metavar="FILE",
+    access = v.add_mutually_exclusive_group()
+    access.add_argument("--viewer-read-only", action="store_true",
+                        help="show the scene and plots with no controls (the default with --secure and no token)")
+    access.add_argument("--viewer-token", type=viewer_token, metavar="TOKEN",
+                        help="a browser unlocks the controls for its own session by entering TOKEN in the panel")
+    access.add_argument("--viewer-token-file", type=input_file, metavar="FILE",
                    help="the same, the token read from the first line of FILE (kept out of the process list)")
     v.add_argument("--viewer-origin", action="append", default=[], type=origin, metavar="ORIGIN",
                    help="also accept browsers from this page origin (scheme://host:port), repeatable; by default "
@@ -151,9 +152,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _config(args: argparse.Namespace) -> ServerConfig:
     """The server's config from the options; its own checks say what is wrong (a CommandError)."""
     rate = (0.0 if args.lockstep else 1.0) if args.rate is None else args.rate
-    # None: the config's default (TLS if secure)
-    listen = args.listen or ([] if args.zenoh_config else env_listen())
     env = env_listen()
+    listen = args.listen or ([] if args.zenoh_config else env)  # None: the config's default (TLS if secure)
     if env is not None and listen != env:
         log.warning("%s is %s but the twin listens on %s: a health check that follows %s (the container's) "
                     "will fail; set the endpoint there instead", LISTEN_ENV, ",".join(env),

@@ -36,9 +36,10 @@ DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 """Where ``omnitwin serve`` listens, and where clients connect, unless told otherwise."""
 
 EPHEMERAL_ENDPOINT = "tcp/127.0.0.1:0"
-SECURE_EPHEMERAL_ENDPOINT = "tls/127.0.0.1:0"
 """What a session listens on when told nothing: a free loopback port (Zenoh's own default for
 a peer, ``tcp/[::]:0``, would listen on every interface)."""
+SECURE_EPHEMERAL_ENDPOINT = "tls/127.0.0.1:0"
+"""The same for the secure profile (TLS only)."""
 
 
 _ENDPOINT = re.compile(r"(?P<proto>[a-z][a-z0-9-]*)/(?P<address>[^#?]+)(?P<rest>[#?].*)?")

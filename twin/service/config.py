@@ -88,9 +88,9 @@ class ServerConfig:
     per robot per tick), "fleet" (``omnitwin/@fleet/<name>/state``, one message per tick for
     every robot: for fleets too large to publish robot by robot) or "both"; ``name`` names the
     server there; ``fleet_encoding`` is that message's encoding, "json" or "binary"
-    (:mod:`twin.protocol.fleet_binary`).
-    server there. ``ros``: also serve every robot as a ROS 2 node on rmw_zenoh's wire format
-    (:class:`twin.ros.RosConfig`; not with ``secure``, whose rules cover the twin's own keys only).
+    (:mod:`twin.protocol.fleet_binary`). ``ros``: also serve every robot as a ROS 2 node on
+    rmw_zenoh's wire format (:class:`twin.ros.RosConfig`; not with ``secure``, whose rules
+    cover the twin's own keys only).
     """
 
     scenario: str = "table3"

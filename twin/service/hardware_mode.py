@@ -156,7 +156,7 @@ class HardwareMode:
 
     def _await_ready(self, timeout: float) -> None:
         deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline and not all(link.ready for link in self.links):
+        while time.monotonic() < deadline and not self.ready:
             time.sleep(min(0.005, max(0.0, deadline - time.monotonic())))
 
     def status(self) -> dict[str, tuple]:
