@@ -136,3 +136,20 @@ def test_adapt_report_with_a_payload_picked_up(tmp_path, capsys) -> None:
     settled = float(m.split("from")[1].split("s")[0])
     assert 8.0 <= settled <= 9.0  # re-identified within a second of the pick-up
     assert float(m.split("truth")[1]) == pytest.approx(MachineModel(P, machine).theta[0], rel=1e-5)
+
+
+@pytest.mark.timeout(60)
+def test_a_served_adaptive_controller_refuses_the_parameters_it_would_not_use():
+    """Under the adaptive controller a ``params`` command may restart the estimator from new
+    inertial values; a geometry or gain factor it would not use is refused, nothing changed."""
+    from tests.serving import running_server
+
+    with running_server(scenario="table3", controller="adaptive", rate=0.0, paused=True) as server:
+        before = server.info("robot0")["controller"]["params"]
+        reply = server.submit("robot0", "params", {"controller": {"k1": 1.0, "m": 30.0}}).result(10)
+        assert not reply["ok"] and reply["error"].startswith("params: controller.k1: the adaptive controller keeps")
+        assert server.info("robot0")["controller"]["params"] == before
+        same_k1 = before["k1"]  # the value it has: not a change (the viewer's "match" sends every field)
+        reply = server.submit("robot0", "params", {"controller": {"m": 30.0, "k1": same_k1}}).result(10)
+        assert reply["ok"] and reply["controller"]["m"] == 30.0
+        assert server.info("robot0")["controller"]["params"]["m"] == 30.0

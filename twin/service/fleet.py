@@ -26,7 +26,16 @@ from twin.model.params import RobotParams
 from twin.model.velocity import TIME_TOLERANCE, BodyState, Shaping, VelocityReference
 from twin.service.config import ServerConfig
 
-__all__ = ["Fleet"]
+__all__ = ["ADAPTIVE_CONTROLLER_PARAMS", "Fleet", "RefusedError"]
+
+ADAPTIVE_CONTROLLER_PARAMS = ("m", "I", "m1", "I1", "Iw1", "m2", "I2", "Iw2")
+"""The controller parameters a ``params`` command may change under the adaptive controller:
+its estimator starts again from them. Its geometry and gain factors (L, s, sg, d, r, k) are
+the model's own, not estimated, and are kept."""
+
+
+class RefusedError(ValueError):
+    """A command that is well formed but cannot be applied as it stands: refused, nothing changed."""
 
 
 class Fleet:
@@ -210,6 +219,13 @@ class Fleet:
         return {"gains": self.gains(i), **({"warnings": warnings} if warnings else {})}
 
     def set_params(self, i: int, cmd: protocol.SetParams) -> dict[str, Any]:
+        if self.controller_name == "adaptive":
+            now = self.controller_params[i]
+            kept = sorted(name for name, value in cmd.changes("controller").items()
+                          if name not in ADAPTIVE_CONTROLLER_PARAMS and value != getattr(now, name))
+            if kept:
+                raise RefusedError(f"controller.{kept[0]}: the adaptive controller keeps its geometry and gain factors "
+                              f"(it may restart from new {', '.join(ADAPTIVE_CONTROLLER_PARAMS)})")
         plant_params, controller_params = list(self.plant_params), list(self.controller_params)
         plant = controller = None
         if cmd.plant is not None:

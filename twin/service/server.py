@@ -59,7 +59,7 @@ from twin import __version__, protocol
 from twin.infra import SessionError, open_session
 from twin.model.control import GainError
 from twin.service.config import ServerConfig
-from twin.service.fleet import Fleet
+from twin.service.fleet import Fleet, RefusedError
 from twin.service.front import ZenohFront
 from twin.service.hardware_mode import HardwareConfig, HardwareMode
 from twin.service.interface import CommandObserver, Observer, Observers, take_command
@@ -533,8 +533,8 @@ class TwinServer:
             self._applied_since_tick += 1
             try:
                 reply = self._apply(index, cmd, fut)
-            except GainError as exc:  # gains the sampled loop cannot take: refused, nothing changed
-                reply = protocol.error_reply(f"gains: {exc}")
+            except (GainError, RefusedError) as exc:  # e.g. gains the sampled loop cannot take: nothing changed
+                reply = protocol.error_reply(f"{cmd.verb}: {exc}")
             except Exception as exc:  # a bug, not bad input (that was refused in submit)
                 log.exception("applying %s to %s failed", cmd.verb, self.robot_ids[index])
                 reply = protocol.error_reply(f"{cmd.verb}: internal error: {exc}")
