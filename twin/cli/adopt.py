@@ -5,8 +5,7 @@ from __future__ import annotations
 import argparse
 
 from twin.cli import CommandError
-from twin.cli._common import endpoint, positive, robot_id
-from twin.infra import DEFAULT_ENDPOINT
+from twin.cli._common import add_secure_options, default_connect, endpoint, load_secure, positive, robot_id
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -16,17 +15,21 @@ def register(sub: argparse._SubParsersAction) -> None:
                                    "parameters and send them to the robot's controller (a params command). Prints "
                                    "what was changed and what Table 1 cannot hold.")
     p.add_argument("--robot", type=robot_id, default="robot0", metavar="ID", help="the robot (default: robot0)")
-    p.add_argument("--connect", type=endpoint, default=DEFAULT_ENDPOINT, metavar="ENDPOINT",
-                   help=f"the server's Zenoh endpoint (default: {DEFAULT_ENDPOINT})")
+    p.add_argument("--connect", action="append", type=endpoint, metavar="ENDPOINT",
+                   help="the server's Zenoh endpoint, repeatable (default: where OMNITWIN_LISTEN says, else "
+                        "tcp/127.0.0.1:7447, or tls/127.0.0.1:7447 with --secure)")
     p.add_argument("--timeout", type=positive, default=5.0, help="seconds to wait for the server and an estimate")
+    add_secure_options(p, "operator")
     p.set_defaults(func=adopt)
 
 
 def adopt(args: argparse.Namespace) -> int:
     from twin.service import TwinClient, TwinClientError
 
+    load_secure(args, "operator")  # its files checked now: one line naming the one that cannot be used
     try:
-        with TwinClient(args.connect, args.robot, timeout=args.timeout) as client:
+        with TwinClient(default_connect(args), args.robot, timeout=args.timeout, secure=args.secure,
+                        role=args.role or "operator") as client:
             reply, notes = client.adopt_estimate(args.timeout)
     except TwinClientError as exc:
         raise CommandError(str(exc)) from None

@@ -205,8 +205,10 @@ def record_server(server: TwinServer | Any, path: str | Path, metadata: Mapping[
                             extra=bag.recorded)
 
         def on_velocity(robot: str, verb: str, payload: Any, reply: dict[str, Any]) -> None:
+            if verb != "velocity" or not reply.get("ok"):
+                return
             request = _request(payload)
-            if verb == "velocity" and reply.get("ok") and isinstance(request, dict):
+            if isinstance(request, dict):
                 topic, message = bag.cmd_vel(robot, request)
                 recorder.message(topic, message)
 

@@ -44,6 +44,11 @@ __all__ = ["NODE_NAME", "QOS", "RosNode"]
 
 log = logging.getLogger(__name__)
 
+
+def _worth_logging(count: int) -> bool:
+    """Log the 1st, 10th, 100th, ... of a kind of message trouble, not every one."""
+    return count == 10 ** round(math.log10(count))
+
 NODE_NAME = "omnitwin"
 BACKLOG_TICKS = 2
 """Ticks waiting for the ROS publisher; past them the oldest is dropped (counted in ``dropped``)."""
@@ -101,6 +106,7 @@ class RosNode:
                        for rid in self.robot_ids}
         self.bad_messages = 0
         self.commands = 0  # Twists taken (a burst of them is submitted as its newest)
+        self.refused = 0  # velocity commands of Twists refused or withdrawn
         self._lock = threading.Lock()
         self._in_flight: set[str] = set()  # robots with a velocity command waiting for the loop
         self._next: dict[str, dict[str, float]] = {}  # the newest Twist of each, to send once it is answered
@@ -176,7 +182,9 @@ class RosNode:
                 vx, vy, wz = msg.twist_velocity(twist)
             except Exception as exc:  # hostile bytes: rosbags raises many kinds; none may reach the twin
                 self.bad_messages += 1
-                log.warning("ros: /%s/cmd_vel: dropped a message that is not a Twist: %s", rid, exc)
+                if _worth_logging(self.bad_messages):  # a flood of junk does not flood the log
+                    log.warning("ros: /%s/cmd_vel: dropped a message that is not a Twist (%d so far): %s", rid,
+                                self.bad_messages, exc)
                 return
             self.commands += 1
             self._drive(rid, {"vx": vx, "vy": vy, "wz": wz})
@@ -195,10 +203,11 @@ class RosNode:
         self.submit(rid, "velocity", payload).add_done_callback(lambda fut: self._answered(rid, fut))
 
     def _answered(self, rid: str, fut: Any) -> None:
-        if fut.cancelled():  # withdrawn at its deadline, never applied
-            log.warning("ros: /%s/cmd_vel not applied: the loop did not take it in time", rid)
-        elif not (reply := fut.result()).get("ok", False):
-            log.warning("ros: /%s/cmd_vel refused: %s", rid, reply.get("error"))
+        if fut.cancelled() or not (reply := fut.result()).get("ok", False):
+            self.refused += 1
+            if _worth_logging(self.refused):
+                why = "the loop did not take it in time" if fut.cancelled() else reply.get("error")
+                log.warning("ros: /%s/cmd_vel not applied (%d so far): %s", rid, self.refused, why)
         with self._lock:
             self._in_flight.discard(rid)
             payload = self._next.pop(rid, None)
