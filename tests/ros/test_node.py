@@ -211,3 +211,26 @@ def test_hostile_cmd_vel_bytes_are_dropped_and_the_twin_goes_on(ros_twin):
     wait_for(lambda: node.bad_messages >= bad + len(hostile) + 1, timeout=10, what="every hostile Twist counted")
     wait_for(lambda: server.info("robot0")["k"] > before + 5, timeout=10, what="the twin stepping on")
     assert server.running
+
+
+@pytest.mark.timeout(60)
+def test_a_params_command_reaches_the_description_and_the_joint_states():
+    """A plant's wheel radius changed by a params command: the next robot_description is the
+    new robot's URDF, and the node's parameters (what its joint states are computed with) are
+    the new ones (they stayed the old robot's)."""
+    with running_server(ServerConfig(scenario="table3", ros=RosConfig())) as server:
+        with open_session(connect=server.config.listen, mode="client") as session:
+            capture = Capture(session)
+            try:
+                reply = server.submit("robot0", "params", {"plant": {"r1": 0.061}}).result(10)
+                assert reply["ok"]
+                key = JAZZY_KEYS["/robot0/robot_description"]
+
+                def described() -> bool:
+                    return any('xyz="-0.075 0.13 0.061"' in msg.deserialize(p, "std_msgs/msg/String").data
+                               for p, _ in capture.on(key))
+
+                wait_for(described, what="a robot description with the new wheel radius")
+                assert server.ros.params["robot0"].r1 == 0.061
+            finally:
+                capture.close()

@@ -112,7 +112,7 @@ class RosNode:
         self._next: dict[str, dict[str, float]] = {}  # the newest Twist of each, to send once it is answered
         self._declared = Declarations(session)
         self._publishers: dict[tuple[str, str], _Publisher] = {}
-        self._descriptions: dict[str, bytes] = {}
+        self._new_params: dict[str, RobotParams] = {}  # plants changed by a params command, not yet published
         self._backlog: Backlog[Any] = Backlog(BACKLOG_TICKS, self._paced, "omnitwin-ros")
         self._zid = zid_string(session.info.zid())
 
@@ -151,15 +151,28 @@ class RosNode:
                 else:
                     self._publishers[(rid, name)] = _Publisher(d, entity, self.config.domain)
             for rid in self.robot_ids:
-                text = urdf(self.params[rid], name=rid)
-                self._descriptions[rid] = msg.serialize(msg.robot_description(text))
-                self._publishers[(rid, "robot_description")].put(self._descriptions[rid])
+                self._describe(rid)
         except BaseException:
             d.close()
             raise
         self._backlog.start()
         self.twin.add_observer(self._backlog.push)
+        if hasattr(self.twin, "add_command_observer"):
+            self.twin.add_command_observer(self._on_command)
         return self
+
+    def _describe(self, rid: str) -> None:
+        """Put robot ``rid``'s URDF on robot_description (kept for late subscribers)."""
+        text = urdf(self.params[rid], name=rid)
+        self._publishers[(rid, "robot_description")].put(msg.serialize(msg.robot_description(text)))
+
+    def _on_command(self, robot: str, verb: str, payload: Any, reply: dict[str, Any]) -> None:
+        """A params command applied to a plant: its wheels' radii and treads change the joint
+        states and the URDF, taken up by the publisher thread at its next tick (this runs on the
+        loop's thread)."""
+        if verb == "params" and reply.get("ok") and isinstance(reply.get("plant"), dict) and robot in self.params:
+            with self._lock:
+                self._new_params[robot] = RobotParams.from_dict(reply["plant"])
 
     def close(self) -> None:
         self.twin.remove_observer(self._backlog.push)
@@ -223,12 +236,17 @@ class RosNode:
 
     def publish(self, snap: Any) -> None:
         """Put one tick's messages (the publisher thread calls this for every snapshot)."""
+        with self._lock:
+            changed, self._new_params = self._new_params, {}
+        for rid, params in changed.items():
+            if params != self.params[rid]:
+                self.params[rid] = params
+                self._describe(rid)
         s = snap.sample
         seconds = snap.t if self.config.clock else snap.wall
-        ticks = [msg.Tick(rid, s.q[i], s.xv[i], s.theta[i], s.w[i], s.u[i]) for i, rid in enumerate(snap.robot_ids)]
+        ticks = [msg.Tick(rid, s.q[i], s.xv[i], s.theta[i], s.w[i], s.u[i]) for i, rid in enumerate(snap.robot_ids)
+                 if np.all(np.isfinite(s.q[i]))]  # a diverged robot's NaN reaches no ROS message
         for tick in ticks:
-            if (tick.robot, "odom") not in self._publishers or not np.all(np.isfinite(tick.q)):
-                continue
             self._publishers[(tick.robot, "odom")].put(msg.serialize(msg.odometry(tick, seconds)))
             self._publishers[(tick.robot, "joint_states")].put(
                 msg.serialize(msg.joint_state(tick, self.params[tick.robot], seconds)))
