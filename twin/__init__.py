@@ -8,6 +8,7 @@ The packages are layers, each knowing only those below it (checked in CI)::
     io                       MCAP recordings, the recorder, replay, web export
     viewer                   the viser scene, panel and plots
     service                  the real-time server, its Zenoh front, the client, discovery
+    learn | ros              identification, online estimation, adaptive control | ROS 2 on rmw_zenoh
     hardware                 the interface board, the prototype's PC side, the bridge process
     infra                    the one Zenoh layer
     protocol                 the key space and every message, validated (pure)

@@ -1,9 +1,10 @@
 """The secure profile against a real twin: each attack of the open profile, replayed, fails.
 
-One twin server (robot0 and robot1, hardware mode) runs with ``--secure``: TLS only, mutual
+One twin server (robot0 and robot1) runs with ``--secure``: TLS only, mutual
 authentication, Zenoh's access control by certificate common name. The attackers are real
 Zenoh sessions with real certificates of the same CA (an observer, an operator, the bridge of
-the other robot), or with none, or with one of another CA.
+the other robot), or with none, or with one of another CA. The board's traffic is tried against
+servers of their own in hardware mode.
 
 Proving that a message reached no one needs an event to wait for: a *spy* with the server's
 role (which may receive everything) links to the twin, and after the attack the attacker

@@ -37,7 +37,7 @@ from twin.model import trajectory as trajectories
 from twin.model.control import KP_MAX, KV_MAX, POORLY_DAMPED, GainError, Gains
 from twin.model.models import MODELS
 from twin.model.params import RANGES, RobotParams
-from twin.protocol.commands import DEFAULT_FRAME, FRAMES, MAX_RATE, MIN_RATE
+from twin.protocol.commands import DEFAULT_FRAME, FRAMES, MAX_RATE, MAX_STEPS, MIN_RATE
 from twin.service.interface import Twin
 from twin.viewer.teleop import Teleop
 
@@ -128,7 +128,7 @@ class ControlPanel:
         self.play = gui.add_button("Play", icon=viser.Icon.PLAYER_PLAY)
         self.pause = gui.add_button("Pause", icon=viser.Icon.PLAYER_PAUSE)
         self.step = gui.add_button("Step", icon=viser.Icon.PLAYER_TRACK_NEXT, hint="advance n periods, then pause")
-        self.step_n = gui.add_number("Step n", 1, min=1, max=100000, step=1, hint="periods per Step")
+        self.step_n = gui.add_number("Step n", 1, min=1, max=MAX_STEPS, step=1, hint="periods per Step")
         self.reset = gui.add_button("Reset robot", icon=viser.Icon.REFRESH,
                                     hint="back to the initial pose, at rest; time goes on")
         self.rate = self._number(gui, "Real-time factor", 1.0, 0.1,
