@@ -143,10 +143,23 @@ def test_a_robot_that_leaves_its_envelope_is_stopped_with_a_reason_and_a_reset_r
         assert not recovered.fault[0] and recovered.fault_reason[0] == ""
 
 
-def test_simulate_exits_non_zero_with_the_reason_when_the_run_diverges(tmp_path):
+def test_a_run_that_leaves_its_envelope_stops_there_with_the_reason():
     run = sim.run(sim.build("table3"), 10.0, envelope=Envelope(speed=0.02))
     assert run.fault.startswith("stopped at t = ") and "platform speed" in run.fault
     assert len(run.t) < 501 and np.isfinite(run.q).all()
+
+
+def test_simulate_exits_non_zero_with_the_reason_when_the_run_diverges(monkeypatch, capsys):
+    """The bounds on every input keep a valid command line inside the default envelope, so the
+    run is given a tighter one (table3 soon moves faster than 0.02 m/s) to see the CLI's way out."""
+    import functools
+
+    from twin.cli import main
+
+    monkeypatch.setattr(sim, "run", functools.partial(sim.run, envelope=Envelope(speed=0.02)))
+    assert main(["simulate", "table3", "--duration", "10"]) == 1
+    err = capsys.readouterr().err
+    assert "omnitwin simulate: error: table3 stopped at t = " in err and "platform speed" in err
 
 
 # -- forged and impossible messages wedge no consumer -----------------------------------------------
