@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from tests.serving import endpoint, free_port
-from tests.waiting import wait_until_seen
+from tests.waiting import wait_for, wait_until_seen
 from twin.service.client import TwinClient
 
 pytestmark = pytest.mark.timeout(60)
@@ -174,3 +174,19 @@ def test_bad_arguments_get_a_one_line_error(args, message):
                           text=True, timeout=30)
     assert proc.returncode == 2
     assert message in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_serve_says_which_bridge_to_start_and_that_its_peer_does_not_answer():
+    """The hints a new user needs: hardware mode names the bridge command to start, and a
+    ``--connect`` that nothing answers is warned about while serve goes on (Zenoh keeps trying)."""
+    nobody = endpoint(free_port())  # a loopback port that nothing listens on
+    served = serve("--mode", "hardware", "--robots", "2", "--rate", "0", "--paused", "--connect", nobody)
+    try:
+        served.wait_for_line("hardware mode: a robot's wheels are braked until its bridge is up; start "
+                             "`omnitwin bridge --robot ID (one per robot: robot0, robot1)` --connect tcp/127.0.0.1:")
+        wait_for(lambda: any(f"nothing answers at {nobody} yet" in line for line in served.stderr),
+                 timeout=10, what="the warning about the --connect that nothing answers")
+        with TwinClient(connect=endpoint(served.port), robot="robot1") as client:
+            assert client.info()["mode"] == "hardware"
+    finally:
+        assert served.stop() == 0
