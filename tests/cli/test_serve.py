@@ -190,3 +190,22 @@ def test_serve_says_which_bridge_to_start_and_that_its_peer_does_not_answer():
             assert client.info()["mode"] == "hardware"
     finally:
         assert served.stop() == 0
+
+
+def test_health_and_ls_keep_their_timeout_against_a_frozen_server():
+    """A server that stopped answering (SIGSTOP: its port still takes connections, nothing comes
+    back) costs ``--timeout`` and the program's start, not the 10.7 s it once took for 2 s."""
+    served = serve("--rate", "0", "--paused")
+    served.proc.send_signal(signal.SIGSTOP)
+    try:
+        for command, code in (("health", 1), ("ls", 2)):
+            started = time.monotonic()
+            done = subprocess.run([sys.executable, "-m", "twin", command, "--timeout", "2", "--connect",
+                                   endpoint(served.port)], capture_output=True, text=True, timeout=60)
+            took = time.monotonic() - started
+            assert done.returncode == code, (done.stdout, done.stderr)
+            assert f"nothing answers at {endpoint(served.port)}" in done.stdout + done.stderr
+            assert took < 8.0, f"{command} --timeout 2 took {took:.1f} s"
+    finally:
+        served.proc.send_signal(signal.SIGCONT)
+        assert served.stop() == 0
