@@ -124,6 +124,12 @@ def test_bad_trajectories_are_rejected(name, params, match):
         tr.make(name, **params)
 
 
+def test_a_barely_turning_spin_is_a_spin_and_its_peaks_are_finite():
+    """A subnormal rate is slow, not absurd: its lap would overflow, so the peaks are sought over a day."""
+    traj = tr.make("spin", rate=5e-324).check_motion()
+    assert all(math.isfinite(v) for v in traj.peaks())
+
+
 def test_parameters_describe_every_trajectory():
     for name in tr.TRAJECTORIES:
         meta = tr.parameters(name)

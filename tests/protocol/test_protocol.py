@@ -173,6 +173,15 @@ BAD_COMMANDS = [
      False),
     ("trajectory", {"name": "waypoints", "speed": 5, "blend": 0.01}, "desired acceleration", False),
     ("trajectory", {"name": "circle", "radius": "big"}, "radius: must be a number, not a text", True),
+    ("trajectory", {"name": "circle", "period": 5e-324}, "period: must be a number between 0.01 and 100000", True),
+    ("trajectory", {"name": "figure8", "period": 0.001}, "period: must be a number between 0.01 and 100000", True),
+    ("trajectory", {"name": "move", "x1": 1, "speed": 5e-324}, "move.speed: the move would take inf s, more than "
+     "the 100000 s", False),
+    ("trajectory", {"name": "move", "x1": 1, "acceleration": 1e-300}, "move.acceleration: the move would take", False),
+    ("trajectory", {"name": "move", "phi1": 1, "yaw_rate": 1e-9}, "move.yaw_rate: the move would take 1.87e", False),
+    ("trajectory", {"name": "line", "speed": 5e-324}, "line.speed, line.yaw_rate: the line would take inf s", False),
+    ("trajectory", {"name": "waypoints", "yaw_rate": 1e-9}, "waypoints.speed, waypoints.yaw_rate: the waypoints "
+     "would take", False),
     ("trajectory", {"name": "circle", "colour": "red"}, "unknown field 'colour'", True),
     ("trajectory", {"name": "circle", "heading": "up"}, "heading: must be one of fixed, tangent", True),
     ("trajectory", {"name": "circle", "frame": "platform"}, "frame: must be one of robot, world", True),

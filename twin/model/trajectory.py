@@ -86,7 +86,13 @@ def _duration(default: float, help: str, above: float | None = 0.0, at_least: fl
 
 
 DURATION_MAX = 1e5
-"""Longest time a trajectory parameter may give (a lap, a ramp, a blend) [s], about a day."""
+"""Longest time a trajectory parameter may give (a lap, a ramp, a blend) [s], about a day; a
+trajectory whose own length follows from its parameters (a move, waypoints) may not last
+longer either."""
+LAP_MIN = 0.01
+"""Shortest lap of a closed path [s]: half the paper's 20 ms sampling period (a controller
+sampled at T cannot follow a lap shorter than 2 T; the speed and acceleration limits refuse
+far longer laps of any but the tiniest paths)."""
 SIZE_MAX = 100.0
 """Largest radius or half-size of a closed path [m]."""
 POINTS_MAX = 1000
@@ -149,15 +155,27 @@ class Trajectory:
         return (float(np.hypot(vel[:, 0], vel[:, 1]).max()), float(np.abs(vel[:, 2]).max()),
                 float(np.hypot(acc[:, 0], acc[:, 1]).max()), float(np.abs(acc[:, 2]).max()))
 
+    def _pace(self) -> str:
+        """The parameters that set how long the trajectory lasts, for a refusal to name."""
+        return ""
+
     def check_motion(self) -> Trajectory:
         """This trajectory if what it asks of the robot is within the documented limits
-        (:mod:`twin.model.limits`), else :class:`TrajectoryError` saying what exceeds what."""
+        (:mod:`twin.model.limits`) and it lasts at most :data:`DURATION_MAX`, else
+        :class:`TrajectoryError` saying what exceeds what."""
+        duration = float(self.nominal_duration)
+        if not duration <= DURATION_MAX:
+            raise TrajectoryError(f"{self._pace() or self.name}: the {self.name} would take {duration:.3g} s, more "
+                                  f"than the {DURATION_MAX:g} s a trajectory may last; make it faster")
         limits = (("speed", SPEED_MAX, "m/s"), ("turn rate", TURN_RATE_MAX, "rad/s"),
                   ("acceleration", ACCELERATION_MAX, "m/s^2"), ("angular acceleration", ANGULAR_ACCELERATION_MAX,
                                                                "rad/s^2"))
-        for value, (what, limit, unit) in zip(self.peaks(), limits):
+        with np.errstate(all="ignore"):  # a peak that overflows is refused below, not warned about
+            peaks = self.peaks()
+        for value, (what, limit, unit) in zip(peaks, limits):
             if not value <= limit:
-                raise TrajectoryError(f"{self.name}: asks for a desired {what} of {value:.3g} {unit}, more than the "
+                shown = f"{value:.3g} {unit}" if math.isfinite(value) else "no finite value"
+                raise TrajectoryError(f"{self.name}: asks for a desired {what} of {shown}, more than the "
                                       f"limit of {limit:g} {unit}; make it larger or slower")
         return self
 
@@ -277,7 +295,7 @@ class _PhaseTrajectory(Trajectory):
 
     def _peak_times(self) -> np.ndarray:
         ramp, rate = self._ramp(), abs(self._rate())
-        lap = 2 * math.pi / rate if rate > 0 else 1.0
+        lap = min(2 * math.pi / rate, DURATION_MAX) if rate > 0 else 1.0  # a barely turning spin: a day of it
         return np.concatenate([np.linspace(0.0, ramp, 401), ramp + np.linspace(0.0, lap, 4001)])
 
     def _evaluate(self, t):
@@ -295,7 +313,7 @@ class Circle(_PhaseTrajectory):
 
     name: ClassVar[str] = "circle"
     radius: float = _param(0.5, "radius", "m", 0.0, at_most=SIZE_MAX)
-    period: float = _duration(30.0, "time for one lap")
+    period: float = _duration(30.0, "time for one lap", None, LAP_MIN)
     x0: float = _position(0.0, "start x")
     y0: float = _position(0.0, "start y")
     phi0: float = _angle(0.0, "initial posture")
@@ -328,7 +346,7 @@ class FigureEight(_PhaseTrajectory):
     name: ClassVar[str] = "figure8"
     width: float = _param(1.0, "half-length along x", "m", 0.0, at_most=SIZE_MAX)
     height: float = _param(0.5, "half-width along y", "m", 0.0, at_most=SIZE_MAX)
-    period: float = _duration(40.0, "time for one full eight")
+    period: float = _duration(40.0, "time for one full eight", None, LAP_MIN)
     x0: float = _position(0.0, "centre x")
     y0: float = _position(0.0, "centre y")
     phi0: float = _angle(0.0, "posture")
@@ -423,8 +441,12 @@ class Waypoints(Trajectory):
 
     @property
     def nominal_duration(self) -> float:  # type: ignore[override]
-        corners, _ = _blended_polyline(np.asarray(self.points), self.speed, self.yaw_rate, self.blend)
+        with np.errstate(all="ignore"):  # a speed so small that the time overflows: inf, refused by check_motion
+            corners, _ = _blended_polyline(np.asarray(self.points), self.speed, self.yaw_rate, self.blend)
         return float(corners[-1] + 0.5 * self.blend)
+
+    def _pace(self) -> str:
+        return f"{self.name}.speed, {self.name}.yaw_rate"
 
     def _peak_times(self) -> np.ndarray:
         corners, _ = _blended_polyline(np.asarray(self.points), self.speed, self.yaw_rate, self.blend)
@@ -500,12 +522,28 @@ class Move(Trajectory):
 
     MIN_DURATION: ClassVar[float] = 0.5
 
+    def _times(self) -> dict[str, float]:
+        """The time [s] each limit alone would give the move (inf where it overflows)."""
+        distance = math.hypot(self.x1 - self.x0, self.y1 - self.y0)
+
+        def ratio(a: float, b: float) -> float:
+            try:
+                return a / b
+            except (OverflowError, ZeroDivisionError):
+                return math.inf
+
+        return {"speed": QUINTIC_SPEED * ratio(distance, self.speed),
+                "yaw_rate": QUINTIC_SPEED * ratio(abs(self.phi1 - self.phi0), self.yaw_rate),
+                "acceleration": math.sqrt(QUINTIC_ACCELERATION * ratio(distance, self.acceleration))}
+
     @property
     def duration(self) -> float:
         """T [s]: see the class docstring."""
-        distance = math.hypot(self.x1 - self.x0, self.y1 - self.y0)
-        return max(QUINTIC_SPEED * distance / self.speed, QUINTIC_SPEED * abs(self.phi1 - self.phi0) / self.yaw_rate,
-                   math.sqrt(QUINTIC_ACCELERATION * distance / self.acceleration), self.MIN_DURATION)
+        return max(*self._times().values(), self.MIN_DURATION)
+
+    def _pace(self) -> str:
+        times = self._times()
+        return f"{self.name}.{max(times, key=lambda name: times[name])}"
 
     @property
     def nominal_duration(self) -> float:  # type: ignore[override]
