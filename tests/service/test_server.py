@@ -486,7 +486,8 @@ def test_bad_configurations_are_refused_before_anything_starts():
     for kw, message in [({"scenario": "loop"}, "unknown scenario"), ({"robots": 0}, "positive integer"),
                         ({"robot_ids": ["a", "a"]}, "distinct"), ({"robot_ids": ["a/b"]}, "invalid robot id"),
                         ({"rate": -1}, "rate"), ({"kp": [1, -1, 1]}, "positive"), ({"period": 0}, "period"),
-                        ({"duration": float("nan")}, "duration")]:
+                        ({"duration": float("nan")}, "duration"), ({"robots": 10**8}, "robots must be at most 20000"),
+                        ({"substeps": 10**8}, "substeps must be at most 100")]:
         with pytest.raises(ValueError, match=message):
             _local(**kw)
 

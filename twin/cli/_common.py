@@ -32,6 +32,7 @@ from twin.model.models import MODELS
 from twin.model.params import RobotParams
 from twin.protocol import ProtocolError, check_robot_id
 from twin.sim.scenarios import SCENARIOS
+from twin.sim.simulation import SUBSTEPS_MAX
 
 __all__ = [
     "LISTEN_ENV",
@@ -399,7 +400,8 @@ def add_model_options(parser: argparse.ArgumentParser, adaptive: bool = False) -
     parser.add_argument("--params", type=input_file, metavar="TOML", help="plant parameters (default: the scenario's)")
     parser.add_argument("--controller-params", type=input_file, metavar="TOML",
                         help="controller parameters (default: the scenario's)")
-    parser.add_argument("--substeps", type=count, default=1, help="RK4 steps per sampling period (default: 1)")
+    parser.add_argument("--substeps", type=number(1, SUBSTEPS_MAX, integer=True), default=1,
+                        help=f"RK4 steps per sampling period (default: 1, at most {SUBSTEPS_MAX})")
 
 
 def timed_file(text: str) -> tuple[float, Path]:

@@ -47,6 +47,7 @@ from twin.infra import DEFAULT_ENDPOINT, SECURE_ENDPOINT, SecurityError
 from twin.model.velocity import DEADMAN, DEADMAN_MAX, DEADMAN_MIN
 from twin.ros import RosConfig
 from twin.service import HardwareConfig, ServerConfig
+from twin.service.config import ROBOTS_MAX
 
 log = logging.getLogger(__name__)
 
@@ -83,7 +84,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--ros-clock", action="store_true",
                    help="publish /clock (the simulated time) and stamp every ROS message with it (for use_sim_time)")
     t = p.add_argument_group("twin")
-    t.add_argument("--robots", type=count, default=1, metavar="N", help="robots served, ids robot0... (default: 1)")
+    t.add_argument("--robots", type=number(1, ROBOTS_MAX, integer=True), default=1, metavar="N",
+                   help=f"robots served, ids robot0... (default: 1, at most {ROBOTS_MAX})")
     t.add_argument("--robot-ids", type=robot_ids, metavar="A,B,...",
                    help="serve these robot ids instead (comma-separated; disjoint ids shard a fleet over servers)")
     t.add_argument("--spacing", type=non_negative, default=0.0, metavar="M",

@@ -19,11 +19,16 @@ from twin.model.velocity import DEADMAN, check_deadman
 from twin.ros.config import RosConfig
 from twin.service.hardware_mode import HardwareConfig
 from twin.sim import scenario as find_scenario
+from twin.sim.simulation import SUBSTEPS_MAX
 
-__all__ = ["MODES", "ServerConfig"]
+__all__ = ["MODES", "ROBOTS_MAX", "ServerConfig"]
 
 MODES = ("ideal", "hardware")
 """Feedback modes: full state feedback, or through the emulated interface board."""
+ROBOTS_MAX = 20_000
+"""Most robots one server serves: past the largest fleet the bench serves in real time (4800
+here), and its start grows with the square of the fleet (each robot's info names every robot:
+12 s for 10 000 robots on a 2-core machine, some minutes for 100 000)."""
 
 
 def _positive(name: str, value: Any, *, allow_zero: bool = False) -> float:
@@ -146,9 +151,12 @@ class ServerConfig:
             ids = tuple(protocol.check_robot_id(r) for r in self.robot_ids)
             if not ids or len(set(ids)) != len(ids):
                 raise ValueError(f"robot ids must be distinct and at least one, got {list(ids)}")
+            if len(ids) > ROBOTS_MAX:
+                raise ValueError(f"robot_ids: at most {ROBOTS_MAX} robots, got {len(ids)}")
             put("robot_ids", ids)
         else:
-            _count("robots", self.robots)
+            if _count("robots", self.robots) > ROBOTS_MAX:
+                raise ValueError(f"robots must be at most {ROBOTS_MAX}, got {self.robots}")
         _positive("spacing", self.spacing, allow_zero=True)
         for side in ("plant", "controller"):
             known = sorted(MODELS) + (["adaptive"] if side == "controller" else [])
@@ -161,7 +169,8 @@ class ServerConfig:
             raise ValueError(f"machine must be a Machine, got {type(self.machine).__name__}")
         put("kp", _gain("kp", self.kp))
         put("kv", _gain("kv", self.kv))
-        _count("substeps", self.substeps)
+        if _count("substeps", self.substeps) > SUBSTEPS_MAX:
+            raise ValueError(f"substeps must be at most {SUBSTEPS_MAX}, got {self.substeps}")
         rate = _positive("rate", self.rate, allow_zero=True)
         if rate > protocol.MAX_RATE:
             raise ValueError(f"rate must be between 0 and {protocol.MAX_RATE:g}, got {self.rate!r}")

@@ -32,7 +32,7 @@ from twin.model.limits import DRIVE_TORQUE_LIMIT
 from twin.model.models import MODELS
 from twin.sim.fields import ROW_SIZE, ROW_SLICES, Sample
 
-__all__ = ["BACKENDS", "PARALLEL_FROM", "Simulation"]
+__all__ = ["BACKENDS", "PARALLEL_FROM", "SUBSTEPS_MAX", "Simulation"]
 
 DESIRED_BLOCK = 256  # sampling instants of desired values evaluated at once, per trajectory of several
 LONE_BLOCK = 3000  # the same, when every robot tracks one trajectory (60 s at T = 20 ms)
@@ -41,6 +41,9 @@ PARALLEL_FROM = 64
 (``NUMBA_NUM_THREADS``, by default all) when periods are stepped several per call (see
 :attr:`Simulation.parallel`); smaller ones, and one robot, on one."""
 BACKENDS = ("auto", "compiled", "python")
+SUBSTEPS_MAX = 100
+"""Most RK4 steps per sampling period: six times the 16 that the accuracy figures take as the
+exact solution (whose error at 20 ms is already at round-off), and each costs a period's step."""
 
 
 def _rk4(f: Callable[[Any], Any], y: Any, h: float, n: int, single: bool, first: Any = None) -> Any:
@@ -147,8 +150,8 @@ class Simulation:
             raise ValueError(f"torque_limit must be a positive number of N m, got {torque_limit!r}")
         if not (isinstance(period, (int, float)) and math.isfinite(period) and period > 0):
             raise ValueError(f"period must be a positive number of seconds, got {period!r}")
-        if not (isinstance(substeps, int) and substeps >= 1):
-            raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
+        if not (isinstance(substeps, int) and 1 <= substeps <= SUBSTEPS_MAX):
+            raise ValueError(f"substeps must be an integer from 1 to {SUBSTEPS_MAX}, got {substeps!r}")
         if backend not in BACKENDS:
             raise ValueError(f"unknown backend {backend!r}; known: {', '.join(BACKENDS)}")
         q0 = np.asarray(q0, dtype=float)
