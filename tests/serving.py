@@ -55,8 +55,11 @@ def running_server(config: ServerConfig | None = None, attempts: int = 5, **chan
 def _drain(proc: subprocess.Popen, lines: list[str]) -> None:
     """Keep reading ``proc``'s output on a thread of its own into ``proc.lines`` (which starts
     as ``lines``, those read so far): a pipe nobody reads fills up, and a process blocked on
-    writing to it would neither run on nor stop."""
+    writing to it would neither run on nor stop. ``proc.drained`` is set once the output has
+    ended (the process closed it, or the test closed the pipe): wait for it before reading the
+    last lines of a process that exited."""
     proc.lines = lines  # type: ignore[attr-defined]
+    proc.drained = threading.Event()  # type: ignore[attr-defined]
 
     def read() -> None:
         try:
@@ -64,6 +67,8 @@ def _drain(proc: subprocess.Popen, lines: list[str]) -> None:
                 proc.lines.append(line)  # type: ignore[attr-defined]
         except (ValueError, OSError):  # the test closed the pipe
             pass
+        finally:
+            proc.drained.set()  # type: ignore[attr-defined]
 
     threading.Thread(target=read, name="drain", daemon=True).start()
 

@@ -255,3 +255,38 @@ def test_keys_in_a_terminal_pause_resume_and_quit(recorded: Path) -> None:
         if proc.poll() is None:
             proc.kill()
         os.close(master)
+
+
+def test_a_damaged_message_ends_the_replay_with_one_line_and_no_traceback(recorded: Path, tmp_path: Path) -> None:
+    """A recording whose 10th state is not text (a disk's or a copy's damage) replays up to it and
+    then says so in one line, exit 2, as ``convert`` and ``identify`` do; no traceback."""
+    from mcap.reader import make_reader
+    from mcap.writer import Writer
+
+    damaged = tmp_path / "damaged.mcap"
+    with recorded.open("rb") as src, damaged.open("wb") as dst:
+        reader, writer = make_reader(src), Writer(dst)
+        writer.start(profile=reader.get_header().profile, library="test")
+        for record in reader.iter_metadata():
+            writer.add_metadata(record.name, record.metadata)
+        schemas, channels, states = {}, {}, 0
+        for schema, channel, message in reader.iter_messages():
+            if schema is not None and schema.id not in schemas:
+                schemas[schema.id] = writer.register_schema(schema.name, schema.encoding, schema.data)
+            if channel.id not in channels:
+                channels[channel.id] = writer.register_channel(channel.topic, channel.message_encoding,
+                                                               schemas.get(channel.schema_id, 0), channel.metadata)
+            data = message.data
+            if channel.topic.endswith("/state"):
+                states += 1
+                if states == 10:
+                    data = data[:20] + b"\xea\xff" + data[22:]
+            writer.add_message(channels[channel.id], message.log_time, data, message.publish_time, message.sequence)
+        writer.finish()
+    proc, _ = start_replay(damaged, "--speed", "0")
+    assert proc.wait(30) == 2 and proc.drained.wait(10)
+    output = "".join(proc.lines)
+    assert "Traceback" not in output, output
+    errors = [line for line in output.splitlines() if "error" in line.lower()]
+    assert len(errors) == 1 and errors[0].startswith("omnitwin replay: error: the replay failed: "), output
+    assert "is not JSON" in errors[0]

@@ -275,6 +275,9 @@ class Player:
                 if not (self.loop or self._rewind):
                     break
                 self._rewind = False
+        except RecordingError as exc:  # a damaged file, not a bug: kept in ``error`` for the caller to say
+            self.error = exc
+            log.debug("the replay stopped: %s", exc)
         except BaseException as exc:
             self.error = exc
             log.exception("the replay failed")
