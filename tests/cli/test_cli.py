@@ -50,3 +50,37 @@ def test_python_dash_m_and_bench_run():
     bench = subprocess.run([sys.executable, "-m", "twin", "bench", "--quick", "--only", "model"], capture_output=True,
                            text=True, timeout=120, check=True)
     assert "forward, one robot" in bench.stdout and "machine:" in bench.stdout
+
+
+def test_foxglove_sdks_own_lines_are_let_through_once_a_second_per_logger(monkeypatch):
+    """The sdk logs a line per bad frame or broken pipe of a client (35 000 lines for 50 000
+    garbage frames): the CLI's logging lets one a second through per logger, and says how many
+    it left out; the twin's own lines are not touched."""
+    import logging
+
+    from twin.cli import _common
+
+    clock = [100.0]
+    monkeypatch.setattr(_common.time, "monotonic", lambda: clock[0])
+    seen: list[str] = []
+    handler = logging.Handler()
+    handler.emit = lambda record: seen.append(f"{record.name}: {record.getMessage()}")
+    handler.addFilter(_common._PerSecond("foxglove"))
+    sdk, ours = logging.getLogger("foxglove.websocket.poller"), logging.getLogger("twin.test")
+    for logger in (sdk, ours):
+        logger.addHandler(handler)
+        logger.propagate = False
+    try:
+        for i in range(500):
+            sdk.error("bad frame %d", i)
+            ours.warning("ours %d", i)
+        clock[0] += 1.0
+        sdk.error("bad frame %d", 500)
+    finally:
+        for logger in (sdk, ours):
+            logger.removeHandler(handler)
+            logger.propagate = True
+    assert [line for line in seen if line.startswith("foxglove")] == [
+        "foxglove.websocket.poller: bad frame 0",
+        "foxglove.websocket.poller: bad frame 500 (and 499 more from foxglove.websocket.poller in the last second)"]
+    assert len([line for line in seen if line.startswith("twin.test")]) == 500

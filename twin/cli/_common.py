@@ -17,6 +17,7 @@ import os
 import re
 import signal
 import threading
+import time
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -382,9 +383,38 @@ def add_log_level(parser: argparse.ArgumentParser) -> None:
                         help="the least severe log messages shown (default: info)")
 
 
+class _PerSecond(logging.Filter):
+    """At most one record a second from each logger under ``prefix`` (a library that logs one line
+    per bad frame a peer sends, or per client gone), the next one saying how many were left out."""
+
+    def __init__(self, prefix: str) -> None:
+        super().__init__()
+        self.prefix = prefix
+        self._last: dict[str, float] = {}
+        self._left_out: dict[str, int] = {}
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        if not record.name.startswith(self.prefix):
+            return True
+        now = time.monotonic()
+        if now - self._last.get(record.name, -math.inf) < 1.0:
+            self._left_out[record.name] = self._left_out.get(record.name, 0) + 1
+            return False
+        self._last[record.name] = now
+        left_out = self._left_out.pop(record.name, 0)
+        if left_out:
+            record.msg = f"{record.getMessage()} (and {left_out} more from {record.name} in the last second)"
+            record.args = ()
+        return True
+
+
 def configure_logging(args: argparse.Namespace) -> None:
-    """Log to stderr from ``args.log_level`` on: time, logger and level on every line."""
+    """Log to stderr from ``args.log_level`` on: time, logger and level on every line; foxglove-sdk's
+    own lines (one per bad frame or broken pipe of a client) at most once a second per logger."""
     logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(name)s %(levelname)s: %(message)s")
+    for handler in logging.getLogger().handlers:
+        if not any(isinstance(f, _PerSecond) for f in handler.filters):
+            handler.addFilter(_PerSecond("foxglove"))
 
 
 def add_model_options(parser: argparse.ArgumentParser, adaptive: bool = False) -> None:
@@ -513,6 +543,8 @@ def add_foxglove_options(p: argparse.ArgumentParser) -> None:
                         "this port (connect the Foxglove app to ws://HOST:PORT)")
     f.add_argument("--foxglove-host", type=ip_address, default="127.0.0.1", metavar="ADDRESS",
                    help="the address the Foxglove server listens on (default: 127.0.0.1, loopback only)")
+    f.add_argument("--foxglove-max-clients", type=number(1, 64, integer=True), metavar="N",
+                   help="Foxglove clients served at once; the next is refused (HTTP 503) (default: 8)")
 
 
 def warn_if_unlinked(session: Any, connect: Sequence[str] | None, command: str) -> None:
@@ -531,10 +563,11 @@ def start_foxglove(twin: Any, args: argparse.Namespace, command: str) -> Any:
     ``--foxglove-port``, else None; a port that cannot be taken is a CommandError."""
     if args.foxglove_port is None:
         return None
-    from twin.io.foxglove_live import FoxgloveError, FoxgloveLive
+    from twin.io.foxglove_live import MAX_CLIENTS, FoxgloveError, FoxgloveLive
 
     try:
-        live = FoxgloveLive(twin, args.foxglove_host, args.foxglove_port).start()
+        live = FoxgloveLive(twin, args.foxglove_host, args.foxglove_port,
+                            max_clients=args.foxglove_max_clients or MAX_CLIENTS).start()
     except FoxgloveError as exc:
         raise CommandError(str(exc)) from None
     print(f"omnitwin {command}: Foxglove on {live.url}", flush=True)
