@@ -27,8 +27,8 @@ MODES = ("ideal", "hardware")
 """Feedback modes: full state feedback, or through the emulated interface board."""
 ROBOTS_MAX = 20_000
 """Most robots one server serves: past the largest fleet the bench serves in real time (4800
-here), and its start grows with the square of the fleet (each robot's info names every robot:
-12 s for 10 000 robots on a 2-core machine, some minutes for 100 000)."""
+here); its start grows faster than the fleet (12 s for 10 000 robots on a 2-core machine,
+unfinished after 10 minutes for 100 000)."""
 
 
 def _positive(name: str, value: Any, *, allow_zero: bool = False) -> float:
