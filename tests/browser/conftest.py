@@ -29,6 +29,10 @@ CHROMIUM_ARGS = [
 WAIT = 60.0
 """Seconds any browser wait allows: SwiftShader draws a few frames a second, fewer on a loaded
 2-core machine. A wait ends as soon as its condition holds, so this only bounds a failure."""
+TEST_TIMEOUT = 600.0
+"""Seconds a browser test may take in all (pytest-timeout): its waits, each bounded by WAIT, add
+up on a loaded machine (two pages opened, a form unlocked, controls drawn: a run beside a
+CPU-heavy process once took more than the suite's 120 s on one such test)."""
 FRAMES_JS = "() => new Promise((done) => requestAnimationFrame(() => requestAnimationFrame(done)))"
 """Resolves once the page has drawn two more frames."""
 SCENE_PARTS = ("/fleet/platform", "/fleet/caster1", "/fleet/caster2", "/fleet/wheels1", "/fleet/wheels2")
@@ -39,6 +43,7 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     for item in items:
         if here in Path(str(item.fspath)).parents:
             item.add_marker(pytest.mark.browser)
+            item.add_marker(pytest.mark.timeout(TEST_TIMEOUT))  # after a test's own, which stays closest
 
 
 @pytest.fixture(scope="session")

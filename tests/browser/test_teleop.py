@@ -16,7 +16,7 @@ from tests.browser.conftest import WAIT, free_port, open_viewer, start_twin
 from tests.waiting import wait_for
 from twin.service.client import TwinClient
 
-pytestmark = [pytest.mark.browser, pytest.mark.timeout(300)]
+pytestmark = pytest.mark.browser
 
 CANVAS_JS = """() => {
   const rects = [...document.querySelectorAll("canvas")].map((c) => c.getBoundingClientRect())

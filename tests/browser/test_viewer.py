@@ -18,7 +18,7 @@ from tests.browser.conftest import ARTIFACTS, FRAMES_JS, SCENE_PARTS, WAIT, open
 from tests.waiting import wait_for, wait_until_seen
 from twin.service.client import TwinClient
 
-pytestmark = [pytest.mark.browser, pytest.mark.timeout(300)]  # bounds a failure: waits end on their event
+pytestmark = pytest.mark.browser  # the whole test is bounded by conftest.TEST_TIMEOUT; its waits end on their event
 
 MESHES_JS = """(names) => names.map((n) => {
   const node = window.__viserMutable.nodeRefFromName[n];
