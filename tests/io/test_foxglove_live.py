@@ -158,30 +158,3 @@ def test_a_replay_serves_its_ticks_to_foxglove(tmp_path: Path) -> None:
     assert [r["seq"] for r in rows] == list(range(rows[0]["seq"], rows[0]["seq"] + 20))
     for row in rows:
         assert [row["e"][k] for k in ("x", "y", "phi")] == recorded[row["seq"]]["e"]
-
-
-def test_clients_past_the_most_served_are_refused_and_the_others_go_on() -> None:
-    """The sdk's server would take any number of clients, each with its own backlog (megabytes for
-    one that never reads, never given back): the front serves ``max_clients`` at once, refuses the
-    next with HTTP 503, and takes a new one once one has left."""
-    from websockets.exceptions import InvalidStatus
-
-    with running_server(ServerConfig(scenario="table3")) as server:
-        with FoxgloveLive(server, port=0, max_clients=2) as live:
-            first = connect(live.url, subprotocols=[SUBPROTOCOL], open_timeout=30)
-            second = connect(live.url, subprotocols=[SUBPROTOCOL], open_timeout=30)
-            try:
-                for _ in range(3):
-                    with pytest.raises(InvalidStatus) as refused:
-                        connect(live.url, subprotocols=[SUBPROTOCOL], open_timeout=30)
-                    assert refused.value.response.status_code == 503
-                assert live.refused == 3
-                _, channels = _handshake(second)
-                _subscribe(second, channels, {1: "/tf"})
-                wait_for(lambda: not isinstance(second.recv(timeout=30), str), what="a /tf message on the second")
-            finally:
-                first.close()
-            wait_for(lambda: live._front.active < 2, what="the front to see the first client go")
-            with connect(live.url, subprotocols=[SUBPROTOCOL], open_timeout=30) as third:
-                assert json.loads(third.recv(timeout=30))["op"] == "serverInfo"
-            second.close()

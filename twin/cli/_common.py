@@ -543,8 +543,6 @@ def add_foxglove_options(p: argparse.ArgumentParser) -> None:
                         "this port (connect the Foxglove app to ws://HOST:PORT)")
     f.add_argument("--foxglove-host", type=ip_address, default="127.0.0.1", metavar="ADDRESS",
                    help="the address the Foxglove server listens on (default: 127.0.0.1, loopback only)")
-    f.add_argument("--foxglove-max-clients", type=number(1, 64, integer=True), metavar="N",
-                   help="Foxglove clients served at once; the next is refused (HTTP 503) (default: 8)")
 
 
 def warn_if_unlinked(session: Any, connect: Sequence[str] | None, command: str) -> None:
@@ -563,11 +561,10 @@ def start_foxglove(twin: Any, args: argparse.Namespace, command: str) -> Any:
     ``--foxglove-port``, else None; a port that cannot be taken is a CommandError."""
     if args.foxglove_port is None:
         return None
-    from twin.io.foxglove_live import MAX_CLIENTS, FoxgloveError, FoxgloveLive
+    from twin.io.foxglove_live import FoxgloveError, FoxgloveLive
 
     try:
-        live = FoxgloveLive(twin, args.foxglove_host, args.foxglove_port,
-                            max_clients=args.foxglove_max_clients or MAX_CLIENTS).start()
+        live = FoxgloveLive(twin, args.foxglove_host, args.foxglove_port).start()
     except FoxgloveError as exc:
         raise CommandError(str(exc)) from None
     print(f"omnitwin {command}: Foxglove on {live.url}", flush=True)
