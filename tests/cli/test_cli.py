@@ -82,5 +82,6 @@ def test_foxglove_sdks_own_lines_are_let_through_once_a_second_per_logger(monkey
             logger.propagate = True
     assert [line for line in seen if line.startswith("foxglove")] == [
         "foxglove.websocket.poller: bad frame 0",
-        "foxglove.websocket.poller: bad frame 500 (and 499 more from foxglove.websocket.poller in the last second)"]
+        "foxglove.websocket.poller: bad frame 500 (and 499 more from foxglove.websocket.poller since the last one "
+        "shown)"]
     assert len([line for line in seen if line.startswith("twin.test")]) == 500

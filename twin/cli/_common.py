@@ -403,7 +403,7 @@ class _PerSecond(logging.Filter):
         self._last[record.name] = now
         left_out = self._left_out.pop(record.name, 0)
         if left_out:
-            record.msg = f"{record.getMessage()} (and {left_out} more from {record.name} in the last second)"
+            record.msg = f"{record.getMessage()} (and {left_out} more from {record.name} since the last one shown)"
             record.args = ()
         return True
 
